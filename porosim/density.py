@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import scipy.stats
 
-from ._validate import check_choice, check_positive, check_real
+from .validate import check_choice, check_positive, check_real
 from .domain import AXES, Box, Domain, as_points
 from .errors import ParameterError
 

@@ -16,7 +16,7 @@ import numpy as np
 import scipy.stats
 from scipy.stats._distn_infrastructure import rv_continuous_frozen
 
-from ._validate import check_positive, check_real
+from .validate import check_positive, check_real
 from .errors import ParameterError
 
 NEGATIVE_MASS_LIMIT = 1e-9

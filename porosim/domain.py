@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ._validate import check_flags, check_vector
+from .validate import check_flags, check_vector
 from .errors import ParameterError
 
 AXES = ("x", "y", "z")

@@ -10,7 +10,7 @@ import xarray as xr
 
 import porosim
 from porosim import units
-from porosim._validate import check_positive
+from porosim.validate import check_positive
 
 
 class JitteredLattice(porosim.Packer):

@@ -66,7 +66,7 @@ class Study:
     def __init__(self, case: Any, knobs: Any, seeds: Any = (0,), reference: Any = None, *,
                  target: str | None = None, finest: Mapping | None = None, error: str = "relative",
                  target_error: float = 0.01, title: str = "") -> None:
-        from .._validate import check_choice, check_positive
+        from ..validate import check_choice, check_positive
         self.case = make_case(case)
         self.knobs = _knobs(knobs)
         self.seeds = _seeds(seeds)
@@ -163,7 +163,7 @@ class Study:
         ``repeat``: run each case this many times and keep the shortest wall time (the
         outputs are the first run's) — steadier accuracy-cost curves for cheap cases.
         """
-        from .._validate import check_choice, check_int, check_positive
+        from ..validate import check_choice, check_int, check_positive
         check_choice("errors", errors, ("record", "raise"))
         repeat = check_int("repeat", repeat, minimum=1)
         path = None if path is None else Path(path)

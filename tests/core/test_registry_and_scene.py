@@ -19,7 +19,7 @@ class GlowSolver(porosim.Solver):
     name = "glow"
     effects = {"glow": ("brightness",), "hum": ("loudness",)}
     def __init__(self, *, gain=1.0):
-        self.gain = porosim._validate.check_positive("gain", gain)
+        self.gain = porosim.validate.check_positive("gain", gain)
     def _run(self, packing, effects, progress):
         ds = xr.Dataset()
         if "glow" in effects:

@@ -234,7 +234,7 @@ class CubicPacker(porosim.Packer):
     name = "study-cubic"
 
     def __init__(self, *, spacing: float = 1e-4) -> None:
-        self.spacing = porosim._validate.check_positive("spacing", spacing)
+        self.spacing = porosim.validate.check_positive("spacing", spacing)
 
     def _pack(self, domain, radii, rng, progress):
         lo, hi = domain.bounds
@@ -250,7 +250,7 @@ class VoxelPorosity(porosim.Solver):
     effects = {"porosity": ("porosity",)}
 
     def __init__(self, *, resolution: int = 16) -> None:
-        self.resolution = porosim._validate.check_int("resolution", resolution, minimum=2)
+        self.resolution = porosim.validate.check_int("resolution", resolution, minimum=2)
 
     def _run(self, packing, effects, progress):
         lo, hi = packing.domain.bounds

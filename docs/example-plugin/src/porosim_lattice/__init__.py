@@ -3,7 +3,7 @@
 import numpy as np
 
 import porosim
-from porosim._validate import check_positive
+from porosim.validate import check_positive
 
 
 class LatticePacker(porosim.Packer):

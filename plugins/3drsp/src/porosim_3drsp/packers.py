@@ -8,7 +8,7 @@ import time
 import numpy as np
 import porosim
 from porosim import Box, Packer, Packing
-from porosim._validate import check_fraction, check_int
+from porosim.validate import check_bool, check_fraction, check_int
 from porosim.errors import PackingError, ParameterError
 
 from ._engine import TINY
@@ -99,9 +99,7 @@ class _Base(Packer):
         self.contact = check_fraction("contact", contact, inclusive=True)
         self.parent = check_fraction("parent", parent, inclusive=True)
         self.bricks = _check_bricks(bricks)
-        if not isinstance(correct_bias, (bool, np.bool_)):
-            raise ParameterError(f"correct_bias={correct_bias!r} is invalid: must be True or False")
-        self.correct_bias = bool(correct_bias)
+        self.correct_bias = check_bool("correct_bias", correct_bias)
         self.max_failures = check_int("max_failures", max_failures, minimum=1)
         self.max_deferred = check_int("max_deferred", max_deferred, minimum=1)
 

@@ -8,7 +8,7 @@ import numpy as np
 
 import porosim
 from porosim.errors import PackingError, ParameterError
-from porosim._validate import check_fraction, check_int, check_positive, check_real
+from porosim.validate import check_bool, check_fraction, check_int, check_positive, check_real
 
 from ._bed import IterationCapError, compact_bed
 from ._filter import radius_weights, select
@@ -121,9 +121,7 @@ class GridCompactPacker(porosim.Packer):
         self.overfill = overfill
         self.init_noise = check_positive("init_noise", init_noise, allow_zero=True)
         self.max_iterations = check_int("max_iterations", max_iterations, minimum=1)
-        if not isinstance(debias_radii, (bool, np.bool_)):
-            raise ParameterError(f"debias_radii={debias_radii!r} is invalid: must be True or False")
-        self.debias_radii = bool(debias_radii)
+        self.debias_radii = check_bool("debias_radii", debias_radii)
 
     # ------------------------------------------------------------------------------
     def _bed(self, domain, radii, rng):

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 from porosim import Domain
-from porosim._validate import check_vector
+from porosim.validate import check_vector
 from porosim.domain import as_points
 from porosim.errors import ParameterError
 

@@ -17,7 +17,7 @@ import numpy as np
 import xarray as xr
 
 import porosim
-from porosim._validate import check_choice, check_int, check_positive
+from porosim.validate import check_choice, check_int, check_positive
 from porosim.errors import ConvergenceError, ParameterError
 
 from . import connectivity

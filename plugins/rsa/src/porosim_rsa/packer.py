@@ -8,19 +8,13 @@ import time
 import numpy as np
 
 import porosim
-from porosim._validate import check_fraction, check_int, check_positive
+from porosim.validate import check_bool, check_fraction, check_int, check_positive
 from porosim.errors import PackingError, ParameterError
 
 from ._driver import run_rsa
 
 #: Volume fraction at which monodisperse RSA in 3-D saturates (jams).
 MONODISPERSE_JAMMING = 0.384
-
-
-def _check_bool(name: str, value: object) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise ParameterError(f"{name}={value!r} is invalid: must be True or False")
-    return bool(value)
 
 
 class RSAPacker(porosim.Packer):
@@ -101,8 +95,8 @@ class RSAPacker(porosim.Packer):
         self.contact_tolerance = (None if contact_tolerance is None else
                                   check_positive("contact_tolerance", contact_tolerance,
                                                  allow_zero=True))
-        self.allow_partial = _check_bool("allow_partial", allow_partial)
-        self.redraw_radius = _check_bool("redraw_radius", redraw_radius)
+        self.allow_partial = check_bool("allow_partial", allow_partial)
+        self.redraw_radius = check_bool("redraw_radius", redraw_radius)
 
     def _pack(self, domain, radii, rng, progress):
         lo, hi = (np.asarray(b, dtype=float) for b in domain.bounds)

@@ -20,7 +20,7 @@ import numpy as np
 import xarray as xr
 
 import porosim
-from porosim._validate import check_choice, check_int, check_positive
+from porosim.validate import check_choice, check_int, check_positive
 
 from ._errors import ParameterError
 from .assembly import Network
@@ -207,7 +207,7 @@ class ThermalSolver(porosim.Solver):
         self.initial_temperature = (None if initial_temperature is None else
                                     check_positive("initial_temperature", initial_temperature))
         if contact_tolerance is not None:
-            from porosim._validate import check_real
+            from porosim.validate import check_real
             contact_tolerance = check_real("contact_tolerance", contact_tolerance)
         self.contact_tolerance = contact_tolerance
         self.max_steps = check_int("max_steps", max_steps, minimum=1)

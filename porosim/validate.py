@@ -1,7 +1,16 @@
-"""Small validators for constructor keywords (scikit-learn style).
+"""Validators for constructor keywords (scikit-learn style): the public plugin-author API.
 
 Each returns the validated value and raises :class:`~porosim.errors.ParameterError`
-with a message ``"name=value is invalid: must be ..."``.
+(a ``ValueError``) with a message ``"name=value is invalid: must be ..."``, so a plugin's
+errors read like the core's.
+
+>>> from porosim.validate import check_positive
+>>> check_positive("gain", 2)
+2.0
+>>> check_positive("gain", -1)
+Traceback (most recent call last):
+...
+porosim.errors.ParameterError: gain=-1 is invalid: must be > 0
 """
 
 from __future__ import annotations
@@ -65,6 +74,13 @@ def check_int(name: str, value: Any, *, minimum: int | None = None,
     return value
 
 
+def check_bool(name: str, value: Any) -> bool:
+    """``True`` or ``False`` (numpy bools too; not 0, 1 or strings)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise _fail(name, value, "True or False")
+    return bool(value)
+
+
 def check_choice(name: str, value: Any, choices: Iterable[Any]) -> Any:
     """One of ``choices``."""
     choices = tuple(choices)
@@ -97,3 +113,7 @@ def check_flags(name: str, value: Any, *, length: int = 3) -> tuple[bool, ...]:
             isinstance(v, (bool, np.bool_)) for v in value):
         raise _fail(name, value, f"a bool or a sequence of {length} bools")
     return tuple(bool(v) for v in value)
+
+
+__all__ = ["check_real", "check_positive", "check_fraction", "check_int", "check_bool",
+           "check_choice", "check_vector", "check_flags"]
