@@ -65,6 +65,15 @@ class Domain(abc.ABC):
         lo, hi = self.bounds
         return hi - lo
 
+    @property
+    def fills_bounds(self) -> bool:
+        """Whether the domain is its whole bounding box (default ``False``).
+
+        A packer may then keep spheres inside with the box's planes alone (walls on the
+        non-periodic axes) instead of calling :meth:`signed_distance`.
+        """
+        return False
+
     @abc.abstractmethod
     def signed_distance(self, points: Any) -> np.ndarray:
         """Signed distance of ``points`` (N, 3) to the boundary (m), negative inside.
@@ -185,6 +194,10 @@ class Box(Domain):
     @property
     def periodic(self) -> tuple[bool, bool, bool]:
         return self._periodic  # type: ignore[return-value]
+
+    @property
+    def fills_bounds(self) -> bool:
+        return True
 
     @property
     def faces(self) -> tuple[str, ...]:
