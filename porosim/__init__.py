@@ -8,12 +8,12 @@
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 from . import units
-from .density import SpatialDensity
+from .densities import SpatialDensity
 from .distributions import FixedRadius, RadiusDistribution
-from .domain import Box, Domain
+from .domains import Box, Cavity, Domain
 from .errors import (ConvergenceError, FileFormatError, PackingError, ParameterError,
                      PluginError, PorosimError, SceneError, UnknownNameError)
 from .io import open_result, write_result
@@ -31,7 +31,7 @@ def __getattr__(name: str):
 
 
 __all__ = [
-    "__version__", "units", "Packing", "Domain", "Box", "RadiusDistribution", "FixedRadius",
+    "__version__", "units", "Packing", "Domain", "Box", "Cavity", "RadiusDistribution", "FixedRadius",
     "SpatialDensity", "Packer", "Solver", "Scene", "Plan", "available", "register", "packer",
     "domain", "solver", "distribution", "density", "open_result", "write_result",
     "PorosimError", "ParameterError", "PluginError", "UnknownNameError", "PackingError",

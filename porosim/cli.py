@@ -50,10 +50,12 @@ def _slug(label: str) -> str:
 
 def _run_case(label: str, config: dict, out: Path, progress: bool, tag: str) -> dict:
     """Pack and simulate one case; write its files; return its scalar results."""
-    from .config import build_scene
+    from .config import scene_parts
     from .io import write_result
+    from .scene import Scene
     start = time.perf_counter()
-    scene, _ = build_scene(config, progress=progress)
+    packing, effects, options, _ = scene_parts(config, progress=progress)
+    scene = Scene(packing, effects=effects, **options)
     packing_file = out / f"packing{tag}.nc"
     scene.packing.write(packing_file)
     print("\n".join(_summary_packing(scene.packing)))
@@ -125,8 +127,7 @@ def _write_summary(rows: dict[str, dict], references: dict[str, dict], out: Path
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .config import expand_variants
-    from .scene import load_toml
+    from .config import expand_variants, load_toml, solver_options
     if args.scene is None:
         config = load_toml((files("porosim") / "data" / DEFAULT_SCENE).read_text())
         name = "the default scene"
@@ -140,6 +141,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"porosim: running {name}{f' ({title})' if title else ''}; output folder {out.resolve()}")
     start = time.perf_counter()
     cases = expand_variants(config)
+    for _, case in cases:  # a misspelt solver table fails here, before any case runs
+        solver_options(case)
     rows, references = {}, {}
     for label, case in cases:
         if len(cases) > 1:
@@ -173,11 +176,12 @@ def cmd_info(args: argparse.Namespace) -> int:
     import xarray as xr
     from .errors import FileFormatError
     from .io import _load, packing_from_dataset
+    from .packing import Packing
     ds = _load(args.file)
     kind = ds.attrs.get("porosim_format")
     print(f"{args.file}: porosim {kind or 'unknown'} file, {ds.attrs.get('source', '')}")
     if kind == "packing":
-        print("\n".join(_summary_packing(packing_from_dataset(ds, repr(args.file)))))
+        print("\n".join(_summary_packing(packing_from_dataset(ds, Packing, repr(args.file)))))
     elif kind == "result":
         print("\n".join(_summary_result(ds)))
     else:
@@ -186,7 +190,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from ._version import __version__
     parser = argparse.ArgumentParser(prog="porosim", description=__doc__)
     parser.add_argument("--version", action="version", version=f"porosim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -1,4 +1,5 @@
-"""Scene files (TOML) turned into packings and scenes.
+"""Files and tables to objects: scene files (TOML) and their tables turned into packings,
+radius laws, densities and the parts of a scene.
 
 Layout::
 
@@ -26,7 +27,9 @@ Quantities may be written as strings with a unit of :mod:`porosim.units`: ``"20 
 
 from __future__ import annotations
 
+import json
 import re
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +37,28 @@ import scipy.stats
 
 from . import units
 from .errors import SceneError
-from .registry import density, distribution, domain, packer
+from .packing import Packing
+from .registry import check_names, density, distribution, domain, packer
+
+RESERVED = frozenset({"packing", "scene", "output", "_base", "title", "description",
+                      "reference", "variants"})
+"""Top-level tables of a scene file that are not solver options."""
+
+
+def load_toml(source: Any) -> dict[str, Any]:
+    """Parse ``source`` (a path or TOML text) into a dict, remembering its folder."""
+    path = Path(source) if not (isinstance(source, str) and "\n" in source) else None
+    try:
+        if path is not None and path.exists():
+            config = tomllib.loads(path.read_text())
+            config.setdefault("_base", str(path.parent))
+        elif path is not None and str(source).endswith(".toml"):
+            raise SceneError(f"no such scene file: {str(source)!r}")
+        else:
+            config = tomllib.loads(str(source))
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"scene TOML is malformed: {exc}") from exc
+    return json.loads(json.dumps(config, default=str))
 
 _QUANTITY = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-z_]+)\s*$")
 
@@ -76,7 +100,6 @@ def build_radii(table: dict[str, Any]):
 
 def build_packing(section: dict[str, Any], base: Path, progress: bool = False):
     """The packing a scene's ``[packing]`` table describes (read or packed)."""
-    from .packing import Packing
     if "file" in section:
         path = Path(section["file"])
         return Packing.read(path if path.is_absolute() else base / path)
@@ -123,14 +146,24 @@ def expand_variants(config: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
     return out
 
 
-def build_scene(config: dict[str, Any], progress: bool = False):
-    """``(Scene, output table)`` from a parsed scene file."""
-    from .scene import Scene
+def solver_options(config: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The solver tables of a parsed scene file (``[lbm]`` ...), quantities converted.
+
+    A table that names no installed solver is an error listing the installed ones.
+    """
+    options = {k: quantity(v) for k, v in config.items()
+               if k not in RESERVED and isinstance(v, dict)}
+    check_names("solvers", options, "the scene file has option table(s)", SceneError)
+    return options
+
+
+def scene_parts(config: dict[str, Any], progress: bool = False):
+    """``(packing, effects, solver options, output table)`` of a parsed scene file; the
+    solver tables are checked before the packing is read or packed."""
     base = Path(config.get("_base", "."))
     if "packing" not in config:
         raise SceneError("a scene file needs a [packing] table")
-    packing = build_packing(config["packing"], base, progress)
+    options = solver_options(config)
     effects = config.get("scene", {}).get("effects", [])
-    reserved = {"packing", "scene", "output", "_base", "title", "description", "reference", "variants"}
-    options = {k: quantity(v) for k, v in config.items() if k not in reserved and isinstance(v, dict)}
-    return Scene(packing, effects=effects, **options), config.get("output", {})
+    packing = build_packing(config["packing"], base, progress)
+    return packing, effects, options, config.get("output", {})

@@ -244,6 +244,20 @@ def exponential(scale: float, loc: float = 0.0, low: float | None = None,
     return RadiusDistribution(scipy.stats.expon(loc=loc, scale=scale), low=low, high=high)
 
 
+def as_radius_law(radii: Any) -> RadiusDistribution:
+    """``radii`` as a :class:`RadiusDistribution`: one is returned as is, a frozen
+    scipy.stats continuous law is wrapped (untruncated). Names need parameters: build
+    those with ``porosim.distribution(name, **params)``."""
+    if isinstance(radii, RadiusDistribution):
+        return radii
+    if isinstance(radii, rv_continuous_frozen):
+        return RadiusDistribution(radii)
+    raise ParameterError(
+        f"radii={radii!r} is invalid: must be a porosim RadiusDistribution, e.g. "
+        "porosim.distribution('uniform', low=2e-5, high=4e-5), or a frozen scipy.stats "
+        "continuous law, e.g. scipy.stats.weibull_min(3.55, scale=15.7e-6)")
+
+
 def constant(radius: float) -> FixedRadius:
     """Every radius equal to ``radius`` (m)."""
     return FixedRadius(radius)

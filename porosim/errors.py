@@ -38,6 +38,12 @@ class ConvergenceError(PorosimError):
     """Raised when a solver diverges, produces NaN, or fails to converge when asked to."""
 
 
+class OutputMissingError(PorosimError):
+    """Raised by ``Solver.run`` when the Dataset a solver returns lacks an output that its
+    ``effects`` table promises for a requested effect (as ASE's ``PropertyNotPresent``);
+    the message names the solver and the missing outputs."""
+
+
 class FileFormatError(PorosimError, ValueError):
     """Raised when a file is not a porosim file, is corrupted, or has an unknown format version."""
 

@@ -16,7 +16,7 @@ import numpy as np
 import xarray as xr
 
 from . import _json
-from .domain import Box, Domain
+from .domains import Box, Domain
 from .errors import FileFormatError, ParameterError
 
 FORMAT_VERSION = 1
@@ -64,7 +64,7 @@ def _check_format(ds: xr.Dataset, kind: str, where: str) -> None:
 
 
 def _source() -> str:
-    from . import __version__
+    from ._version import __version__
     return f"porosim {__version__}"
 
 
@@ -98,11 +98,30 @@ def packing_to_dataset(p) -> xr.Dataset:
     return ds
 
 
-def packing_from_dataset(ds: xr.Dataset, where: str = "dataset"):
-    from .packing import Packing
+def domain_from_dict(d: dict[str, Any]) -> Domain:
+    """The domain a file describes: :meth:`Domain.from_dict` (its ``@module`` and
+    ``@class``), else through the registry by its ``name`` (older files, or a class
+    defined in a script that is not importable here but registered by name)."""
+    from .registry import domain
+    if isinstance(d, dict) and "@module" in d and "@class" in d:
+        try:
+            return Domain.from_dict(d)
+        except ParameterError:
+            if "name" not in d:
+                raise
+    try:
+        name, params = d["name"], d["params"]
+    except (KeyError, TypeError):
+        raise ParameterError(f"not a domain description: {d!r}") from None
+    return domain(name, **params)
+
+
+def packing_from_dataset(ds: xr.Dataset, cls: type, where: str = "dataset"):
+    """The packing in ``ds`` as a ``cls`` (:class:`~porosim.Packing`, whose methods call
+    this module: it sits below :mod:`porosim.packing` and does not import it)."""
     _check_format(ds, "packing", where)
     try:
-        domain = Domain.from_dict(json.loads(ds.attrs["domain"]))
+        domain = domain_from_dict(json.loads(ds.attrs["domain"]))
         info = _json.loads(ds.attrs["info"])
         arrays = {}
         for var in ds.data_vars:
@@ -111,7 +130,7 @@ def packing_from_dataset(ds: xr.Dataset, where: str = "dataset"):
                 arr = ds[var].values
                 dtype = np.dtype(attrs.get("porosim_dtype", arr.dtype))
                 arrays[attrs.get("porosim_array", var[len(_ARRAY_PREFIX):])] = arr.astype(dtype)
-        return Packing(ds["positions"].values.astype(np.float64),
+        return cls(ds["positions"].values.astype(np.float64),
                        ds["radii"].values.astype(np.float64), domain, info=info, arrays=arrays)
     except (KeyError, json.JSONDecodeError, TypeError) as exc:
         raise FileFormatError(f"{where} is a damaged porosim packing file ({type(exc).__name__}: {exc})") from exc
@@ -121,8 +140,8 @@ def write_packing(p, path: Any) -> Path:
     return write_dataset(packing_to_dataset(p), path)
 
 
-def read_packing(path: Any):
-    return packing_from_dataset(_load(path), where=repr(str(path)))
+def read_packing(path: Any, cls: type):
+    return packing_from_dataset(_load(path), cls, where=repr(str(path)))
 
 
 # --- results --------------------------------------------------------------------------
@@ -160,11 +179,10 @@ def packing_to_atoms(p, symbol: str = "X"):
     return atoms
 
 
-def packing_from_atoms(atoms, domain: Domain | None = None):
-    from .packing import Packing
+def packing_from_atoms(atoms, cls: type, domain: Domain | None = None):
     if domain is None:
         if "porosim_domain" in atoms.info:
-            domain = Domain.from_dict(json.loads(atoms.info["porosim_domain"]))
+            domain = domain_from_dict(json.loads(atoms.info["porosim_domain"]))
         else:
             lengths = atoms.cell.lengths() * ANGSTROM
             if not np.all(lengths > 0):
@@ -184,4 +202,4 @@ def packing_from_atoms(atoms, domain: Domain | None = None):
     info = _json.loads(atoms.info["porosim_info"]) if "porosim_info" in atoms.info else {}
     arrays = {k[len("porosim_"):]: v for k, v in atoms.arrays.items()
               if k.startswith("porosim_") and k not in ("porosim_positions", "porosim_radii")}
-    return Packing(positions, radii, domain, info=info, arrays=arrays)
+    return cls(positions, radii, domain, info=info, arrays=arrays)

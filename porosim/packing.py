@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 import networkx as nx
 import numpy as np
 
-from .domain import Domain
+from .domains import Domain
 from .errors import ParameterError
 from .neighbors import close_pairs
 
@@ -256,7 +256,7 @@ class Packing:
     @classmethod
     def from_dataset(cls, ds) -> "Packing":
         from .io import packing_from_dataset
-        return packing_from_dataset(ds)
+        return packing_from_dataset(ds, cls)
 
     def write(self, path: Any) -> None:
         """Write a netCDF4 file atomically (a temporary file renamed into place)."""
@@ -267,7 +267,7 @@ class Packing:
     def read(cls, path: Any) -> "Packing":
         """Read a file written by :meth:`write`."""
         from .io import read_packing
-        return read_packing(path)
+        return read_packing(path, cls)
 
     def to_atoms(self, symbol: str = "X"):
         """An ``ase.Atoms``: positions in ångström relative to the domain origin,
@@ -279,11 +279,11 @@ class Packing:
     def from_atoms(cls, atoms, domain: Domain | None = None) -> "Packing":
         """Inverse of :meth:`to_atoms`; without ``domain`` it is rebuilt from atoms.info or the cell."""
         from .io import packing_from_atoms
-        return packing_from_atoms(atoms, domain)
+        return packing_from_atoms(atoms, cls, domain)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-compatible dict (monty style); :meth:`from_dict` inverts it exactly."""
-        from . import __version__
+        from ._version import __version__
         from ._json import encode
         return {"@module": "porosim.packing", "@class": "Packing", "@version": __version__,
                 "positions": self._positions.tolist(), "radii": self._radii.tolist(),

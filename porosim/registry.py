@@ -11,10 +11,15 @@ from __future__ import annotations
 import functools
 import importlib
 import inspect
+import warnings
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
 from .errors import ParameterError, PluginError, UnknownNameError
+
+class PluginNameWarning(UserWarning):
+    """Two installed distributions register the same plugin name in one group."""
+
 
 GROUPS = ("packers", "domains", "distributions", "densities", "solvers")
 _SINGULAR = {"packers": "packer", "domains": "domain", "distributions": "distribution",
@@ -22,12 +27,12 @@ _SINGULAR = {"packers": "packer", "domains": "domain", "distributions": "distrib
 
 BUILTINS: dict[str, dict[str, str]] = {
     "packers": {},
-    "domains": {"box": "porosim.domain:Box"},
+    "domains": {"box": "porosim.domains:Box"},
     "distributions": {n: f"porosim.distributions:{n}" for n in
                       ("uniform", "normal", "lognormal", "weibull", "gamma", "exponential", "constant")},
-    "densities": {"uniform": "porosim.density:uniform", "normal": "porosim.density:normal",
-                  "exponential": "porosim.density:exponential", "product": "porosim.density:product",
-                  "callable": "porosim.density:from_callable"},
+    "densities": {"uniform": "porosim.densities:uniform", "normal": "porosim.densities:normal",
+                  "exponential": "porosim.densities:exponential", "product": "porosim.densities:product",
+                  "callable": "porosim.densities:from_callable"},
     "solvers": {},
 }
 _runtime: dict[str, dict[str, Any]] = {g: {} for g in GROUPS}
@@ -40,10 +45,34 @@ def _check_group(group: str) -> str:
     return group
 
 
+def _dist_name(ep: EntryPoint) -> str:
+    return ep.dist.name if ep.dist is not None else "unknown distribution"
+
+
 @functools.lru_cache(maxsize=None)
 def _entry_points(group: str) -> dict[str, EntryPoint]:
-    """Entry points of ``porosim.<group>`` by name (read once; nothing is imported)."""
-    return {ep.name: ep for ep in entry_points(group=f"porosim.{group}")}
+    """Entry points of ``porosim.<group>`` by name (read once; nothing is imported).
+
+    A name that two distributions register (or that shadows a built-in) is a
+    :class:`PluginNameWarning` naming both; the first one found is kept (a built-in
+    always wins).
+    """
+    out: dict[str, EntryPoint] = {}
+    for ep in entry_points(group=f"porosim.{group}"):
+        if ep.name in BUILTINS[group]:
+            warnings.warn(f"porosim.{group} entry point {ep.name!r} of distribution "
+                          f"{_dist_name(ep)!r} has the name of a built-in of porosim; "
+                          "the built-in is used", PluginNameWarning, stacklevel=2)
+            continue
+        first = out.get(ep.name)
+        if first is None:
+            out[ep.name] = ep
+        elif _dist_name(first) != _dist_name(ep) or first.value != ep.value:
+            warnings.warn(f"porosim.{group} entry point {ep.name!r} is registered by two "
+                          f"distributions, {_dist_name(first)!r} ({first.value}) and "
+                          f"{_dist_name(ep)!r} ({ep.value}); using {_dist_name(first)!r}: "
+                          "uninstall one of them", PluginNameWarning, stacklevel=2)
+    return out
 
 
 def refresh() -> None:
@@ -69,7 +98,7 @@ def provider(group: str, name: str) -> str:
     ep = _entry_points(group).get(name)
     if ep is None:
         raise _unknown(group, name)
-    return ep.dist.name if ep.dist is not None else "unknown distribution"
+    return _dist_name(ep)
 
 
 def register(group: str, name: str, obj: Any) -> None:
@@ -117,7 +146,7 @@ def load(group: str, name: str) -> Any:
     elif name in _entry_points(group):
         ep = _entry_points(group)[name]
         obj, ref = None, ep.value
-        source = ep.dist.name if ep.dist is not None else "unknown distribution"
+        source = _dist_name(ep)
     else:
         raise _unknown(group, name)
     if ref is not None:
@@ -166,6 +195,17 @@ def _make(group: str, name_or_obj: Any, params: dict[str, Any], base: type):
     return _construct(group, name_or_obj, load(group, name_or_obj), params)
 
 
+def check_names(group: str, names: Any, what: str, error: type = UnknownNameError) -> None:
+    """Raise ``error`` listing the installed names if any of ``names`` is not in ``group``
+    (nothing is imported); ``what`` says where the names were given."""
+    known = set(available(group))
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise error(
+            f"{what} {', '.join(map(repr, unknown))}: no installed {_SINGULAR[group]} has "
+            f"that name (misspelt?); installed {group}: {', '.join(sorted(known)) or '(none)'}")
+
+
 def packer(name: Any, **params: Any):
     """A packer by name, e.g. ``porosim.packer("rsa", volume_fraction=0.2)``."""
     from .roles import Packer
@@ -174,7 +214,8 @@ def packer(name: Any, **params: Any):
 
 def domain(name: Any, **params: Any):
     """A domain by name, e.g. ``porosim.domain("box", lengths=(1e-3,) * 3)``."""
-    from .domain import Domain
+    from .domains import Domain
+
     return _make("domains", name, params, Domain)
 
 
@@ -188,6 +229,7 @@ def distribution(name_or_law: Any, **params: Any):
     """A radius law: a name (``"uniform"``, ...), a frozen scipy.stats law (keywords
     ``low``/``high`` truncate it) or a :class:`RadiusDistribution`."""
     from scipy.stats._distn_infrastructure import rv_continuous_frozen
+
     from .distributions import RadiusDistribution
     if isinstance(name_or_law, rv_continuous_frozen):
         bad = set(params) - {"low", "high"}
@@ -200,7 +242,7 @@ def distribution(name_or_law: Any, **params: Any):
 def density(name: Any = "uniform", **params: Any):
     """A centre density by name (``"uniform"``, ``"normal"``, ``"exponential"``,
     ``"product"``, ``"callable"``), or a vectorised callable."""
-    from .density import SpatialDensity, from_callable
+    from .densities import SpatialDensity, from_callable
     if callable(name) and not isinstance(name, (str, type, SpatialDensity)):
         return from_callable(name)
     return _make("densities", name, params, SpatialDensity)

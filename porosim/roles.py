@@ -15,7 +15,10 @@ import numpy as np
 import xarray as xr
 
 from . import _json
-from .errors import ParameterError
+from ._version import __version__
+from .distributions import as_radius_law
+from .domains import Domain
+from .errors import OutputMissingError, ParameterError
 
 
 def _describe(value: Any) -> Any:
@@ -65,16 +68,13 @@ class Packer(_Configurable, abc.ABC):
              progress: bool = False):
         """Pack ``domain`` with spheres drawn from ``radii``; returns a :class:`Packing`.
 
-        ``radii`` is a :class:`RadiusDistribution`, a frozen scipy.stats law or a name.
+        ``radii`` is a :class:`RadiusDistribution` or a frozen scipy.stats law.
         The same integer ``seed`` gives the same packing.
         """
-        from . import __version__
-        from .domain import Domain
-        from .registry import distribution
         if not isinstance(domain, Domain):
             raise ParameterError(f"domain={domain!r} is invalid: must be a porosim Domain "
                                  "(e.g. porosim.domain('box', lengths=(L, L, L)))")
-        law = distribution(radii)
+        law = as_radius_law(radii)
         if seed is not None and not isinstance(seed, (int, np.integer, np.random.Generator)):
             raise ParameterError(f"seed={seed!r} is invalid: must be an integer, a numpy Generator or None")
         rng = np.random.default_rng(seed)
@@ -100,7 +100,9 @@ class Solver(_Configurable, abc.ABC):
     """Simulates some physics on a packing.
 
     ``effects`` maps each effect the solver can simulate to the names of the outputs it
-    yields (like an ASE calculator's ``implemented_properties``).
+    yields (like an ASE calculator's ``implemented_properties``). The promise is enforced:
+    :meth:`run` raises :class:`~porosim.errors.OutputMissingError` when the Dataset of
+    :meth:`_run` lacks an output of a requested effect.
     """
 
     effects: ClassVar[dict[str, tuple[str, ...]]] = {}
@@ -133,11 +135,17 @@ class Solver(_Configurable, abc.ABC):
 
     def run(self, packing, effects: Any = None, *, progress: bool = False) -> xr.Dataset:
         """Simulate ``effects`` on ``packing``; returns an ``xarray.Dataset`` with CF attributes."""
-        from . import __version__
         effects = self.check_effects(effects)
         start = time.perf_counter()
         ds = self._run(packing, effects, bool(progress))
         wall = time.perf_counter() - start
+        missing = [name for name in self.outputs(effects) if name not in ds.variables]
+        if missing:
+            raise OutputMissingError(
+                f"solver {self.name!r} ({type(self).__name__}) promised output(s) "
+                f"{', '.join(map(repr, missing))} for effects {', '.join(effects)} (its "
+                f"'effects' table), but the Dataset it returned lacks them; it has: "
+                f"{', '.join(map(str, ds.variables)) or '(nothing)'}")
         ds.attrs.update({
             "solver": self.name,
             "effects": ",".join(effects),

@@ -8,16 +8,15 @@
 from __future__ import annotations
 
 import dataclasses
-import json
-import tomllib
 import warnings
-from pathlib import Path
 from typing import Any
 
 import xarray as xr
 
 from .errors import SceneError
-from .registry import effect_providers, solver
+from .packing import Packing
+from .registry import check_names, effect_providers, solver
+from .roles import Solver
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,33 +40,53 @@ class Plan:
 
 
 class Scene:
-    """A packing, the effects to simulate on it, and options per solver.
+    """A packing, the effects to simulate on it, and the solvers' options.
 
     Parameters
     ----------
     packing : Packing
     effects : list of str
         e.g. ``["flow"]`` or ``["laser", "conduction", "convection", "bonding"]``.
-    **solver_options : dict
-        Keyword parameters per solver name, e.g. ``lbm={"resolution": 64}``.
+    **solvers : dict or Solver
+        Per solver name, its keyword parameters (``lbm={"resolution": 64}``) or a built
+        :class:`~porosim.Solver` (``lbm=porosim.solver("lbm", resolution=64)``; a solver
+        that is not registered is given this way under its ``name``). A name that is no
+        installed solver is an error listing the installed ones, raised here.
     """
 
-    def __init__(self, packing, effects: Any = (), **solver_options: dict[str, Any]) -> None:
-        from .packing import Packing
+    def __init__(self, packing, effects: Any = (), **solvers: Any) -> None:
         if not isinstance(packing, Packing):
             raise SceneError(f"packing={packing!r} is invalid: must be a porosim Packing")
         if isinstance(effects, str):
             effects = [effects]
         self.packing = packing
         self.effects = tuple(dict.fromkeys(effects))
-        for name, options in solver_options.items():
-            if not isinstance(options, dict):
-                raise SceneError(f"{name}={options!r} is invalid: solver options must be a dict")
-        self.solver_options = solver_options
+        self.solver_options: dict[str, dict[str, Any]] = {}
+        self.solvers: dict[str, Solver] = {}
+        for name, value in solvers.items():
+            if isinstance(value, Solver):
+                if value.name and value.name != name:
+                    raise SceneError(f"{name}={value!r} is invalid: it is the solver "
+                                     f"{value.name!r}; give it as {value.name}=...")
+                self.solvers[name] = value
+            elif isinstance(value, dict):
+                self.solver_options[name] = value
+            else:
+                raise SceneError(f"{name}={value!r} is invalid: give a solver's options as a "
+                                 "dict or a porosim Solver")
+        check_names("solvers", self.solver_options, "Scene got options for solver(s)", SceneError)
+
+    def _providers(self) -> dict[str, list[str]]:
+        providers = effect_providers()
+        for name, given in self.solvers.items():
+            for effect in type(given).effects:
+                providers[effect] = sorted(set(providers.get(effect, [])) | {name})
+        return providers
 
     def plan(self) -> Plan:
         """Which solvers will run and for which effects; imports no solver plugin."""
-        providers = effect_providers()
+        providers = self._providers()
+        given = set(self.solver_options) | set(self.solvers)
         chosen: dict[str, list[str]] = {}
         for effect in self.effects:
             names = providers.get(effect, [])
@@ -75,18 +94,23 @@ class Scene:
                 known = ", ".join(f"{e} ({'/'.join(s)})" for e, s in providers.items()) or "none"
                 raise SceneError(f"no installed solver provides the effect {effect!r}; "
                                  f"available effects (solver): {known}")
-            preferred = [n for n in names if n in self.solver_options]
+            preferred = [n for n in names if n in given]
             if len(names) > 1 and len(preferred) != 1:
                 raise SceneError(f"effect {effect!r} is provided by several solvers {names}: "
                                  "choose one by giving its options, e.g. "
                                  f"Scene(..., {names[0]}={{}})")
             chosen.setdefault(preferred[0] if preferred else names[0], []).append(effect)
-        unused = sorted(set(self.solver_options) - set(chosen))
+        unused = sorted(given - set(chosen))
         if unused:
             warnings.warn(f"options given for solver(s) {unused} that no requested effect needs; "
                           "they are ignored", stacklevel=2)
-        return Plan(tuple((name, tuple(effects), dict(self.solver_options.get(name, {})))
+        return Plan(tuple((name, tuple(effects), self._options(name))
                           for name, effects in chosen.items()))
+
+    def _options(self, name: str) -> dict[str, Any]:
+        if name in self.solvers:
+            return self.solvers[name].get_params()
+        return dict(self.solver_options.get(name, {}))
 
     def run(self, *, progress: bool = False) -> xr.Dataset:
         """Run each needed solver once and merge their Datasets."""
@@ -95,7 +119,8 @@ class Scene:
             raise SceneError("the scene asks for no effects: give effects=[...]")
         results = []
         for name, effects, options in plan.steps:
-            results.append(solver(name, **options).run(self.packing, effects, progress=progress))
+            runner = self.solvers[name] if name in self.solvers else solver(name, **options)
+            results.append(runner.run(self.packing, effects, progress=progress))
         if len(results) == 1:
             ds = results[0]
         else:
@@ -110,22 +135,7 @@ class Scene:
     # --- TOML -----------------------------------------------------------------------
     @classmethod
     def from_toml(cls, source: Any) -> "Scene":
-        """A scene from a TOML file (or a TOML string); see :func:`porosim.config.build_scene`."""
-        from .config import build_scene
-        return build_scene(load_toml(source))[0]
-
-
-def load_toml(source: Any) -> dict[str, Any]:
-    """Parse ``source`` (a path or TOML text) into a dict, remembering its folder."""
-    path = Path(source) if not (isinstance(source, str) and "\n" in source) else None
-    try:
-        if path is not None and path.exists():
-            config = tomllib.loads(path.read_text())
-            config.setdefault("_base", str(path.parent))
-        elif path is not None and str(source).endswith(".toml"):
-            raise SceneError(f"no such scene file: {str(source)!r}")
-        else:
-            config = tomllib.loads(str(source))
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"scene TOML is malformed: {exc}") from exc
-    return json.loads(json.dumps(config, default=str))
+        """A scene from a TOML file (or a TOML string); see :mod:`porosim.config`."""
+        from .config import load_toml, scene_parts
+        packing, effects, options, _ = scene_parts(load_toml(source))
+        return cls(packing, effects=effects, **options)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .domain import Box
+from .domains import Box
 from .neighbors import minimum_image
 from .packing import Packing
 

@@ -115,5 +115,15 @@ def check_flags(name: str, value: Any, *, length: int = 3) -> tuple[bool, ...]:
     return tuple(bool(v) for v in value)
 
 
-__all__ = ["check_real", "check_positive", "check_fraction", "check_int", "check_bool",
+def as_points(points: Any, name: str = "points") -> np.ndarray:
+    """``points`` as a float64 array of shape (N, 3) (one point (3,) becomes (1, 3))."""
+    arr = np.asarray(points, dtype=float)
+    if arr.ndim == 1 and arr.shape == (3,):
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ParameterError(f"{name} has shape {arr.shape}: must be (N, 3)")
+    return arr
+
+
+__all__ = ["as_points", "check_real", "check_positive", "check_fraction", "check_int", "check_bool",
            "check_choice", "check_vector", "check_flags"]

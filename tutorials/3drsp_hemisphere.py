@@ -14,7 +14,7 @@ import scipy.stats
 
 import porosim
 from porosim import units
-from porosim.domain import as_points
+from porosim.validate import as_points
 
 quick = os.environ.get("POROSIM_QUICK") == "1"
 weibull = porosim.distribution(scipy.stats.weibull_min(3.55, scale=15.7 * units.um))

@@ -1,7 +1,10 @@
 """A domain of your own: an annular filter cartridge, filled by packers that know nothing of it.
 
 A Domain needs its volume, bounds, signed distance (negative inside) and named faces; the
-packers and the contact graph work through those alone.
+packers and the contact graph work through those alone. What else a packer may ask is
+declared on porosim.Domain with a default (docs/plugins.md, "Domain capabilities"): here
+the exact face areas, which 3drsp-method1 uses for its face goals (it estimates them
+otherwise); the curved faces it fills through the signed distance.
 Run: python tutorials/custom_domain.py
 """
 
@@ -9,7 +12,7 @@ import numpy as np
 
 import porosim
 from porosim import units
-from porosim.domain import as_points
+from porosim.validate import as_points
 
 
 class Annulus(porosim.Domain):
@@ -53,19 +56,28 @@ class Annulus(porosim.Domain):
         self._check_face(face)
         return np.abs(self._parts(points)[face])
 
+    def face_area(self, face):
+        self._check_face(face)
+        if face in ("inner", "outer"):
+            return 2 * np.pi * getattr(self, face) * self.height
+        return np.pi * (self.outer**2 - self.inner**2)
+
 
 porosim.register("domains", "annulus", Annulus)  # now porosim.domain("annulus", ...) works too
 cartridge = porosim.domain("annulus", inner=0.3 * units.mm, outer=0.8 * units.mm, height=0.6 * units.mm)
 radii = porosim.distribution("uniform", low=25 * units.um, high=45 * units.um)
 
-for name, params in [("rsa", {"volume_fraction": 0.2}), ("grid-compact", {"volume_fraction": 0.2})]:
+packers = [("rsa", {"volume_fraction": 0.2}), ("grid-compact", {"volume_fraction": 0.2}),
+           ("3drsp-method1", {"face_goal": 0.6, "body_goal": 0.4})]
+for name, params in packers:
     if name not in porosim.available("packers"):
         continue
     bed = porosim.packer(name, **params).pack(cartridge, radii, seed=2)
-    assert cartridge.contains(bed.positions, bed.radii).all() and len(bed.overlaps()[0]) == 0
+    overlap = bed.info.get("overlap_tolerance", 0.0)  # 3drsp allows round-off (1e-9 r) contacts
+    assert cartridge.contains(bed.positions, bed.radii).all() and len(bed.overlaps(overlap)[0]) == 0
     near_core = cartridge.face_distance("inner", bed.positions) <= bed.radii + 1 * units.um
     print(f"{name:>13}: {len(bed)} spheres, volume fraction {bed.volume_fraction:.3f}, "
           f"{int(near_core.sum())} touch the inner wall")
 
-bed.write("cartridge.nc")  # the domain is saved with it and rebuilt through the registry
+bed.write("cartridge.nc")  # the domain is saved with it (its module and class, and its name)
 print(porosim.Packing.read("cartridge.nc").domain)

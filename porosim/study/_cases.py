@@ -210,7 +210,7 @@ def _law(radii: Any):
 
 def _domain(domain: Any):
     from ..config import _named
-    from ..domain import Domain
+    from ..domains import Domain
     from ..registry import domain as make_domain
     if isinstance(domain, Domain):
         return domain

@@ -45,9 +45,8 @@ def load(source: Any) -> tuple[Study, dict]:
 
     Quantities may be strings with units of :mod:`porosim.units` (``"2 us"``).
     """
-    from ..config import quantity
+    from ..config import load_toml, quantity
     from ..errors import SceneError
-    from ..scene import load_toml
     config = load_toml(source)
     base = Path(config.pop("_base", "."))
     allowed = {"title", "description", "case", "knobs", "study", "run", "output", "dask"}

@@ -242,7 +242,7 @@ class Study:
         data["case_key"] = (dims, keys, {"long_name": "key identifying the case (spec, knobs, seed)"})
         data["message"] = (dims, messages, {"long_name": "error message of a failed case"})
         ds = xr.Dataset(data, coords=coords)
-        from .. import __version__
+        from .._version import __version__
         from ..io import FORMAT_VERSION
         ds.attrs.update({
             "porosim_format": "result", "porosim_format_version": FORMAT_VERSION,

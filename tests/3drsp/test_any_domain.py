@@ -8,7 +8,7 @@ import pytest
 import scipy.stats
 
 import porosim
-from porosim.domain import as_points
+from porosim.validate import as_points
 
 
 class Cylinder(porosim.Domain):

@@ -111,7 +111,7 @@ def test_density_normalisation_analytic_matches_quadrature():
     dens = porosim.density("normal", axis="x", mean=2.25e-3, std=0.5e-3) * porosim.density(
         "exponential", axis="z", scale=0.4e-3)
     pdf = dens.normalized(box)
-    from porosim.density import _quadrature_points
+    from porosim.densities import _quadrature_points
     pts, w = _quadrature_points(box, cells=96)
     assert pdf(pts).sum() * w == pytest.approx(1.0, rel=2e-3)
     wrapped = porosim.density(lambda p: dens(p, box))  # same law as a callable: quadrature path

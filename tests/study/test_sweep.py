@@ -299,7 +299,7 @@ def test_packer_case_sweeps_packer_parameters_and_reports_fidelity(tiny_plugins)
 
 
 def test_solver_case_converges_to_the_analytic_porosity(tiny_plugins):
-    from porosim.domain import Box
+    from porosim import Box
     L = 4e-4
     one = porosim.Packing([[L / 2] * 3], [L / 4], Box((L,) * 3))
     exact = 1 - (4 / 3) * math.pi * (L / 4) ** 3 / L ** 3

@@ -27,10 +27,12 @@ def rbar_of(eng):
 
 
 def face_area(domain, face, rng, n=200_000):
-    """The face's area (m2): ``domain.face_area`` if it has one, else a Monte Carlo
-    estimate (inside points within a thin shell of the face, divided by its width)."""
-    if hasattr(domain, "face_area"):
-        return float(domain.face_area(face))
+    """The face's area (m2): ``domain.face_area(face)`` where the domain knows it, else a
+    Monte Carlo estimate (inside points within a thin shell of the face, divided by its
+    width)."""
+    exact = domain.face_area(face)
+    if exact is not None:
+        return float(exact)
     lo, hi = domain.bounds
     h = 0.02 * float(np.min(hi - lo))
     pts = lo + rng.random((n, 3)) * (hi - lo)

@@ -86,16 +86,19 @@ def _fill_edge(eng, stage, start, axis, req, draw, max_failures, forward):
 
 
 def fill_method1(lo, hi, law, rng, *, face_goal, body_goal, contact, parent, obstacles=(),
-                 face_areas=None, inside=None, volume=None, max_failures=1000,
+                 obstacle_faces=None, face_areas=None, inside=None, volume=None, max_failures=1000,
                  correct_bias=False, max_deferred=20, faces_present=None, domain=None):
     """Method 1 on the walled region [lo, hi] (minus ``obstacles`` balls, intersected with
-    the exact test ``inside``). Returns (positions, radii, stage, report)."""
+    the exact test ``inside``; ``obstacle_faces`` names the face each ball makes, default
+    ``hemisphere<k>``). Returns (positions, radii, stage, report)."""
     lo = np.asarray(lo, float)
     hi = np.asarray(hi, float)
     rbar = float(law.mean)
     ctol = contact_tolerance(contact, rbar)
     walls, wall_names = _box_walls(lo, hi, (False,) * 3)
     obst = np.asarray(obstacles, float).reshape(-1, 4)
+    obst_names = (list(obstacle_faces) if obstacle_faces is not None
+                  else [f"hemisphere{o}" for o in range(len(obst))])
     eng = Engine(lo, hi, (False,) * 3, walls, obst, [], rbar, parent * rbar, inside=inside)
     draw = Draw(law, rng)
     r_low = float(law.ppf(1e-3))
@@ -131,7 +134,7 @@ def fill_method1(lo, hi, law, rng, *, face_goal, body_goal, contact, parent, obs
     # faces: each wall, then each excluded ball
     coverage = {}
     surfaces = [(1, w, wall_names[w]) for w in range(len(walls))]
-    surfaces += [(2, o, f"hemisphere{o}") for o in range(len(obst))]
+    surfaces += [(2, o, obst_names[o]) for o in range(len(obst))]
     for kind, idx, name in surfaces:
         if faces_present is not None and name not in faces_present:
             continue
@@ -174,10 +177,7 @@ def fill_method1(lo, hi, law, rng, *, face_goal, body_goal, contact, parent, obs
     # curved faces of a domain known only by its signed distance (e.g. a cylinder's side)
     if domain is not None and inside is not None:
         from ._curved import face_area, fill_curved_face
-        done = set(wall_names) | {f"hemisphere{o}" for o in range(len(obst))}
-        for name in domain.faces:
-            if name in done:
-                continue
+        for name in domain.curved_faces:
             area = face_area(domain, name, rng)
             if not area > 0:
                 continue

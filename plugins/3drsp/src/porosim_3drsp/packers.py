@@ -138,11 +138,13 @@ class Method1Packer(_Base):
     (each tangent to the previous one and the two walls), then each face (tangent to the
     face and two parents), then the volume (tangent to three parents, walls counting as
     parents). Bricks are mirrored about their faces to make the domain, so contacts across
-    brick faces are real contacts. Works on any domain: on a
-    :class:`~porosim.Box` (any ``bricks``), on a domain with spherical ``cavities`` (the
-    ``hemisphere`` domain: the cavities are curved faces, filled like the planar ones),
-    and on any other :class:`~porosim.Domain` through its signed distance (``bricks``
-    must then be (1, 1, 1)). See ``docs/plugins/3drsp.md``.
+    brick faces are real contacts. Works on any domain through the capabilities the
+    :class:`~porosim.Domain` ABC declares: a domain that ``fills_bounds`` (a
+    :class:`~porosim.Box`) is tiled (any ``bricks``); a domain's ``cavities`` are exact
+    obstacles whose surfaces are filled like the planar faces (the ``hemisphere``
+    domain, which is ``bounds_minus_cavities``); any other domain is filled through
+    ``contains`` and its curved faces through ``signed_distance`` (``bricks`` must then be
+    (1, 1, 1)). See ``docs/plugins/3drsp.md``.
     """
 
     name = "3drsp-method1"
@@ -153,40 +155,42 @@ class Method1Packer(_Base):
                                  "domains; use 3drsp-method2 for periodic cells")
         lo, hi = domain.bounds
         bricks = np.array(self.bricks)
-        is_box = type(domain) is Box
-        if not is_box and np.any(bricks != 1):
+        # a domain that is its whole bounding box is a unit brick tiled by reflections
+        tiled = domain.fills_bounds and not domain.cavities
+        if not tiled and np.any(bricks != 1):
             raise ParameterError(f"bricks={self.bricks!r} is invalid for a {type(domain).__name__} "
-                                 "domain: only a Box can be tiled; use (1, 1, 1)")
+                                 "domain: only a domain that fills its bounding box (a Box) can "
+                                 "be tiled; use (1, 1, 1)")
         unit = (hi - lo) / bricks
         rbar = float(radii.mean)
         if np.any(unit < 2 * rbar * (1 + 1e-9)):
             raise ParameterError(f"bricks={self.bricks!r} is invalid: the unit brick {unit.tolist()} m "
                                  f"must be at least one mean diameter ({2 * rbar!r} m) along each side")
-        obstacles = []
+        obstacles, obstacle_faces = [], []
         face_areas = None
         inside = None
         faces_present = None
         volume = float(np.prod(unit))
-        if not is_box:
+        if not tiled:
+            # the declared Domain capabilities: cavities are exact obstacles, the other
+            # faces are planes of the box or curved (found through the signed distance)
             volume = domain.volume
-            faces_present = set(domain.faces)
-            cav = getattr(domain, "cavities", None)
-            if cav is not None:
-                obstacles = [[*c, r] for c, r in cav]
-                faces_present |= {f"hemisphere{k}" for k in range(len(obstacles))}
-            if hasattr(domain, "face_area"):
-                face_areas = {f: domain.face_area(f) for f in domain.faces}
-            if type(domain).__name__ != "Hemisphere" or cav is None:
+            faces_present = set(domain.plane_faces) | {c.face for c in domain.cavities}
+            obstacles = [[*c.centre, c.radius] for c in domain.cavities]
+            obstacle_faces = [c.face for c in domain.cavities]
+            face_areas = {f: domain.face_area(f) for f in domain.faces}
+            if not domain.bounds_minus_cavities:
                 inside = domain.contains
         t0 = time.perf_counter()
         pos, rad, stage, report = fill_method1(
-            lo, lo + unit, radii, rng, obstacles=obstacles, face_areas=face_areas,
+            lo, lo + unit, radii, rng, obstacles=obstacles, obstacle_faces=obstacle_faces,
+            face_areas=face_areas,
             inside=inside, volume=volume, faces_present=faces_present,
-            domain=None if is_box else domain, **self._kw())
+            domain=None if tiled else domain, **self._kw())
         t1 = time.perf_counter()
         if len(rad) == 0:
             raise PackingError("3drsp-method1 placed no sphere: the domain is too small for the radii")
-        if is_box:
+        if tiled:
             allpos, brick = reflect(pos - lo, unit, self.bricks)
             allpos = allpos + lo
         else:
@@ -222,9 +226,10 @@ class Method2Packer(_Base):
                          max_failures=max_failures, max_deferred=max_deferred)
 
     def _pack(self, domain, radii, rng, progress):
-        if not isinstance(domain, Box):
+        if not (domain.fills_bounds and not domain.cavities):
             raise ParameterError(f"domain={domain!r} is invalid for 3drsp-method2: it needs a "
-                                 "porosim Box (use 3drsp-method1 for other domains)")
+                                 "domain that fills its bounding box, a porosim Box (use "
+                                 "3drsp-method1 for other domains)")
         lo, hi = domain.bounds
         unit = (hi - lo) / np.array(self.bricks)
         rbar = float(radii.mean)

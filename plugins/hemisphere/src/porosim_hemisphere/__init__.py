@@ -24,9 +24,9 @@ import math
 from typing import Any
 
 import numpy as np
-from porosim import Domain
+from porosim import Cavity, Domain
 from porosim.validate import check_vector
-from porosim.domain import as_points
+from porosim.validate import as_points
 from porosim.errors import ParameterError
 
 __version__ = "0.1.0"
@@ -97,9 +97,15 @@ class Hemisphere(Domain):
         return c
 
     @property
-    def cavities(self) -> list[tuple[np.ndarray, float]]:
-        """Excluded balls as (centre, radius), radius > 0 only (used by packers)."""
-        return [(c, float(r)) for c, r in zip(self.centres, self._radii) if r > 0]
+    def cavities(self) -> tuple[Cavity, ...]:
+        """The two balls (those of radius > 0), faces ``hemisphere0`` and ``hemisphere1``."""
+        return tuple(Cavity(f"hemisphere{k}", c, float(r))
+                     for k, (c, r) in enumerate(zip(self.centres, self._radii)) if r > 0)
+
+    @property
+    def bounds_minus_cavities(self) -> bool:
+        """True: the domain is its box minus its cavities."""
+        return True
 
     @property
     def volume(self) -> float:

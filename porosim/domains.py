@@ -3,29 +3,41 @@
 :class:`Domain` is the abstract role every domain plugin implements; :class:`Box` is the
 core's axis-aligned box with optional periodic axes. A domain is described by its
 constructor keywords (``params``), which is also what it saves to files.
+
+Besides the geometry every domain has, the ABC declares the *capabilities* a packer may
+ask for, each with a default that is right for any domain: whether it fills its bounding
+box (:attr:`~Domain.fills_bounds`), the balls cut out of it (:attr:`~Domain.cavities`)
+and whether the box minus those balls is the whole domain
+(:attr:`~Domain.bounds_minus_cavities`), which faces lie on the box's planes
+(:attr:`~Domain.plane_faces`) and which are curved (:attr:`~Domain.curved_faces`, known
+through :meth:`~Domain.signed_distance` and :meth:`~Domain.face_distance`), and the exact
+area of a face where the domain knows it (:meth:`~Domain.face_area`).
 """
 
 from __future__ import annotations
 
 import abc
-from typing import Any, ClassVar
+import importlib
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from .validate import check_flags, check_vector
+from .validate import as_points, check_flags, check_vector
 from .errors import ParameterError
 
 AXES = ("x", "y", "z")
+BOX_FACES = tuple(f"{a}{side}" for a in AXES for side in ("min", "max"))
 
 
-def as_points(points: Any, name: str = "points") -> np.ndarray:
-    """``points`` as a float64 array of shape (N, 3)."""
-    arr = np.asarray(points, dtype=float)
-    if arr.ndim == 1 and arr.shape == (3,):
-        arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ParameterError(f"{name} has shape {arr.shape}: must be (N, 3)")
-    return arr
+class Cavity(NamedTuple):
+    """A ball cut out of a domain's bounding box, which is one of the domain's faces."""
+
+    face: str
+    """Name of the face the ball's surface makes (one of the domain's ``faces``)."""
+    centre: np.ndarray
+    """Centre of the ball, shape (3,) (m)."""
+    radius: float
+    """Radius of the ball (m), > 0."""
 
 
 class Domain(abc.ABC):
@@ -33,7 +45,10 @@ class Domain(abc.ABC):
 
     Subclasses set ``name`` (the registry name), implement :meth:`signed_distance`,
     :attr:`volume`, :attr:`bounds`, :attr:`faces` and :meth:`face_distance`, and
-    return their constructor keywords from :attr:`params`.
+    return their constructor keywords from :attr:`params`. The capabilities below
+    (:attr:`fills_bounds`, :attr:`cavities`, :attr:`bounds_minus_cavities`,
+    :attr:`plane_faces`, :attr:`curved_faces`, :meth:`face_area`) have defaults that hold
+    for any domain; a domain that knows more overrides them, and packers may use them.
     """
 
     name: ClassVar[str] = ""
@@ -73,6 +88,43 @@ class Domain(abc.ABC):
         non-periodic axes) instead of calling :meth:`signed_distance`.
         """
         return False
+
+    @property
+    def cavities(self) -> tuple[Cavity, ...]:
+        """Balls cut out of the bounding box, each a face of the domain (default: none).
+
+        A packer may treat each as an obstacle whose surface it can touch exactly.
+        """
+        return ()
+
+    @property
+    def bounds_minus_cavities(self) -> bool:
+        """Whether the domain is exactly its bounding box minus its :attr:`cavities`
+        (default: :attr:`fills_bounds`).
+
+        A packer may then keep spheres inside with the box's walls and the cavities alone,
+        without calling :meth:`contains` or :meth:`signed_distance`.
+        """
+        return self.fills_bounds
+
+    @property
+    def plane_faces(self) -> tuple[str, ...]:
+        """Faces that lie on planes of the bounding box, each named by its plane
+        (``xmin`` ... ``zmax``); default: the faces so named."""
+        return tuple(f for f in self.faces if f in BOX_FACES)
+
+    @property
+    def curved_faces(self) -> tuple[str, ...]:
+        """Faces that are neither :attr:`plane_faces` nor :attr:`cavities`: known only
+        through :meth:`signed_distance` and :meth:`face_distance` (default: the rest)."""
+        known = set(self.plane_faces) | {c.face for c in self.cavities}
+        return tuple(f for f in self.faces if f not in known)
+
+    def face_area(self, face: str) -> float | None:
+        """Exact area (m2) of ``face``, or ``None`` when the domain does not know it in
+        closed form (the default; a packer then estimates it)."""
+        self._check_face(face)
+        return None
 
     @abc.abstractmethod
     def signed_distance(self, points: Any) -> np.ndarray:
@@ -120,19 +172,31 @@ class Domain(abc.ABC):
     # --- serialisation ----------------------------------------------------------------
     def as_dict(self) -> dict[str, Any]:
         """JSON-compatible description; :meth:`from_dict` rebuilds the domain."""
-        from . import __version__
+        from ._version import __version__
         return {"@module": type(self).__module__, "@class": type(self).__name__,
                 "@version": __version__, "name": self.name, "params": self.params}
 
     @staticmethod
     def from_dict(d: dict[str, Any]) -> "Domain":
-        """Rebuild a domain saved by :meth:`as_dict` through the registry."""
-        from .registry import domain
+        """Rebuild a domain saved by :meth:`as_dict`: the class named by its ``@module``
+        and ``@class`` keys, called with its ``params``.
+
+        Descriptions without those keys (files of porosim before 0.1) hold only the
+        registry ``name``; :func:`porosim.io.domain_from_dict` reads those too.
+        """
         try:
-            name, params = d["name"], d["params"]
+            module, cls_name, params = d["@module"], d["@class"], dict(d["params"])
         except (KeyError, TypeError):
-            raise ParameterError(f"not a domain description: {d!r}") from None
-        return domain(name, **params)
+            raise ParameterError(f"d={d!r} is invalid: must be a domain description with "
+                                 "'@module', '@class' and 'params' keys") from None
+        try:
+            cls = getattr(importlib.import_module(module), cls_name)
+        except (ImportError, AttributeError) as exc:
+            raise ParameterError(f"d={d!r} is invalid: its class {module}.{cls_name} cannot be "
+                                 f"imported ({type(exc).__name__}: {exc})") from exc
+        if not (isinstance(cls, type) and issubclass(cls, Domain)):
+            raise ParameterError(f"d={d!r} is invalid: {module}.{cls_name} is not a porosim Domain")
+        return cls(**params)
 
     def __eq__(self, other: object) -> bool:
         return type(other) is type(self) and _same(self.params, other.params)
@@ -201,7 +265,12 @@ class Box(Domain):
 
     @property
     def faces(self) -> tuple[str, ...]:
-        return tuple(f"{a}{side}" for a in AXES for side in ("min", "max"))
+        return BOX_FACES
+
+    def face_area(self, face: str) -> float:
+        """Area (m2) of the face: the product of the two other side lengths."""
+        self._check_face(face)
+        return float(np.prod(np.delete(self._lengths, AXES.index(face[0]))))
 
     def signed_distance(self, points: Any) -> np.ndarray:
         points = as_points(points)

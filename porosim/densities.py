@@ -15,7 +15,7 @@ import numpy as np
 import scipy.stats
 
 from .validate import check_choice, check_positive, check_real
-from .domain import AXES, Box, Domain, as_points
+from .domains import AXES, Box, Domain, as_points
 from .errors import ParameterError
 
 QUADRATURE_CELLS = 48  # per axis, for densities that cannot be normalised analytically
