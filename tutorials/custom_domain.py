@@ -8,6 +8,8 @@ otherwise); the curved faces it fills through the signed distance.
 Run: python tutorials/custom_domain.py
 """
 
+import os
+
 import numpy as np
 
 import porosim
@@ -64,7 +66,10 @@ class Annulus(porosim.Domain):
 
 
 porosim.register("domains", "annulus", Annulus)  # now porosim.domain("annulus", ...) works too
-cartridge = porosim.domain("annulus", inner=0.3 * units.mm, outer=0.8 * units.mm, height=0.6 * units.mm)
+quick = os.environ.get("POROSIM_QUICK") == "1"  # a smaller cartridge for the test suite
+size = 0.6 if quick else 1.0
+cartridge = porosim.domain("annulus", inner=0.3 * size * units.mm, outer=0.8 * size * units.mm,
+                           height=0.6 * size * units.mm)
 radii = porosim.distribution("uniform", low=25 * units.um, high=45 * units.um)
 
 packers = [("rsa", {"volume_fraction": 0.2}), ("grid-compact", {"volume_fraction": 0.2}),

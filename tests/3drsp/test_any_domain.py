@@ -91,3 +91,56 @@ def test_bricks_need_a_box(packed):
     w = porosim.distribution(scipy.stats.weibull_min(3.55, scale=15.7e-6))
     with pytest.raises(ParameterError, match="bricks"):
         porosim.packer("3drsp-method1", bricks=(2, 1, 1)).pack(Cylinder(6e-5, 1e-4), w, seed=0)
+
+
+# --- the tutorials' annulus (tutorials/custom_domain.py), through the declared interface ---
+def tutorial_annulus():
+    """The Annulus class of tutorials/custom_domain.py (its imports and class only)."""
+    import ast
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[2] / "tutorials" / "custom_domain.py"
+    tree = ast.parse(path.read_text())
+    keep = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))
+            or (isinstance(n, ast.ClassDef) and n.name == "Annulus")]
+    ns: dict = {}
+    exec(compile(ast.Module(keep, type_ignores=[]), str(path), "exec"), ns)
+    return ns["Annulus"]
+
+
+@pytest.fixture(scope="module")
+def annulus_bed():
+    Annulus = tutorial_annulus()
+    law = porosim.distribution("uniform", low=25e-6, high=45e-6)
+    rbar = law.mean
+    dom = Annulus(inner=3 * rbar, outer=10 * rbar, height=8 * rbar)
+    packer = porosim.packer("3drsp-method1", face_goal=0.5, body_goal=0.4, contact=0.1)
+    return packer.pack(dom, law, seed=2)
+
+
+def test_annulus_declares_what_the_packer_asks():
+    Annulus = tutorial_annulus()
+    dom = Annulus(inner=1.0, outer=2.0, height=3.0)
+    assert not dom.fills_bounds and dom.cavities == () and not dom.bounds_minus_cavities
+    assert dom.plane_faces == () and dom.curved_faces == ("inner", "outer", "bottom", "top")
+    assert dom.face_area("outer") == pytest.approx(2 * np.pi * 2.0 * 3.0)
+    assert dom.face_area("top") == pytest.approx(np.pi * 3.0)
+
+
+def test_annulus_fills_with_method1_inside_without_overlap(annulus_bed):
+    p = annulus_bed
+    assert type(p.domain).__name__ == "Annulus" and len(p) > 50
+    assert p.domain.contains(p.positions, p.radii).all()
+    assert len(p.overlaps(tolerance=p.info["overlap_tolerance"])[0]) == 0
+    assert p.volume_fraction == pytest.approx(0.4, abs=0.03)
+
+
+def test_annulus_faces_are_filled_to_their_goal_with_exact_areas(annulus_bed):
+    p = annulus_bed
+    tol = p.info["contact_tolerance"]
+    rbar = p.info["mean_radius"]
+    for face in p.domain.faces:
+        gap = p.domain.face_distance(face, p.positions) - p.radii
+        assert np.all(gap >= -p.info["overlap_tolerance"])
+        assert (gap <= 1e-6 * rbar).sum() >= 5, face            # touching, not merely near
+        assert p.info["face_coverage"][face] >= 0.5 - 1e-9, face
+        assert np.array_equal(p.arrays[f"face_{face}"], gap <= tol)

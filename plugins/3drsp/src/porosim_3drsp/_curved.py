@@ -141,10 +141,13 @@ def fill_curved_face(eng, domain, face, *, goal, area, draw, rng, rbar, ctol, pa
     gap = domain.face_distance(face, x) - rr
     covered = float(np.sum(math.pi * rr[gap <= ctol] ** 2))
     front = list(np.flatnonzero(gap <= 2 * rbar + eng.delta).tolist())
-    if not front:
-        front = seed_face(eng, domain, face, rbar, rng)
-        stage.extend([face_code] * len(front))
-        covered += math.pi * rbar ** 2 * len(front)
+    if not covered:
+        # nothing touches the face yet (the spheres near it, if any, may have no room to
+        # grow onto it, e.g. a corner seed by a concave face): seed two spheres on it
+        seeds = seed_face(eng, domain, face, rbar, rng)
+        stage.extend([face_code] * len(seeds))
+        covered += math.pi * rbar ** 2 * len(seeds)
+        front += seeds
     placed = discarded = failures = 0
     reason = "goal"
     while covered < goal * area:
