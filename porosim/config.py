@@ -33,8 +33,6 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-import scipy.stats
-
 from . import units
 from .errors import SceneError
 from .packing import Packing
@@ -87,6 +85,7 @@ def _named(table: dict[str, Any], what: str) -> tuple[str, dict[str, Any]]:
 def build_radii(table: dict[str, Any]):
     table = dict(quantity(table))
     if "scipy" in table:
+        import scipy.stats
         law_name = table.pop("scipy")
         args = table.pop("args", [])
         low, high = table.pop("low", None), table.pop("high", None)

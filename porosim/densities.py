@@ -12,7 +12,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-import scipy.stats
 
 from .validate import check_choice, check_positive, check_real
 from .domains import AXES, Box, Domain, as_points
@@ -37,6 +36,7 @@ class SpatialDensity:
     # --- evaluation -----------------------------------------------------------------
     def laws(self, domain: Domain | None = None) -> list[tuple[int, Any]]:
         """The per-axis factors as ``(axis index, frozen scipy.stats law)``."""
+        import scipy.stats  # on first use: ``import porosim`` stays fast
         out = []
         for axis, kind, p in self._factors:
             if kind == "normal":

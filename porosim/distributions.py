@@ -10,16 +10,29 @@ from __future__ import annotations
 
 import functools
 import math
+import sys
 from typing import Any
 
 import numpy as np
-import scipy.stats
-from scipy.stats._distn_infrastructure import rv_continuous_frozen
 
 from .validate import check_positive, check_real
 from .errors import ParameterError
 
 NEGATIVE_MASS_LIMIT = 1e-9
+
+
+def _stats():
+    """``scipy.stats``, imported on first use (it takes seconds; ``import porosim`` must not)."""
+    import scipy.stats
+    return scipy.stats
+
+
+def is_frozen_law(obj: Any) -> bool:
+    """Whether ``obj`` is a frozen scipy.stats continuous distribution."""
+    if "scipy.stats" not in sys.modules:  # then no frozen law can exist yet
+        return False
+    from scipy.stats._distn_infrastructure import rv_continuous_frozen
+    return isinstance(obj, rv_continuous_frozen)
 
 
 class RadiusDistribution:
@@ -42,7 +55,7 @@ class RadiusDistribution:
     """
 
     def __init__(self, law: Any, low: float | None = None, high: float | None = None) -> None:
-        if not isinstance(law, rv_continuous_frozen):
+        if not is_frozen_law(law):
             raise ParameterError(
                 f"law={law!r} is invalid: must be a frozen scipy.stats continuous distribution, "
                 "e.g. scipy.stats.uniform(loc=1e-5, scale=1e-5)")
@@ -145,7 +158,7 @@ class RadiusDistribution:
     def from_dict(cls, d: dict[str, Any]) -> "RadiusDistribution":
         if d.get("@class") == "FixedRadius":
             return FixedRadius(d["radius"])
-        law = getattr(scipy.stats, d["law"])(*d["args"], **d["kwds"])
+        law = getattr(_stats(), d["law"])(*d["args"], **d["kwds"])
         return cls(law, low=d["low"], high=d["high"])
 
     def __eq__(self, other: object) -> bool:
@@ -203,14 +216,14 @@ def uniform(low: float, high: float) -> RadiusDistribution:
     high = check_positive("high", high)
     if not high > low:
         raise ParameterError(f"high={high!r} is invalid: must be > low={low!r}")
-    return RadiusDistribution(scipy.stats.uniform(loc=low, scale=high - low))
+    return RadiusDistribution(_stats().uniform(loc=low, scale=high - low))
 
 
 def normal(mean: float, std: float, low: float | None = None,
            high: float | None = None) -> RadiusDistribution:
     """Normal radii (m); truncate with ``low``/``high`` if the law reaches below zero."""
     mean, std = check_real("mean", mean), check_positive("std", std)
-    return RadiusDistribution(scipy.stats.norm(loc=mean, scale=std), low=low, high=high)
+    return RadiusDistribution(_stats().norm(loc=mean, scale=std), low=low, high=high)
 
 
 def lognormal(mean: float, std: float, low: float | None = None,
@@ -218,7 +231,7 @@ def lognormal(mean: float, std: float, low: float | None = None,
     """Log-normal radii with the given arithmetic ``mean`` and ``std`` (m)."""
     mean, std = check_positive("mean", mean), check_positive("std", std)
     s2 = math.log1p((std / mean) ** 2)
-    law = scipy.stats.lognorm(s=math.sqrt(s2), scale=mean / math.sqrt(1.0 + (std / mean) ** 2))
+    law = _stats().lognorm(s=math.sqrt(s2), scale=mean / math.sqrt(1.0 + (std / mean) ** 2))
     return RadiusDistribution(law, low=low, high=high)
 
 
@@ -226,14 +239,14 @@ def weibull(shape: float, scale: float, low: float | None = None,
             high: float | None = None) -> RadiusDistribution:
     """Weibull radii, ``scipy.stats.weibull_min(shape, scale=scale)`` (m)."""
     shape, scale = check_positive("shape", shape), check_positive("scale", scale)
-    return RadiusDistribution(scipy.stats.weibull_min(shape, scale=scale), low=low, high=high)
+    return RadiusDistribution(_stats().weibull_min(shape, scale=scale), low=low, high=high)
 
 
 def gamma(shape: float, scale: float, low: float | None = None,
           high: float | None = None) -> RadiusDistribution:
     """Gamma radii, ``scipy.stats.gamma(shape, scale=scale)`` (m)."""
     shape, scale = check_positive("shape", shape), check_positive("scale", scale)
-    return RadiusDistribution(scipy.stats.gamma(shape, scale=scale), low=low, high=high)
+    return RadiusDistribution(_stats().gamma(shape, scale=scale), low=low, high=high)
 
 
 def exponential(scale: float, loc: float = 0.0, low: float | None = None,
@@ -241,7 +254,7 @@ def exponential(scale: float, loc: float = 0.0, low: float | None = None,
     """Exponential radii ``loc + Exp(scale)`` (m)."""
     scale = check_positive("scale", scale)
     loc = check_positive("loc", loc, allow_zero=True)
-    return RadiusDistribution(scipy.stats.expon(loc=loc, scale=scale), low=low, high=high)
+    return RadiusDistribution(_stats().expon(loc=loc, scale=scale), low=low, high=high)
 
 
 def as_radius_law(radii: Any) -> RadiusDistribution:
@@ -250,7 +263,7 @@ def as_radius_law(radii: Any) -> RadiusDistribution:
     those with ``porosim.distribution(name, **params)``."""
     if isinstance(radii, RadiusDistribution):
         return radii
-    if isinstance(radii, rv_continuous_frozen):
+    if is_frozen_law(radii):
         return RadiusDistribution(radii)
     raise ParameterError(
         f"radii={radii!r} is invalid: must be a porosim RadiusDistribution, e.g. "

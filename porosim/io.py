@@ -10,14 +10,16 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
 from . import _json
 from .domains import Box, Domain
 from .errors import FileFormatError, ParameterError
+
+if TYPE_CHECKING:  # xarray is imported where used: ``import porosim`` stays fast
+    import xarray as xr
 
 FORMAT_VERSION = 1
 ANGSTROM = 1e-10  # m
@@ -42,6 +44,7 @@ def write_dataset(ds: xr.Dataset, path: Any) -> Path:
 
 
 def _load(path: Any) -> xr.Dataset:
+    import xarray as xr
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no such file: {str(path)!r}")
@@ -84,6 +87,7 @@ def packing_to_dataset(p) -> xr.Dataset:
         data[_ARRAY_PREFIX + name] = (dims, arr, {"porosim_array": name,
                                                  "porosim_dtype": arr.dtype.str,
                                                  "long_name": f"per-sphere array {name}"})
+    import xarray as xr
     ds = xr.Dataset(data, coords={"sphere": np.arange(n), "xyz": ["x", "y", "z"]})
     ds["sphere"].attrs.update(long_name="sphere index", units="1")
     ds.attrs.update({

@@ -7,7 +7,6 @@ Periodic axes use the minimum-image convention. Gaps are surface-to-surface dist
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 
 def minimum_image(delta: np.ndarray, lengths: np.ndarray, periodic: tuple[bool, ...]) -> np.ndarray:
@@ -25,6 +24,7 @@ def close_pairs(positions: np.ndarray, radii: np.ndarray, lo: np.ndarray, hi: np
 
     The candidate search radius is ``2 r_max + max_gap``.
     """
+    from scipy.spatial import cKDTree  # on first use: ``import porosim`` stays fast
     n = len(radii)
     empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
     if n < 2:

@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-import networkx as nx
 import numpy as np
 
 from .domains import Domain
 from .errors import ParameterError
 from .neighbors import close_pairs
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 RESERVED = ("positions", "radii")
 
@@ -231,6 +233,7 @@ class Packing:
     def contacts(self, tolerance: float | None = None) -> nx.Graph:
         """Contact graph: nodes are sphere indices (``radius``), edges touching pairs (``gap``, m)."""
         i, j, gap = self.contact_pairs(tolerance)
+        import networkx as nx  # on first use: ``import porosim`` stays fast
         g = nx.Graph()
         g.add_nodes_from(zip(range(len(self)), ({"radius": r} for r in self._radii.tolist())))
         g.add_weighted_edges_from(zip(i.tolist(), j.tolist(), gap.tolist()), weight="gap")

@@ -9,16 +9,19 @@ from __future__ import annotations
 import abc
 import inspect
 import time
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-import xarray as xr
 
 from . import _json
 from ._version import __version__
 from .distributions import as_radius_law
 from .domains import Domain
 from .errors import OutputMissingError, ParameterError
+
+
+if TYPE_CHECKING:  # a solver's plugin imports xarray; the core imports it where used
+    import xarray as xr
 
 
 def _describe(value: Any) -> Any:

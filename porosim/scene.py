@@ -9,14 +9,16 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from typing import Any
-
-import xarray as xr
+from typing import TYPE_CHECKING, Any
 
 from .errors import SceneError
 from .packing import Packing
 from .registry import check_names, effect_providers, solver
 from .roles import Solver
+
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,6 +129,7 @@ class Scene:
             attrs = {}
             for r in results:
                 attrs.update({f"{r.attrs.get('solver')}:{k}": v for k, v in r.attrs.items()})
+            import xarray as xr
             ds = xr.merge(results, combine_attrs="drop")
             ds.attrs.update(attrs)
         ds.attrs["scene_effects"] = ",".join(self.effects)
