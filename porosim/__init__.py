@@ -14,8 +14,8 @@ from . import units
 from .densities import SpatialDensity
 from .distributions import FixedRadius, RadiusDistribution
 from .domains import Box, Cavity, Domain
-from .errors import (ConvergenceError, FileFormatError, PackingError, ParameterError,
-                     PluginError, PorosimError, SceneError, UnknownNameError)
+from .errors import (ConvergenceError, FileFormatError, OutputMissingError, PackingError,
+                     ParameterError, PluginError, PorosimError, SceneError, UnknownNameError)
 from .io import open_result, write_result
 from .packing import Packing
 from .registry import available, density, distribution, domain, packer, register, solver
@@ -35,5 +35,5 @@ __all__ = [
     "SpatialDensity", "Packer", "Solver", "Scene", "Plan", "available", "register", "packer",
     "domain", "solver", "distribution", "density", "open_result", "write_result",
     "PorosimError", "ParameterError", "PluginError", "UnknownNameError", "PackingError",
-    "ConvergenceError", "FileFormatError", "SceneError",
+    "ConvergenceError", "FileFormatError", "SceneError", "OutputMissingError",
 ]

@@ -61,6 +61,23 @@ print(scene.plan())
 ds = scene.run()
 print(f"specific surface {float(ds['specific_surface']):.4g} {ds['specific_surface'].attrs['units']}")
 
+# a built solver works as well as a name (registered or not)
+same = porosim.Scene(bed, effects=["surface"], surface=SpecificSurface()).run()
+assert float(same["specific_surface"]) == float(ds["specific_surface"])
+
+
+class Forgetful(SpecificSurface):
+    """Promises specific_surface but returns nothing: the core refuses the result."""
+
+    def _run(self, packing, effects, progress):
+        return xr.Dataset()
+
+
+try:
+    Forgetful().run(bed, ["surface"])
+except porosim.errors.OutputMissingError as exc:
+    print("a solver must deliver what its effects promise:", exc)
+
 try:
     porosim.packer("jittered-lattice", spacing=-1.0)
 except ValueError as exc:

@@ -120,3 +120,28 @@ def test_method1_fills_it_touching_the_curved_faces():
     assert p.arrays["face_hemisphere0"].sum() > 5 and p.arrays["face_hemisphere1"].sum() > 5
     assert p.info["face_coverage"]["hemisphere0"] >= 0.4 or \
         p.info["stages"]["face hemisphere0"]["stop"] != "goal"
+
+
+def test_it_declares_its_capabilities():
+    dom = make((0.5 * L, 0.0), (L, L, L))           # only the xmin hemisphere cut out
+    (cav,) = dom.cavities
+    assert isinstance(cav, porosim.Cavity) and cav.face == "hemisphere0"
+    assert cav.radius == 0.5 * L and np.allclose(cav.centre, [0, 0.5 * L, 0.5 * L])
+    assert dom.bounds_minus_cavities and not dom.fills_bounds
+    assert dom.plane_faces == ("xmin", "xmax", "ymin", "ymax", "zmin", "zmax")
+    assert dom.curved_faces == ("hemisphere1",)     # radius 0: a face of no area
+    other = make((0.0, 0.3 * L), (L, L, L))
+    assert [c.face for c in other.cavities] == ["hemisphere1"]
+
+
+def test_method1_names_the_faces_of_a_single_hemisphere_by_the_domain():
+    """With R0 = 0 the only cavity is the ball at xmax, face hemisphere1: the packer
+    fills and reports it under the name the domain declares (not by its list index)."""
+    w = porosim.distribution(scipy.stats.weibull_min(3.55, scale=15.7e-6))
+    side = 10 * w.mean
+    dom = make((0.0, 0.4 * side), (side, side, side))
+    p = porosim.packer("3drsp-method1", face_goal=0.4, body_goal=0.3, contact=0.1).pack(dom, w, seed=1)
+    assert dom.contains(p.positions, p.radii).all()
+    assert "face hemisphere1" in p.info["stages"] and "face hemisphere0" not in p.info["stages"]
+    assert p.info["face_coverage"]["hemisphere1"] >= 0.4 - 1e-9
+    assert p.arrays["face_hemisphere1"].sum() > 5
