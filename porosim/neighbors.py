@@ -23,7 +23,8 @@ def close_pairs(positions: np.ndarray, radii: np.ndarray, lo: np.ndarray, hi: np
                 periodic: tuple[bool, ...], max_gap: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """All pairs ``i < j`` with gap <= ``max_gap``: arrays ``(i, j, gap)``, sorted by (i, j).
 
-    The candidate search radius is ``2 r_max + max_gap``.
+    The candidate search radius is ``2 r_max + max_gap``. The tree is built unbalanced
+    (median-free splits): about twice as fast to build, and queried as fast.
     """
     n = len(radii)
     empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
@@ -45,9 +46,9 @@ def close_pairs(positions: np.ndarray, radii: np.ndarray, lo: np.ndarray, hi: np
                 box[axis] = 2 * shifted[:, axis].max() + 4 * abs(reach) + lengths[axis]
         # cKDTree wants data in [0, boxsize)
         shifted = np.minimum(shifted, np.nextafter(box, 0))
-        tree = cKDTree(shifted, boxsize=box)
+        tree = cKDTree(shifted, boxsize=box, balanced_tree=False)
     else:
-        tree = cKDTree(shifted)
+        tree = cKDTree(shifted, balanced_tree=False)
     pairs = tree.query_pairs(r=max(reach, 0.0), output_type="ndarray")
     if len(pairs) == 0:
         return empty

@@ -229,12 +229,13 @@ class Packing:
         return close_pairs(self._positions, self._radii, lo, hi, self.domain.periodic, tol)
 
     def contacts(self, tolerance: float | None = None) -> nx.Graph:
-        """Contact graph: nodes are sphere indices (``radius``), edges touching pairs (``gap``, m)."""
-        i, j, gap = self.contact_pairs(tolerance)
-        g = nx.Graph()
-        g.add_nodes_from(zip(range(len(self)), ({"radius": r} for r in self._radii.tolist())))
-        g.add_weighted_edges_from(zip(i.tolist(), j.tolist(), gap.tolist()), weight="gap")
-        return g
+        """Contact graph: nodes are sphere indices (``radius``), edges touching pairs (``gap``, m).
+
+        Built in bulk (:mod:`porosim.graph`); beyond about 10^6 spheres the arrays of
+        :meth:`contact_pairs` are the lighter route.
+        """
+        from .graph import contact_graph
+        return contact_graph(self._radii, *self.contact_pairs(tolerance))
 
     def overlaps(self, tolerance: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pairs ``(i, j, depth)`` that interpenetrate by more than ``tolerance`` (m)."""
