@@ -301,10 +301,93 @@ class FlowProblem:
         return g[OPPOSITE] if self.streaming == "aa" else g
 
 
+def remaining_change(k_hist) -> float:
+    """Estimated remaining absolute change of k from its last three values: the last change,
+    extrapolated geometrically when the changes shrink (the ``permeability`` criterion)."""
+    d1 = abs(k_hist[-1] - k_hist[-2])
+    d0 = abs(k_hist[-2] - k_hist[-3])
+    est = d1
+    if d0 > 0 and d1 < d0:
+        r = d1 / d0
+        est = max(d1, d1 * r / (1 - r))
+    return est
+
+
+def _divergence(k_hist, min_checks: int, *, at_end: bool, settled: bool = True, scale=1.0,
+                unit="cells^2") -> str | None:
+    """What a diverging k history looks like, or None.
+
+    * k negative and larger in magnitude than any earlier value: an oscillation that grows
+      (a decaying acoustic transient never exceeds its first swing);
+    * at the end of a run that did not converge (``at_end``), once the flow has had time
+      to settle (``settled``: ten sound crossings of the lattice) and with at least nine
+      checks: k still growing - |k| more than doubled over the last third of the history.
+      A stable run from rest approaches its steady k from below along a concave curve,
+      which grows by at most 3/2 over the last third of any history starting at 0 (1.83
+      with a superposed oscillation of 10 % of k), however slowly it converges.
+    """
+    n = len(k_hist)
+    if n < max(min_checks, 2):
+        return None
+    k = k_hist[-1]
+    before = max(abs(x) for x in k_hist[:-1])
+    if k < 0 and abs(k) > before:
+        return (f"k turned negative and grew to {k * scale:.6g} {unit} (largest earlier |k| "
+                f"{before * scale:.6g} {unit})")
+    if at_end and settled and n >= max(min_checks, 9):
+        third = n // 3
+        k0 = k_hist[-third - 1]
+        if abs(k) > 2.0 * abs(k0):
+            return (f"k still growing: |k| went from {abs(k0) * scale:.6g} to {abs(k) * scale:.6g} "
+                    f"{unit} over the last {third} of {n} checks (a converging run grows by at "
+                    "most 3/2 there)")
+    return None
+
+
+class _ConvergenceBar:
+    """tqdm bar of the way to convergence: the criterion's measure from its first value to
+    ``tolerance``, on a log scale (per cent); the postfix shows k in ``k_unit``."""
+
+    def __init__(self, tolerance, k_scale, k_unit, max_steps):
+        from tqdm.auto import tqdm
+        self.tol, self.scale, self.unit = tolerance, k_scale, k_unit
+        self.first = None
+        self.bar = tqdm(total=100, desc="lbm converging", unit="%", leave=False,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed} {postfix}")
+        self.max_steps = max_steps
+
+    def update(self, step, k, measure):
+        """``measure``: the criterion's current value (relative for ``permeability``)."""
+        done = 0.0
+        if measure is not None and math.isfinite(measure):
+            if measure <= self.tol:
+                done = 1.0
+            elif measure > 0:
+                if self.first is None or measure > self.first:
+                    self.first = max(measure, 10 * self.tol)
+                done = math.log(self.first / measure) / math.log(self.first / self.tol)
+        n = int(100 * min(max(done, 0.0), 1.0))
+        if n > self.bar.n:
+            self.bar.update(n - self.bar.n)
+        post = f"k={k * self.scale:.6g} {self.unit}, step {step}/{self.max_steps}"
+        if measure is not None:
+            post += f", change {measure:.2g} (goal {self.tol:g})"
+        self.bar.set_postfix_str(post, refresh=True)
+
+    def close(self):
+        self.bar.close()
+
+
 def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance=1e-6,
           criterion="permeability", max_steps=100000, check_every=50, min_steps=None,
-          progress=False, callback=None):
+          progress=False, callback=None, k_scale=1.0, k_unit="cells^2"):
     """Run ``problem`` to steady state; return a dict with the lattice permeability.
+
+    Raises :class:`Diverged` when the populations become non-finite, when k turns negative
+    and larger than any earlier value, or when k is still growing at
+    ``max_steps`` (see :func:`_divergence`).  ``progress`` shows a bar of the way to the
+    convergence criterion, with k scaled by ``k_scale`` and labelled ``k_unit`` (the solver
+    passes dx^2 and "m2").
 
     Permeability (lattice units, cells^2):
       force drive:    k = nu <j_z> / F, <.> over all cells (Darcy velocity);
@@ -335,10 +418,8 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
     p.initialise(F)
     steps_hist, k_hist, s_hist = [], [], []
     mass0 = p.monitor(F)[2]
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-        bar = tqdm(total=max_steps, desc="lbm", unit="step", leave=False)
+    bar = _ConvergenceBar(tolerance, k_scale, k_unit, max_steps) if progress else None
+    min_checks = -(-min_steps // check_every)
     converged = False
     t0 = time.perf_counter()
     k = 0.0
@@ -357,27 +438,33 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
             steps_hist.append(p.step_count)
             k_hist.append(k)
             s_hist.append(su)
+            why = _divergence(k_hist, min_checks, at_end=False, scale=k_scale, unit=k_unit)
+            if why is not None:
+                raise Diverged(f"{why} after {p.step_count} steps")
+            measure = done = None
+            if len(k_hist) >= 3:
+                if criterion == "paper":
+                    measure = abs(s_hist[-1] - s_hist[-2])
+                    done = measure < tolerance
+                else:
+                    est = remaining_change(k_hist)
+                    measure = est / abs(k) if k != 0 else (0.0 if est == 0 else math.inf)
+                    done = est <= tolerance * abs(k) or (k == 0 and est == 0)
             if bar is not None:
-                bar.update(n)
-                bar.set_postfix(k=f"{k:.6g}")
+                bar.update(p.step_count, k, measure)
             if callback is not None:
                 callback(p.step_count, k)
-            if p.step_count < min_steps or len(k_hist) < 3:
+            if p.step_count < min_steps or done is None:
                 continue
-            if criterion == "paper":
-                if abs(s_hist[-1] - s_hist[-2]) < tolerance:
-                    converged = True
-                    break
-            else:
-                d1 = abs(k_hist[-1] - k_hist[-2])
-                d0 = abs(k_hist[-2] - k_hist[-3])
-                est = d1
-                if d0 > 0 and d1 < d0:
-                    r = d1 / d0
-                    est = max(d1, d1 * r / (1 - r))
-                if est <= tolerance * abs(k) or (k == 0 and d1 == 0):
-                    converged = True
-                    break
+            if done:
+                converged = True
+                break
+        if not converged:
+            settled = p.step_count >= 10 * math.sqrt(3.0) * max(p.shape)
+            why = _divergence(k_hist, min_checks, at_end=True, settled=settled, scale=k_scale,
+                              unit=k_unit)
+            if why is not None:
+                raise Diverged(f"{why} at max_steps={max_steps}")
     finally:
         if bar is not None:
             bar.close()

@@ -27,6 +27,31 @@ from .reference import kozeny_carman
 from .voxel import voxelise
 
 _AXES = ("x", "y", "z")
+
+# Cells per sphere diameter (Sauter mean) below which the solver warns (ResolutionWarning),
+# from the accuracy study, docs/accuracy.md (one sphere in a periodic cube, c = 0.216, TRT):
+# CLI 0.42 % at 17.87 cells per diameter and better above, 1.02 % at 11.91, 10 % at 5.96;
+# half-way bounce-back never within 1 % (1.7-2.8 % from 23.8 to 35.7, its finest runs), so
+# with it the warning is always given.  docs/benchmarks/lbm_validation.md: CLI within 1 %
+# from 8-24 cells per diameter over c = 0.027-0.5236.
+ONE_PERCENT_CELLS = {"cli": 17.5, "bouzidi": 17.5, "halfway": math.inf}
+ADVISED_CELLS = 18.0  # the resolution advised in the warning gives at least this
+# With TRT, steps to converge grow as tau -> 1/2 (about 0.5 / (tau - 0.5) times those at
+# tau = 1): below this a SlowConvergenceWarning says so.  Measured fewest steps (24^3,
+# tolerance 1e-5): tau = 1 in a 40-sphere periodic bed (200 steps; 650 at tau = 0.6) and
+# in the pressure drive, tau = 2-4 in dilute sphere arrays.
+NEAR_HALF = 0.6
+FASTEST_TAU = 1.0
+
+
+class ResolutionWarning(UserWarning):
+    """The spheres are resolved by fewer cells per diameter than the accuracy study needs
+    for 1 % on k (``ONE_PERCENT_CELLS``)."""
+
+
+class SlowConvergenceWarning(UserWarning):
+    """tau is near 1/2 (slow convergence; with BGK also near the stability limit), or the
+    run stopped at ``max_steps`` before converging."""
 # internal grid has the flow along its z axis: transpose (z, y, x) arrays by these axes
 _PERM = {"z": (0, 1, 2), "y": (1, 0, 2), "x": (2, 1, 0)}
 
@@ -42,7 +67,11 @@ class LBMSolver(porosim.Solver):
     Parameters
     ----------
     resolution : int
-        Cells along the longest side of the domain (>= 4).
+        Cells along the longest side of the domain (>= 4).  Below ``ONE_PERCENT_CELLS``
+        cells per (Sauter mean) sphere diameter - 17.5 with ``cli`` or ``bouzidi``, and always
+        with ``halfway`` - a :class:`ResolutionWarning` names the resolution the accuracy
+        study needs for 1 % (docs/accuracy.md).  A lattice with nothing across the flow to resist
+        it (no solid cell, periodic across) has an infinite permeability: ParameterError.
     axis : {"x", "y", "z"}
         Flow direction.
     collision : {"trt", "bgk"}
@@ -51,7 +80,9 @@ class LBMSolver(porosim.Solver):
         sits at a tau-dependent place (slit error (16 (tau - 1/2)^2 - 3) / (2 h^2 + 1)).
     tau : float
         Relaxation time (> 0.5; viscosity (tau - 1/2)/3 in lattice units).  With TRT it only
-        sets how fast the run converges (larger is faster); the paper uses 1.
+        sets how fast the run converges: tau = 1 takes the fewest steps on packed beds,
+        and below ``NEAR_HALF`` (0.6) a :class:`SlowConvergenceWarning` says so; the paper
+        uses 1.
     tolerance : float
         Convergence: with ``criterion="permeability"``, the estimated remaining relative
         change of k (last change over ``check_every`` steps, extrapolated geometrically);
@@ -59,7 +90,9 @@ class LBMSolver(porosim.Solver):
         paper's 1e-4).
     criterion : {"permeability", "paper"}
     max_steps : int
-        Stop there; the result then has ``converged = 0`` and a warning is issued.
+        Stop there; the result then has ``converged = 0`` and a warning gives the estimated
+        remaining change of k.  A negative, non-finite or still-growing k is a
+        divergence: :class:`porosim.errors.ConvergenceError` says what was seen.
     precision : {"float64", "float32"}
         Population storage; float32 stores f - w so that it keeps about 1e-6 accuracy.
     threads : int or None
@@ -178,9 +211,67 @@ class LBMSolver(porosim.Solver):
                                  f"periodic along axis={self.axis!r}; use drive='pressure'")
         return self.drive
 
+    def _check_lattice(self, packing, dx, solid, radii, periodic, drive):
+        """Refuse an infinite permeability; warn about an under-resolved or slow run."""
+        walls = drive == "pressure" or not all(periodic[a] for a in range(3)
+                                               if _AXES[a] != self.axis)
+        if not solid.any() and not walls:
+            across = [a for a in _AXES if a != self.axis]
+            why = ("the packing has no spheres" if len(radii) == 0 else
+                   f"no cell centre of the {solid.shape[2]} x {solid.shape[1]} x {solid.shape[0]} "
+                   f"lattice lies inside a sphere (largest diameter {2 * float(np.max(radii)):.3g} "
+                   f"cells at resolution={self.resolution})")
+            raise ParameterError(f"packing is invalid for lbm: its permeability along "
+                                 f"axis={self.axis!r} is infinite, nothing resists the flow: {why}, "
+                                 f"and the domain is periodic across the flow ({across[0]} and "
+                                 f"{across[1]}), so there are no walls; give it spheres"
+                                 + (" or a finer resolution" if len(radii) else "")
+                                 + " or walls across the flow")
+        if len(radii):
+            d = 2.0 * radii  # diameters in cells
+            d32 = float(np.sum(d ** 3) / np.sum(d ** 2))
+            need = ONE_PERCENT_CELLS[self.boundary]
+            if d32 < need:
+                lengths = np.asarray(packing.domain.bounds[1], float) - np.asarray(
+                    packing.domain.bounds[0], float)
+                res = int(math.ceil(ADVISED_CELLS / d32 * self.resolution))
+                if self.boundary == "halfway":
+                    study = ("half-way bounce-back stays above 1 % error on k at every resolution "
+                             "of the accuracy study (docs/accuracy.md: 1.7-2.8 % from 24 to 36 cells "
+                             "per diameter); boundary='cli' reaches 1 % from 17.9 cells per diameter"
+                             f" (resolution >= {res} here)")
+                else:
+                    study = ("the accuracy study (docs/accuracy.md, boundary='cli') reaches 1 % on k "
+                             f"from 17.9 cells per diameter, i.e. resolution >= {res} here; it "
+                             "measured 1.0 % at 11.9, 3.8 % at 8.9 and 10 % at 6")
+                warnings.warn(f"lbm: the spheres are {d32:.3g} cells across (Sauter mean diameter "
+                              f"{d32 * dx:.4g} m, lattice spacing {dx:.4g} m at resolution="
+                              f"{self.resolution} over {float(lengths.max()):.4g} m): {study}",
+                              ResolutionWarning, stacklevel=4)
+        if self.tau < NEAR_HALF:
+            if self.collision == "trt":
+                msg = (f"tau={self.tau} is near 1/2: with collision='trt' k does not depend on tau, "
+                       f"only the number of steps does (about {0.5 / (self.tau - 0.5):.3g} times "
+                       f"those at tau={FASTEST_TAU:g}, which converges fastest on packed beds)")
+            else:
+                msg = (f"tau={self.tau} is near 1/2, the stability limit of collision='bgk': the run "
+                       f"is slow (about {0.5 / (self.tau - 0.5):.3g} times the steps at tau=1) and "
+                       "may diverge; collision='trt' gives a tau-independent k, fastest at "
+                       f"tau={FASTEST_TAU:g}")
+            warnings.warn(f"lbm: {msg}", SlowConvergenceWarning, stacklevel=4)
+
+    def _diverged(self, why, dx):
+        hint = ""
+        if self.tau < NEAR_HALF:
+            hint = (f"; tau={self.tau} is near the stability limit 1/2: use tau={FASTEST_TAU:g}"
+                    + (" or collision='trt'" if self.collision == "bgk" else ""))
+        return ConvergenceError(f"lbm diverged: {why} (collision={self.collision!r}, tau={self.tau}, "
+                                f"resolution={self.resolution}){hint}")
+
     def _run(self, packing, effects, progress):
         dx, shape, solid, (centres, radii), periodic = self.grid(packing)
         drive = self._choose_drive(periodic)
+        self._check_lattice(packing, dx, solid, radii, periodic, drive)
         perm = _PERM[self.axis]
         # internal frame: flow along internal z; (x, y, z) component order of that frame
         order = {"z": [0, 1, 2], "y": [0, 2, 1], "x": [2, 1, 0]}[self.axis]
@@ -228,14 +319,16 @@ class LBMSolver(porosim.Solver):
                 result = solve(problem, force=force, drho=drho, sample=sample,
                                tolerance=self.tolerance, criterion=self.criterion,
                                max_steps=self.max_steps, check_every=self.check_every,
-                               progress=progress)
+                               progress=progress, k_scale=dx * dx, k_unit="m2")
             except Diverged as exc:
-                raise ConvergenceError(f"lbm diverged: {exc} (collision={self.collision!r}, "
-                                       f"tau={self.tau}, resolution={self.resolution})") from exc
+                raise self._diverged(str(exc), dx) from exc
+            k_last = result["permeability"]
+            if not (math.isfinite(k_last) and k_last > 0):
+                raise self._diverged(f"k = {k_last * dx * dx:.6g} m2 after {result['steps']} steps "
+                                     "although the pores connect the ends: a permeability must be "
+                                     "> 0", dx)
             if not result["converged"]:
-                warnings.warn(f"lbm: not converged after max_steps={self.max_steps} steps "
-                              f"(last k = {result['permeability'] * dx * dx:.6g} m2); raise "
-                              "max_steps or tolerance", stacklevel=3)
+                warnings.warn(self._not_converged(result, dx), SlowConvergenceWarning, stacklevel=3)
             result["streaming"] = problem.streaming
             rho, u = problem.fields(force if drive == "force" else 0.0)
         else:
@@ -245,6 +338,21 @@ class LBMSolver(porosim.Solver):
             u = np.zeros((3,) + isolid.shape)
         return self._dataset(packing, dx, solid, porosity, drive, sample, nb, perm, order,
                              rho, u, result, force, nu, mean_d, connected)
+
+    def _not_converged(self, result, dx):
+        k = result["permeability"]
+        hist = result["history_k"]
+        msg = (f"lbm: not converged after max_steps={self.max_steps} steps (last k = {k * dx * dx:.6g} "
+               "m2")
+        if len(hist) >= 3:
+            from .engine import remaining_change
+            msg += (f", estimated remaining change {remaining_change(hist) / abs(k):.2g} of k against "
+                    f"tolerance={self.tolerance:g}")
+        msg += "); raise max_steps or tolerance"
+        if self.tau < NEAR_HALF:
+            msg += (f", or use tau={FASTEST_TAU:g}" + (" (with TRT k does not depend on tau)"
+                                                      if self.collision == "trt" else ""))
+        return msg
 
     # ------------------------------------------------------------------------------------
     def _dataset(self, packing, dx, solid, porosity, drive, sample, nb, perm, order, rho, u,

@@ -12,4 +12,12 @@ except ImportError:  # pragma: no cover
     class ConvergenceError(PorosimError):
         """A run diverged, produced NaN or did not converge."""
 
-__all__ = ["ParameterError", "ConvergenceError", "PorosimError"]
+
+
+class EffectWarning(UserWarning):
+    """Issued when a requested effect cannot act on the packing (no contacts for
+    ``conduction`` or ``bonding``, a beam that never reaches a sphere, a zero coefficient):
+    the run is valid but that effect contributes nothing."""
+
+
+__all__ = ["ParameterError", "ConvergenceError", "PorosimError", "EffectWarning"]

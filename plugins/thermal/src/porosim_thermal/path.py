@@ -44,22 +44,30 @@ class LaserPath:
 
     def __init__(self, points, speed: float, *, start_time: float = 0.0, on=None,
                  jump_speed: float | None = None):
-        pts = np.asarray(points, dtype=float)
-        if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) < 2:
-            raise ParameterError(f"points={pts.shape} is invalid: must be an (M, 2) array with M >= 2")
+        try:
+            pts = None if isinstance(points, (str, bytes)) else np.asarray(points, dtype=float)
+        except (TypeError, ValueError):
+            pts = None
+        if pts is None or pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) < 2:
+            shape = "not numeric" if pts is None else f"shape {pts.shape}"
+            raise ParameterError(f"points={points!r} is invalid ({shape}): must be an (M, 2) array "
+                                 "of numbers (m) with M >= 2")
         if not np.all(np.isfinite(pts)):
             raise ParameterError("points is invalid: must be finite")
         pts = pts[:, :2]
         speed = _positive("speed", speed)
         jump = speed if jump_speed is None else _positive("jump_speed", jump_speed)
-        start_time = float(start_time)
-        if not math.isfinite(start_time) or start_time < 0:
+        start_time = _finite("start_time", start_time)
+        if start_time < 0:
             raise ParameterError(f"start_time={start_time!r} is invalid: must be >= 0")
         nseg = len(pts) - 1
         if on is None:
             on_arr = np.ones(nseg, dtype=bool)
         else:
-            on_arr = np.asarray(on, dtype=bool).reshape(-1)
+            on_arr = np.asarray(on).reshape(-1)
+            if on_arr.dtype != bool:
+                raise ParameterError(f"on={on!r} is invalid: must be a sequence of True/False, one "
+                                     f"per segment ({nseg})")
             if len(on_arr) != nseg:
                 raise ParameterError(f"on has {len(on_arr)} entries: must have one per segment ({nseg})")
         lengths = np.linalg.norm(pts[1:] - pts[:-1], axis=1)
@@ -84,41 +92,73 @@ class LaserPath:
     def spot(cls, point, duration: float, *, start_time: float = 0.0) -> "LaserPath":
         """A beam that stays at ``point`` (m) for ``duration`` (s) from ``start_time``."""
         duration = _positive("duration", duration)
+        p = _xy("point", point)
+        start_time = _finite("start_time", start_time)
+        if start_time < 0:
+            raise ParameterError(f"start_time={start_time!r} is invalid: must be >= 0")
         self = cls.__new__(cls)
-        p = np.asarray(point, float).reshape(-1)[:2]
-        self._init(p[None], p[None], [float(start_time)], [float(start_time) + duration], [True])
+        self._init(p[None], p[None], [start_time], [start_time + duration], [True])
         self.points = np.vstack([p, p])
         self.speed = 0.0
         self.jump_speed = None
-        self.start_time = float(start_time)
+        self.start_time = start_time
         self.on = np.array([True])
         self._spot_duration = duration
         return self
 
     @classmethod
     def from_dict(cls, d: dict) -> "LaserPath":
-        """Build from :meth:`as_dict` output, or from ``{"raster": {...keywords of raster}}``."""
+        """Build from :meth:`as_dict` output, or from ``{"raster": {...keywords of raster}}``
+        or ``{"spot": {"point": (x, y), "duration": s}}``.
+
+        Keys are checked first: a missing or unknown one raises ParameterError naming the
+        table and listing the keys it takes.
+        """
+        if not isinstance(d, dict):
+            raise ParameterError(f"path={d!r} is invalid: must be a dict")
         d = dict(d)
         d.pop("@class", None)
         d.pop("@module", None)
         if "raster" in d:
-            return raster(**d["raster"])
+            _keys("path", d, required=("raster",), optional=())
+            args = _table("path.raster", d["raster"], required=_RASTER_REQUIRED,
+                          optional=_RASTER_OPTIONAL)
+            return raster(**args)
         if "spot" in d:
-            s = d["spot"]
+            _keys("path", d, required=("spot",), optional=())
+            s = _table("path.spot", d["spot"], required=("point", "duration"),
+                       optional=("start_time",))
             return cls.spot(s["point"], s["duration"], start_time=s.get("start_time", 0.0))
+        _keys("path", d, required=("points", "speed"), optional=("start_time", "on", "jump_speed"),
+              forms=' (or a {"raster": {...}} or {"spot": {...}} table)')
         return cls(d["points"], d["speed"], start_time=d.get("start_time", 0.0), on=d.get("on"),
                    jump_speed=d.get("jump_speed"))
 
     @classmethod
     def coerce(cls, value, speed: float | None = None) -> "LaserPath":
-        """Accept a LaserPath, a dict (see :meth:`from_dict`) or a sequence of points."""
+        """Accept a LaserPath, a dict (see :meth:`from_dict`) or a sequence of (x, y) points (m).
+
+        Anything else (a string, a number, a ragged list ...) raises ParameterError naming
+        ``path`` and the accepted forms.
+        """
         if isinstance(value, LaserPath):
             return value
         if isinstance(value, dict):
             return cls.from_dict(value)
         if speed is None:
             raise ParameterError("scan_speed is required when path is a list of points")
-        return cls(value, speed)
+        must = ("must be a LaserPath, a dict (LaserPath.as_dict() output, {'raster': {...}} or "
+                "{'spot': {...}}), a sequence of (x, y) points in m, or None")
+        if isinstance(value, (str, bytes)) or np.ndim(value) == 0:
+            raise ParameterError(f"path={value!r} is invalid: {must}")
+        try:
+            pts = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(f"path={value!r} is invalid: {must}") from None
+        if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) < 2:
+            raise ParameterError(f"path={value!r} is invalid: a sequence of points must have shape "
+                                 f"(M, 2) with M >= 2, got shape {pts.shape}")
+        return cls(pts, speed)
 
     def as_dict(self) -> dict:
         if getattr(self, "_spot_duration", None) is not None:
@@ -182,9 +222,60 @@ def _positive(name, value):
         v = float(value)
     except (TypeError, ValueError):
         raise ParameterError(f"{name}={value!r} is invalid: must be a positive number") from None
-    if not (math.isfinite(v) and v > 0):
+    if isinstance(value, bool) or not (math.isfinite(v) and v > 0):
         raise ParameterError(f"{name}={value!r} is invalid: must be a positive finite number")
     return v
+
+
+_RASTER_REQUIRED = ("center", "side", "hatch")
+_RASTER_OPTIONAL = ("speed", "angle", "serpentine", "turns_on", "jump_speed", "start_time", "layers")
+
+
+def _keys(name, d, *, required, optional, forms=""):
+    """Refuse a table with a missing or unknown key, naming it and listing the keys taken."""
+    missing = [k for k in required if k not in d]
+    unknown = [k for k in d if k not in required and k not in optional]
+    if missing or unknown:
+        what = "; ".join(x for x in (
+            f"missing {', '.join(map(repr, missing))}" if missing else "",
+            f"unknown {', '.join(map(repr, unknown))}" if unknown else "") if x)
+        opt = f", optional {', '.join(optional)}" if optional else ""
+        raise ParameterError(f"{name}={d!r} is invalid ({what}): must have the keys "
+                             f"{', '.join(required)}{opt}{forms}")
+
+
+def _table(name, value, *, required, optional):
+    if not isinstance(value, dict):
+        raise ParameterError(f"{name}={value!r} is invalid: must be a table (dict) of keywords "
+                             f"{', '.join(required + optional)}")
+    _keys(name, value, required=required, optional=optional)
+    return dict(value)
+
+
+def _finite(name, value):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}={value!r} is invalid: must be a finite number") from None
+    if isinstance(value, bool) or not math.isfinite(v):
+        raise ParameterError(f"{name}={value!r} is invalid: must be a finite number")
+    return v
+
+
+def _flag(name, value):
+    if not isinstance(value, (bool, np.bool_)):
+        raise ParameterError(f"{name}={value!r} is invalid: must be True or False")
+    return bool(value)
+
+
+def _xy(name, value):
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        arr = None
+    if isinstance(value, (str, bytes)) or arr is None or arr.size not in (2, 3) or not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name}={value!r} is invalid: must be a point (x, y) of finite numbers (m)")
+    return arr[:2]
 
 
 def raster(center: Sequence[float], side, hatch: float, speed: float = 1.0, *,
@@ -221,12 +312,19 @@ def raster(center: Sequence[float], side, hatch: float, speed: float = 1.0, *,
     >>> int(p.seg_on.sum())   # five hatch lines
     5
     """
-    w, h = (float(side), float(side)) if np.ndim(side) == 0 else (float(side[0]), float(side[1]))
-    w = _positive("side", w)
-    h = _positive("side", h)
+    center = _xy("center", center)
+    if isinstance(side, (str, bytes)) or np.ndim(side) == 0:
+        w = h = _positive("side", side)
+    elif np.shape(side) == (2,):
+        w, h = _positive("side", side[0]), _positive("side", side[1])
+    else:
+        raise ParameterError(f"side={side!r} is invalid: must be a length (m) or (width, height)")
     hatch = _positive("hatch", hatch)
     speed = _positive("speed", speed)
-    if int(layers) < 1:
+    angle = _finite("angle", angle)
+    serpentine = _flag("serpentine", serpentine)
+    turns_on = _flag("turns_on", turns_on)
+    if isinstance(layers, bool) or not isinstance(layers, (int, np.integer)) or layers < 1:
         raise ParameterError(f"layers={layers!r} is invalid: must be an integer >= 1")
     n = int(math.floor(h / hatch + 1e-9)) + 1
     offs = (np.arange(n) - (n - 1) / 2.0) * hatch
@@ -244,7 +342,7 @@ def raster(center: Sequence[float], side, hatch: float, speed: float = 1.0, *,
     pts = np.asarray(pts, float)
     c, s = math.cos(angle), math.sin(angle)
     rot = np.array([[c, -s], [s, c]])
-    pts = pts @ rot.T + np.asarray(center, float)[:2]
+    pts = pts @ rot.T + center
     return LaserPath(pts, speed, start_time=start_time, on=on, jump_speed=jump_speed)
 
 

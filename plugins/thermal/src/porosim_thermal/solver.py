@@ -13,6 +13,7 @@ Units: SI throughout (m, s, K, kg, W, J).
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any
 
 import networkx as nx
@@ -22,13 +23,13 @@ import xarray as xr
 import porosim
 from porosim.validate import check_choice, check_int, check_positive
 
-from ._errors import ParameterError
+from ._errors import EffectWarning, ParameterError
 from .assembly import Network
 from .integrate import INTEGRATORS, Physics, integrate
 from .path import LaserPath, raster
 from .source import Source, beam_source
 
-__all__ = ["ThermalSolver", "bond_graph", "section52_path", "SIGMA"]
+__all__ = ["ThermalSolver", "bond_graph", "section52_path", "SIGMA", "EffectWarning"]
 
 SIGMA = 5.670374419e-8  # Stefan–Boltzmann constant, W/(m2 K4)
 
@@ -121,12 +122,19 @@ class ThermalSolver(porosim.Solver):
         Melting of the ``melting`` effect (316L: 1658 K, 1723 K, 2.7e5 J/kg); apparent heat
         capacity c_p + L / (T_l - T_s) between solidus and liquidus.
     fixed_spheres : sequence of int, bool mask or None
-        Spheres held at their initial temperature (e.g. a cold base plate).
+        Spheres held at their initial temperature (e.g. a cold base plate): sphere indices
+        or a boolean mask with one entry per sphere.
     initial_temperature : float or None
         Uniform start temperature (K); default ``packing.arrays["temperature"]`` if present,
         else the ambient.
     contact_tolerance : float or None
-        Gap (m) up to which two spheres touch; default the packing's.
+        Gap (m, >= 0, at most the mean sphere diameter) up to which two spheres touch;
+        default the packing's.  ``conduction`` and ``bonding`` act only on touching pairs:
+        with none, an :class:`EffectWarning` names the smallest gap in the bed.
+
+    A requested effect that cannot act on the packing (no contacts, a beam that never comes
+    within ``laser_radius`` of a sphere before ``duration``, a zero coefficient, bonding
+    that no sphere can reach) gives an :class:`EffectWarning` before the run.
     max_steps : int
         Refuse runs that would need more steps than this.
     """
@@ -204,11 +212,11 @@ class ThermalSolver(porosim.Solver):
                                  f"solidus_temperature={solidus_temperature!r}")
         self.latent_heat = check_positive("latent_heat", latent_heat, allow_zero=True)
         self.fixed_spheres = fixed_spheres
+        self._fixed = _check_fixed(fixed_spheres)
         self.initial_temperature = (None if initial_temperature is None else
                                     check_positive("initial_temperature", initial_temperature))
         if contact_tolerance is not None:
-            from porosim.validate import check_real
-            contact_tolerance = check_real("contact_tolerance", contact_tolerance)
+            contact_tolerance = check_positive("contact_tolerance", contact_tolerance, allow_zero=True)
         self.contact_tolerance = contact_tolerance
         self.max_steps = check_int("max_steps", max_steps, minimum=1)
         self._bonds = None
@@ -252,18 +260,29 @@ class ThermalSolver(porosim.Solver):
     # ---------------------------------------------------------------------------- helpers
     def _fixed_mask(self, n: int) -> np.ndarray:
         fixed = np.zeros(n, bool)
-        if self.fixed_spheres is None:
+        if self._fixed is None:
             return fixed
-        arr = np.asarray(self.fixed_spheres)
+        arr = self._fixed
         if arr.dtype == bool:
             if arr.shape != (n,):
-                raise ParameterError(f"fixed_spheres mask has shape {arr.shape}: must be ({n},)")
+                raise ParameterError(f"fixed_spheres mask has shape {arr.shape}: must be ({n},), one "
+                                     "entry per sphere")
             return arr.copy()
-        idx = arr.astype(np.int64).ravel()
-        if len(idx) and (idx.min() < -n or idx.max() >= n):
-            raise ParameterError(f"fixed_spheres={self.fixed_spheres!r} is invalid: indices must be in [0, {n})")
-        fixed[idx] = True
+        if len(arr) and (arr.min() < -n or arr.max() >= n):
+            raise ParameterError(f"fixed_spheres={self.fixed_spheres!r} is invalid: indices "
+                                 f"must be in [-{n}, {n}) for this packing of {n} spheres")
+        fixed[arr] = True
         return fixed
+
+    def _check_contacts(self, packing, r) -> float | None:
+        """The contact tolerance to use; refuses one wider than the mean diameter (every
+        near pair would conduct, and the pair search would grow as N^2)."""
+        tol = self.contact_tolerance
+        if tol is not None and tol > 2.0 * float(r.mean()):
+            raise ParameterError(f"contact_tolerance={tol!r} is invalid for this packing: must be <= "
+                                 f"the mean sphere diameter ({2.0 * float(r.mean()):.4g} m); it is a "
+                                 "gap up to which two spheres count as touching")
+        return tol
 
     def _conductances(self, packing, i, j, gap, r_avg):
         if self.contact_model == "seed":
@@ -281,6 +300,29 @@ class ThermalSolver(porosim.Solver):
             a[ov] = np.sqrt(np.maximum(ri[ov] ** 2 - x ** 2, 0.0))
         a = np.maximum(a, self.contact_radius_ratio * reff)
         return 2.0 * self.solid_conductivity * a
+
+    def _warn_idle_effects(self, effects, kb, k, T0, heated) -> None:
+        """EffectWarning for each requested effect whose coefficient makes it do nothing."""
+        idle = []
+        if "laser" in effects and self.laser_power * self.absorptivity == 0:
+            idle.append(("laser", f"laser_power x absorptivity = {self.laser_power} x "
+                                  f"{self.absorptivity} = 0 W"))
+        if "conduction" in effects and len(k) and not np.any(k > 0):
+            idle.append(("conduction", "every contact conductance is 0 W/K (contact_conductance or "
+                                       "solid_conductivity is 0)"))
+        if "convection" in effects and not np.any(np.asarray(kb) > 0):
+            idle.append(("convection", "the convection conductance k_b is 0 W/K "
+                                       "(convection_conductance or gas_conductivity is 0)"))
+        if "radiation" in effects and self.emissivity == 0:
+            idle.append(("radiation", "emissivity=0"))
+        if ("bonding" in effects and not (heated and self.laser_power * self.absorptivity > 0)
+                and float(np.max(T0)) < self.sintering_temperature):
+            idle.append(("bonding", f"no heat source and every sphere starts below "
+                                    f"sintering_temperature={self.sintering_temperature} K "
+                                    f"(hottest {float(np.max(T0)):.6g} K): no sphere can reach it"))
+        for effect, why in idle:
+            warnings.warn(f"thermal: the effect {effect!r} cannot act on this run: {why}",
+                          EffectWarning, stacklevel=5)
 
     def default_dt(self, duration: float, laser: bool) -> float:
         """The implicit default step: a tenth of the beam-radius crossing time, at most duration/200."""
@@ -311,7 +353,10 @@ class ThermalSolver(porosim.Solver):
                   else self.convection_conductance)
         need_pairs = "conduction" in effects or "bonding" in effects
         if need_pairs:
-            i, j, gap = packing.contact_pairs(self.contact_tolerance)
+            tol = self._check_contacts(packing, r)
+            i, j, gap = packing.contact_pairs(tol)
+            if len(i) == 0:
+                _warn_no_contacts(packing, effects, tol, r)
         else:
             i = j = np.zeros(0, np.int64)
             gap = np.zeros(0)
@@ -346,8 +391,11 @@ class ThermalSolver(porosim.Solver):
             src = beam_source(path, pos, r, laser_power=self.laser_power, laser_radius=self.laser_radius,
                               absorptivity=self.absorptivity, laser_model=self.laser_model,
                               beam_selection=self.beam_selection, free=free, t_end=duration)
+            if len(src.iv_part) == 0:
+                _warn_beam_misses(packing, path, free, duration, self.laser_radius)
         else:
             src = Source.none(n)
+        self._warn_idle_effects(effects, kb, k, T0, path is not None)
         ph = Physics(
             hr=self.emissivity * SIGMA * 4 * math.pi * r ** 2 if "radiation" in effects else None,
             mL=(4.0 / 3.0 * math.pi * self.density * r ** 3 * self.latent_heat) if "melting" in effects else None,
@@ -464,6 +512,62 @@ class ThermalSolver(porosim.Solver):
             ds.attrs["warning"] = ("Crank-Nicolson step above twice the explicit monotone limit: "
                                    "stiff spheres may oscillate around their neighbours' temperature")
         return ds
+
+
+def _check_fixed(value):
+    """``fixed_spheres``: None, sphere indices (int array) or a boolean mask (checked
+    against the packing's size at run time)."""
+    if value is None:
+        return None
+    must = ("must be None, a sequence of sphere indices (integers) or a boolean mask with one "
+            "entry per sphere")
+    if isinstance(value, (str, bytes, dict)) or np.ndim(value) != 1:
+        raise ParameterError(f"fixed_spheres={value!r} is invalid: {must}")
+    arr = np.asarray(value)
+    if arr.dtype == bool:
+        return arr.copy()
+    if arr.size == 0:
+        return np.zeros(0, np.int64)
+    if arr.dtype.kind not in "iu":
+        raise ParameterError(f"fixed_spheres={value!r} is invalid: {must}")
+    return arr.astype(np.int64)
+
+
+def _smallest_gap(packing, r) -> float | None:
+    """Smallest surface gap (m) in the bed within one mean diameter, or None."""
+    i, j, gap = packing.contact_pairs(2.0 * float(r.mean()))
+    return float(gap.min()) if len(gap) else None
+
+
+def _warn_no_contacts(packing, effects, tol, r) -> None:
+    which = [e for e in ("conduction", "bonding") if e in effects]
+    used = packing.default_tolerance() if tol is None else tol
+    origin = (f"the packing's default, from packer {packing.info.get('packer', '?')!r}" if tol is None
+              else "contact_tolerance")
+    g = _smallest_gap(packing, r)
+    hint = (f"the closest pair has a gap of {g:.4g} m: pass contact_tolerance >= {g:.4g} to count "
+            "it as a contact" if g is not None else
+            "no two spheres are within a mean diameter of each other")
+    warnings.warn(f"thermal: the effect(s) {', '.join(map(repr, which))} cannot act on this packing: "
+                  f"no two spheres touch at a gap tolerance of {used:.4g} m ({origin}); {hint}",
+                  EffectWarning, stacklevel=5)
+
+
+def _warn_beam_misses(packing, path, free, duration, laser_radius) -> None:
+    xy = np.asarray(packing.positions, float)[:, :2]
+    pts = np.vstack([path.p0, path.p1])
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    plo, phi = pts.min(axis=0), pts.max(axis=0)
+    why = (f"the beam path (x {plo[0]:.4g}..{phi[0]:.4g} m, y {plo[1]:.4g}..{phi[1]:.4g} m, "
+           f"{path.start_time:.4g}..{path.end_time:.4g} s) never comes within laser_radius="
+           f"{laser_radius:.4g} m of a sphere centre (x {lo[0]:.4g}..{hi[0]:.4g} m, y "
+           f"{lo[1]:.4g}..{hi[1]:.4g} m)")
+    if not np.all(free):
+        why += " that is not fixed"
+    if duration < path.end_time:
+        why += f" before duration={duration:.4g} s"
+    warnings.warn(f"thermal: the effect 'laser' cannot act on this packing: {why}; no energy is "
+                  "absorbed", EffectWarning, stacklevel=5)
 
 
 def _version() -> str:
