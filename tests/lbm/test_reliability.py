@@ -196,18 +196,15 @@ def test_growing_histories_are_divergent(factor, oscillate, n_checks):
     assert _divergence(list(k), 3, at_end=True, settled=True) is not None
 
 
-def test_still_growing_history_is_a_convergence_error(monkeypatch):
-    """The solver turns the engine's verdict into a ConvergenceError with what was seen."""
+def test_still_growing_k_at_max_steps_is_a_convergence_error():
+    """BGK at tau = 0.5001 stopped at 2000 steps, before k turns negative (at 2400): k grew
+    eightfold over the last third of the run - a divergence, not "not converged"."""
     p, a = sc_array(0.216)
-    real = engine.solve
-
-    def growing(problem, **kw):
-        kw["max_steps"] = 600
-        r = real(problem, **kw)  # a short real run, then a history that keeps growing
-        raise engine.Diverged(_divergence([1.0 * 1.5 ** i for i in range(12)], 3, at_end=True))
-    monkeypatch.setattr(lbm_solver, "solve", growing)
-    with pytest.raises(ConvergenceError, match=r"still growing.*collision='trt'"):
-        porosim.solver("lbm", resolution=8, tau=1.0).run(p)
+    s = porosim.solver("lbm", resolution=8, collision="bgk", tau=0.5001, max_steps=2000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SlowConvergenceWarning)
+        with pytest.raises(ConvergenceError, match=r"still growing.*m2.*max_steps=2000"):
+            s.run(p)
 
 
 def test_a_negative_final_k_is_never_returned(monkeypatch):

@@ -174,7 +174,12 @@ class ThermalSolver(porosim.Solver):
         if isinstance(output_times, (int, np.integer)) and not isinstance(output_times, bool):
             self.output_times = check_int("output_times", output_times, minimum=1)
         else:
-            arr = np.asarray(output_times, float).ravel()
+            try:
+                bad = (isinstance(output_times, (bool, str, bytes, dict)) or np.ndim(output_times) != 1
+                       or np.asarray(output_times).dtype == bool)
+                arr = np.zeros(0) if bad else np.asarray(output_times, float).ravel()
+            except (TypeError, ValueError):
+                arr = np.zeros(0)
             if arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr < 0):
                 raise ParameterError(f"output_times={output_times!r} is invalid: must be an integer "
                                      ">= 1 or a sequence of times >= 0")
