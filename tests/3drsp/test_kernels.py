@@ -48,8 +48,7 @@ def test_gather_equals_all_images(seed, n, per, reach):
     lpos = np.empty((4096, 3))
     lrad = np.empty(4096)
     lidx = np.empty(4096, np.int64)
-    m = K._gather(x, reach, 0, eng.pos, eng.rad, eng.cells, eng.ccount, eng.lo, eng.L,
-                  eng.csize, eng.gdim, eng.per, lpos, lrad, lidx)
+    m = K._gather(x, reach, 0, eng.spheres(), K.Local(lpos, lrad, lidx))
     got = sorted((int(lidx[k]), tuple(np.round(lpos[k], 12))) for k in range(m))
     assert got == gather_twin(x, reach, 0, eng.pos[:eng.n], eng.rad[:eng.n], L, per)
 
@@ -113,9 +112,7 @@ def test_attempt_finds_exactly_the_free_centres(seed, n, periodic, r):
     lpos = np.empty((4096, 3))
     lrad = np.empty(4096)
     lidx = np.empty(4096, np.int64)
-    k = K._attempt(i, r, eng.pos, eng.rad, eng.cells, eng.ccount, eng.lo, eng.L, eng.csize,
-                   eng.gdim, eng.per, eng.walls, eng.obst, eng.cplanes, np.zeros((2, 2), np.int64),
-                   0, eng.delta, eng.rmax, eng.margin, eng.ovl, eng.atol, 0.0, lpos, lrad, lidx, out)
+    k = K._attempt(i, r, 0.0, eng.spheres(), eng.region(), eng.tol, K.Local(lpos, lrad, lidx), out)
     got = out[:k]
     want = attempt_twin(eng, i, r, eng.delta)
     key = lambda a: sorted(map(tuple, np.round(a, 7)))  # noqa: E731

@@ -18,7 +18,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from porosim_rsa import _driver as D
-from porosim_rsa import _kernel as K
+from porosim_rsa import _kernels as K
 
 
 # --- twins ------------------------------------------------------------------------------
@@ -105,15 +105,14 @@ def test_overlaps_matches_all_pairs(case):
     pos = lo + rng.random((n, 3)) * L
     index = D.plan_index(r_max, r_max / ratio, L)
     nxt = np.empty(n, np.int64)
-    K._build(n, pos, rad, nxt, index.head, index.lev_off, index.lev_n, index.lev_h,
-             index.lev_R, index.lev_cnt, lo)
+    sph = K.Spheres(pos, rad, nxt)
+    K._build(n, sph, index.grid, lo)
     assert index.lev_cnt.sum() == n
-    perr = np.array(per, np.bool_)
+    box = K.Cuboid(lo, L, np.array(per, np.bool_), np.zeros(3))
     for _ in range(40):
         c = lo + rng.random(3) * L
         r = rng.uniform(r_max / ratio, r_max)
-        got = K._overlaps(c[0], c[1], c[2], r, pos, rad, nxt, index.head, index.lev_off,
-                          index.lev_n, index.lev_h, index.lev_R, index.lev_cnt, lo, L, perr)
+        got = K._overlaps(c[0], c[1], c[2], r, sph, index.grid, box)
         assert got == overlaps_twin(c, r, pos, rad, L, per)
 
 
@@ -233,7 +232,7 @@ def test_marked_voxels_lie_wholly_within_the_exclusion_ball(case):
         return
     c = lo + rng.random(3) * L
     rj = rng.uniform(r_lo, r_max)
-    K._mark(c[0], c[1], c[2], rj, vx.bits, vx.n, vx.s, lo, np.array(per), r_lo, 0.0)
+    K._mark(c[0], c[1], c[2], rj, vx.bitmap(0.0), lo, np.array(per))
     bits = np.unpackbits(vx.bits, bitorder="little")[: int(np.prod(vx.n))].reshape(tuple(vx.n))
     idx = np.argwhere(bits)
     for corner in itertools.product((0, 1), repeat=3):

@@ -12,6 +12,7 @@ import scipy.stats
 from hypothesis import given
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
+from scipy.spatial.distance import pdist, squareform
 
 import porosim
 from porosim import units
@@ -80,7 +81,12 @@ def test_design_example_and_info():
         assert info[key] >= 0
     assert_no_overlap(p)
     assert_inside(p)
-    assert isinstance(p.contacts().number_of_nodes(), int)
+    # the contact graph: one node per sphere, an edge exactly where the gap <= tolerance
+    g = p.contacts()
+    assert g.number_of_nodes() == len(p)
+    gap = squareform(pdist(p.positions)) - p.radii[:, None] - p.radii[None, :]
+    i, j = np.nonzero(np.triu(gap <= info["contact_tolerance"], 1))
+    assert {tuple(e) for e in map(sorted, g.edges())} == set(zip(i.tolist(), j.tolist()))
 
 
 # --- geometry for any seed and radius law -----------------------------------------------

@@ -133,15 +133,15 @@ def test_source_step_matches_numpy_twin():
     path = raster((5e-4, 5e-4), 6e-4, 5e-5, speed=1.0)
     for model in ("seed", "conserving"):
         src = beam_source(path, pos, r, laser_power=100.0, laser_radius=5e-5, laser_model=model)
-        state = np.zeros(2, np.int64)
-        active = np.zeros(len(src.iv_part), np.int64)
-        idx = np.zeros(len(src.iv_part), np.int64)
-        E = np.zeros(len(src.iv_part))
+        m = len(src.iv_part)
+        idx = np.zeros(m, np.int64)
+        E = np.zeros(m)
+        beam = K.Beam(src.iv_part, src.iv_in, src.iv_out, src.coef, src.Gt, src.Gv, src.use_G,
+                      cursor=np.zeros(2, np.int64), active=np.zeros(m, np.int64), idx=idx, E=E)
         grid = np.linspace(0, path.end_time, 997)
         total = 0.0
         for a, b in zip(grid[:-1], grid[1:]):
-            cnt = K._source_step(a, b, src.iv_part, src.iv_in, src.iv_out, src.coef, src.Gt, src.Gv,
-                                 src.use_G, state, active, idx, E)
+            cnt = K._source_step(a, b, beam)
             got = np.zeros(len(r))
             np.add.at(got, idx[:cnt], E[:cnt])
             np.testing.assert_allclose(got, src.energy(a, b), rtol=1e-9, atol=1e-18)

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from porosim_thermal._errors import ParameterError
+from porosim.errors import ParameterError
 from porosim_thermal.assembly import Network
 from porosim_thermal.integrate import Physics, integrate
 from porosim_thermal.path import LaserPath

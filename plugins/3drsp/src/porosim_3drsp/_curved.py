@@ -22,10 +22,6 @@ BISECT = 34
 ROOT_STEPS = 16
 
 
-def rbar_of(eng):
-    return eng.rbar
-
-
 def face_area(domain, face, rng, n=200_000):
     """The face's area (m2): ``domain.face_area`` if it has one, else a Monte Carlo
     estimate (inside points within a thin shell of the face, divided by its width)."""
@@ -74,8 +70,7 @@ def attempt_curved(eng, domain, i, r, rng, face=None, ctol=np.inf):
     """Free centres (k, 3) of a sphere r touching sphere i, a parent and the boundary."""
     reach = eng.rad[i] + 2 * r + eng.rmax + eng.ovl
     while True:
-        nloc = K._gather(eng.pos[i], reach, i, eng.pos, eng.rad, eng.cells, eng.ccount, eng.lo,
-                         eng.L, eng.csize, eng.gdim, eng.per, eng.lpos, eng.lrad, eng.lidx)
+        nloc = K._gather(eng.pos[i], reach, i, eng.spheres(), eng.local)
         if nloc >= 0:
             break
         eng._lbuf *= 2
@@ -119,7 +114,7 @@ def attempt_curved(eng, domain, i, r, rng, face=None, ctol=np.inf):
         a_out = np.where(ok, a_out, mid)
         side = np.where(ok, 1, -1).astype(np.int8)
         gin, gout = gin_new, gout_new
-        if np.all(np.abs(a_out - a_in) * h[bk] <= 1e-9 * rbar_of(eng)):
+        if np.all(np.abs(a_out - a_in) * h[bk] <= 1e-9 * eng.rbar):
             break
     cands = point(bk, a_in)
     cands = cands[domain.contains(cands, np.full(len(cands), r))]

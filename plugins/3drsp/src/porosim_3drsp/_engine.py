@@ -59,6 +59,7 @@ class Engine:
         self.margin = TINY * self.rbar
         self.ovl = TINY * self.rbar
         self.atol = ATOL * self.rbar
+        self.tol = K.Tolerances(self.delta, self.margin, self.ovl, self.atol)
         self.inside = inside
         self.gdim = np.maximum(1, np.floor(self.L / (2.0 * self.rbar))).astype(np.int64)
         self.csize = self.L / self.gdim
@@ -79,6 +80,20 @@ class Engine:
         self.lpos = np.empty((self._lbuf, 3))
         self.lrad = np.empty(self._lbuf)
         self.lidx = np.empty(self._lbuf, np.int64)
+        self.local = K.Local(self.lpos, self.lrad, self.lidx)
+
+    def spheres(self) -> K.Spheres:
+        """The spheres and their cell list as the kernels take them (arrays shared)."""
+        return K.Spheres(self.pos, self.rad, self.cells, self.ccount, self.lo, self.L,
+                         self.csize, self.gdim, self.per, self.rmax)
+
+    def region(self, req=None) -> K.Region:
+        """Walls, obstacles and centre planes, with the required rows ``req`` ((kind, index)
+        pairs, at most two)."""
+        reqa = np.zeros((2, 2), np.int64)
+        for q, (kind, idx) in enumerate(req or ()):
+            reqa[q] = (kind, idx)
+        return K.Region(self.walls, self.obst, self.cplanes, reqa, len(req) if req else 0)
 
     def add(self, x, r) -> int:
         """Store a sphere (no checks); returns its index."""
@@ -123,20 +138,12 @@ class Engine:
     # --- geometry queries -----------------------------------------------------------
     def attempt(self, i, r, req=None, start=0.0, maxout=1):
         """Free centres (k, 3) for a sphere of radius r tangent to sphere i (and parents)."""
-        reqa = np.zeros((2, 2), np.int64)
-        nreq = 0
-        if req:
-            for q, (kind, idx) in enumerate(req):
-                reqa[q] = (kind, idx)
-            nreq = len(req)
+        reg = self.region(req)
         if self.out.shape[0] != maxout:
             self.out = np.empty((maxout, 3))
         while True:
-            k = K._attempt(int(i), float(r), self.pos, self.rad, self.cells, self.ccount,
-                           self.lo, self.L, self.csize, self.gdim, self.per, self.walls,
-                           self.obst, self.cplanes, reqa, nreq, self.delta, self.rmax,
-                           self.margin, self.ovl, self.atol, float(start),
-                           self.lpos, self.lrad, self.lidx, self.out)
+            k = K._attempt(int(i), float(r), float(start), self.spheres(), reg, self.tol,
+                           self.local, self.out)
             if k >= 0:
                 break
             self._lbuf *= 2
@@ -148,9 +155,7 @@ class Engine:
         """Whether a sphere (x, r) fits where it is (no overlap, inside the region)."""
         x = np.asarray(x, float)
         while True:
-            k = K._is_free(x, float(r), self.pos, self.rad, self.cells, self.ccount, self.lo,
-                           self.L, self.csize, self.gdim, self.per, self.walls, self.obst,
-                           self.rmax, self.ovl, self.lpos, self.lrad, self.lidx)
+            k = K._is_free(x, float(r), self.spheres(), self.region(), self.tol, self.local)
             if k >= 0:
                 break
             self._lbuf *= 2
@@ -186,12 +191,16 @@ class Engine:
         maxout = 8 if self.inside is not None else 1
         us = rng.random(8192)
         ui = np.zeros(1, np.int64)
-        reqa = np.zeros((2, 2), np.int64)
-        nreq = len(req) if req else 0
-        for q, (kind, idx) in enumerate(req or ()):
-            reqa[q] = (kind, idx)
+        reg = self.region(req)
+        draws = K.Draws(us, ui, self.nat)
+
+        def front_record():
+            return K.Front(edges, st["cap"], st["members"], st["counts"], st["where_b"],
+                           st["where_k"], float(r_low))
+
+        fr = front_record()
         for i in front:
-            K._put(int(i), nb - 1, st["members"], st["counts"], st["where_b"], st["where_k"])
+            K._put(int(i), nb - 1, fr)
         if self.out.shape[0] != maxout:
             self.out = np.empty((maxout, 3))
 
@@ -208,17 +217,14 @@ class Engine:
             st["members"] = mem
 
         def place(r):
-            nonlocal us
+            nonlocal draws
             while True:
-                status, i, k = K._place(
-                    float(r), r_low, edges, st["cap"], st["members"], st["counts"], st["where_b"],
-                    st["where_k"], us, ui, self.nat, self.pos, self.rad, self.cells, self.ccount, self.lo,
-                    self.L, self.csize, self.gdim, self.per, self.walls, self.obst, self.cplanes,
-                    reqa, nreq, self.delta, self.rmax, self.margin, self.ovl, self.atol,
-                    self.lpos, self.lrad, self.lidx, self.out)
+                fr = front_record()
+                status, i, k = K._place(float(r), fr, draws, self.spheres(), reg, self.tol,
+                                        self.local, self.out)
                 if status == -2:
-                    us = rng.random(8192)
                     ui[0] = 0
+                    draws = K.Draws(rng.random(8192), ui, self.nat)
                     continue
                 if status == -1:
                     self._lbuf *= 2
@@ -230,13 +236,12 @@ class Engine:
                 if self.inside is not None:
                     cands = cands[self.inside(cands, np.full(len(cands), r))]
                     if len(cands) == 0:
-                        K._fail(i, float(r), r_low, edges, st["cap"], st["members"], st["counts"],
-                                st["where_b"], st["where_k"])
+                        K._fail(i, float(r), fr)
                         continue
                 j = self.add(cands[0], r)
                 ensure(j + 1)
                 st["cap"][j] = np.inf
-                K._put(j, nb - 1, st["members"], st["counts"], st["where_b"], st["where_k"])
+                K._put(j, nb - 1, front_record())
                 if on_place is not None:
                     on_place(j)
                 return True

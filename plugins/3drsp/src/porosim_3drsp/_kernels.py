@@ -1,8 +1,13 @@
 """Numba kernels of the placement engine: a cell list and the placement attempt.
 
-All arrays are plain numpy; the engine (``_engine.py``) owns them. Lengths in metres.
+All arrays are plain numpy; the engine (``_engine.py``) owns them and hands them over in
+named records (namedtuples, which numba compiles into structs read by field name):
+:class:`Spheres` (the spheres and their cell list), :class:`Region` (walls, obstacles,
+centre planes and the required rows), :class:`Tolerances`, :class:`Local` (neighbour
+buffers), :class:`Front` (the front, bucketed by cap) and :class:`Draws` (uniforms and
+counters). Lengths in metres.
 
-Geometry handed to :func:`_attempt`:
+Geometry handed to :func:`_attempt` (fields of :class:`Region`):
 
 * ``walls`` (nw, 4): unit inward normal n and offset d; a sphere is inside when
   ``n . x - d >= r``. A wall is a parent (tangency row ``n . x = d + r + margin``).
@@ -17,10 +22,81 @@ Geometry handed to :func:`_attempt`:
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
 from .tangency import _solve3
+
+
+class Spheres(NamedTuple):
+    """Spheres ``pos`` (cap, 3) m and ``rad`` (cap,) m in a cell list ``cells`` (cells, k)
+    with ``ccount`` (cells,) members each, over the box ``lo`` (3,) m, ``L`` (3,) m with
+    cell sides ``csize`` (3,) m, cells per axis ``gdim`` (3,), periodic axes ``per`` (3,);
+    ``rmax`` the largest radius stored (m)."""
+
+    pos: np.ndarray
+    rad: np.ndarray
+    cells: np.ndarray
+    ccount: np.ndarray
+    lo: np.ndarray
+    L: np.ndarray
+    csize: np.ndarray
+    gdim: np.ndarray
+    per: np.ndarray
+    rmax: float
+
+
+class Region(NamedTuple):
+    """Walls, obstacles and centre planes (see the module docstring) and up to two required
+    rows ``req`` (2, 2) as (kind, index), ``nreq`` of them in use."""
+
+    walls: np.ndarray
+    obst: np.ndarray
+    cplanes: np.ndarray
+    req: np.ndarray
+    nreq: int
+
+
+class Tolerances(NamedTuple):
+    """Parent distance ``delta``, wall/obstacle ``margin``, allowed overlap ``ovl`` and the
+    tangency residual tolerance ``atol`` (all m)."""
+
+    delta: float
+    margin: float
+    ovl: float
+    atol: float
+
+
+class Local(NamedTuple):
+    """Neighbour buffers: centres ``lpos`` (m, 3), radii ``lrad`` (m,), indices ``lidx`` (m,)."""
+
+    lpos: np.ndarray
+    lrad: np.ndarray
+    lidx: np.ndarray
+
+
+class Front(NamedTuple):
+    """The front bucketed by cap (see :func:`_bucket`): bucket ``edges`` (m), per sphere its
+    ``cap`` (m) and place ``where_b, where_k`` in ``members`` (buckets, m) with ``counts``
+    (buckets,); radii below ``r_low`` (m) lower no cap."""
+
+    edges: np.ndarray
+    cap: np.ndarray
+    members: np.ndarray
+    counts: np.ndarray
+    where_b: np.ndarray
+    where_k: np.ndarray
+    r_low: float
+
+
+class Draws(NamedTuple):
+    """Uniforms ``us`` with the next one to use ``ui`` (1,), and the attempt counter ``nat`` (1,)."""
+
+    us: np.ndarray
+    ui: np.ndarray
+    nat: np.ndarray
 
 
 @numba.njit(cache=True)
@@ -52,13 +128,14 @@ def _insert(cells, ccount, j, x, lo, csize, gdim, per):
 
 
 @numba.njit(cache=True)
-def _gather(x, reach, skip, pos, rad, cells, ccount, lo, L, csize, gdim, per,
-            lpos, lrad, lidx):
-    """Spheres (all periodic images) whose centre is within ``reach`` of x.
+def _gather(x, reach, skip, sph, loc):
+    """Spheres (all periodic images) whose centre is within ``reach`` of x, into ``loc``.
 
     Sphere ``skip`` is left out (its zero-shift image only). Returns the count, or -1
     when the buffers are too small.
     """
+    pos, rad, cells, ccount, lo, L, csize, gdim, per = sph[:9]
+    lpos, lrad, lidx = loc
     base = np.empty(3, np.int64)
     kk = np.empty(3, np.int64)
     for a in range(3):
@@ -120,8 +197,10 @@ def _gather(x, reach, skip, pos, rad, cells, ccount, lo, L, csize, gdim, per,
 
 
 @numba.njit(cache=True)
-def _row(kind, idx, r, lpos, lrad, walls, obst, cplanes, margin, row):
+def _row(kind, idx, r, loc, reg, margin, row):
     """Fill one constraint row for a new sphere of radius r."""
+    lpos, lrad = loc.lpos, loc.lrad
+    walls, obst, cplanes = reg.walls, reg.obst, reg.cplanes
     if kind == 0:
         row[0] = 0.0
         row[1] = lpos[idx, 0]
@@ -149,11 +228,13 @@ def _row(kind, idx, r, lpos, lrad, walls, obst, cplanes, margin, row):
 
 
 @numba.njit(cache=True)
-def _free(x, r, lpos, lrad, nloc, walls, obst, ovl):
+def _free(x, r, loc, nloc, reg, ovl):
     """Whether a sphere (x, r) overlaps no local sphere and lies inside walls/obstacles.
 
     The local list is nearest-first (see :func:`_attempt`), so a blocker is found early.
     """
+    lpos, lrad = loc.lpos, loc.lrad
+    walls, obst = reg.walls, reg.obst
     for w in range(walls.shape[0]):
         if walls[w, 0] * x[0] + walls[w, 1] * x[1] + walls[w, 2] * x[2] - walls[w, 3] - r < 0.0:
             return False
@@ -174,19 +255,21 @@ def _free(x, r, lpos, lrad, nloc, walls, obst, ovl):
 
 
 @numba.njit(cache=True)
-def _attempt(i, r, pos, rad, cells, ccount, lo, L, csize, gdim, per,
-             walls, obst, cplanes, req, nreq, delta, rmax, margin, ovl, atol, start,
-             lpos, lrad, lidx, out):
+def _attempt(i, r, start, sph, reg, tol, loc, out):
     """Try to place a sphere of radius r tangent to front sphere i and its parents.
 
     Candidate centres are tried from a random starting triplet (``start`` in [0, 1));
     up to ``out.shape[0]`` free ones are written to ``out``. Returns their number, or
     -1 when the neighbour buffers are too small.
     """
-    xi = pos[i]
-    ri = rad[i]
-    reach = ri + 2.0 * r + rmax + ovl
-    nloc = _gather(xi, reach, i, pos, rad, cells, ccount, lo, L, csize, gdim, per, lpos, lrad, lidx)
+    lo, L, per = sph.lo, sph.L, sph.per
+    walls, obst, cplanes, req, nreq = reg
+    delta, margin, ovl, atol = tol
+    lpos, lrad, lidx = loc
+    xi = sph.pos[i]
+    ri = sph.rad[i]
+    reach = ri + 2.0 * r + sph.rmax + ovl
+    nloc = _gather(xi, reach, i, sph, loc)
     if nloc < 0:
         return -1
     # keep only spheres that can block a centre touching sphere i (own radius, not rmax)
@@ -285,14 +368,14 @@ def _attempt(i, r, pos, rad, cells, ccount, lo, L, csize, gdim, per,
                 rem -= npar - 1 - a
                 a += 1
             b = a + 1 + rem
-            _row(pk[a], pi[a], r, lpos, lrad, walls, obst, cplanes, margin, cons[1])
-            _row(pk[b], pi[b], r, lpos, lrad, walls, obst, cplanes, margin, cons[2])
+            _row(pk[a], pi[a], r, loc, reg, margin, cons[1])
+            _row(pk[b], pi[b], r, loc, reg, margin, cons[2])
         elif nreq == 1:
-            _row(pk[tt], pi[tt], r, lpos, lrad, walls, obst, cplanes, margin, cons[1])
-            _row(req[0, 0], req[0, 1], r, lpos, lrad, walls, obst, cplanes, margin, cons[2])
+            _row(pk[tt], pi[tt], r, loc, reg, margin, cons[1])
+            _row(req[0, 0], req[0, 1], r, loc, reg, margin, cons[2])
         else:
-            _row(req[0, 0], req[0, 1], r, lpos, lrad, walls, obst, cplanes, margin, cons[1])
-            _row(req[1, 0], req[1, 1], r, lpos, lrad, walls, obst, cplanes, margin, cons[2])
+            _row(req[0, 0], req[0, 1], r, loc, reg, margin, cons[1])
+            _row(req[1, 0], req[1, 1], r, loc, reg, margin, cons[2])
         k = _solve3(cons, atol, sol)
         for s in range(k):
             x[0] = sol[s, 0]
@@ -304,7 +387,7 @@ def _attempt(i, r, pos, rad, cells, ccount, lo, L, csize, gdim, per,
                     for a in range(3):
                         if cplanes[req[q, 1], a] == 1.0:
                             x[a] = cplanes[req[q, 1], 3]
-            if _free(x, r, lpos, lrad, nloc, walls, obst, ovl):
+            if _free(x, r, loc, nloc, reg, ovl):
                 for a in range(3):
                     v = x[a]
                     if per[a]:
@@ -319,15 +402,13 @@ def _attempt(i, r, pos, rad, cells, ccount, lo, L, csize, gdim, per,
 
 
 @numba.njit(cache=True)
-def _is_free(x, r, pos, rad, cells, ccount, lo, L, csize, gdim, per, walls, obst, rmax, ovl,
-             lpos, lrad, lidx):
+def _is_free(x, r, sph, reg, tol, loc):
     """Whether a sphere (x, r) fits (no overlap, inside walls, outside obstacles); -1 if
     the buffers are too small."""
-    nloc = _gather(x, r + rmax + ovl, -1, pos, rad, cells, ccount, lo, L, csize, gdim, per,
-                   lpos, lrad, lidx)
+    nloc = _gather(x, r + sph.rmax + tol.ovl, -1, sph, loc)
     if nloc < 0:
         return -1
-    return 1 if _free(x, r, lpos, lrad, nloc, walls, obst, ovl) else 0
+    return 1 if _free(x, r, loc, nloc, reg, tol.ovl) else 0
 
 
 #: a radius below r_low is tried at this many random front spheres at most
@@ -349,7 +430,8 @@ def _bucket(edges, c):
 
 
 @numba.njit(cache=True)
-def _put(i, b, members, counts, where_b, where_k):
+def _put(i, b, front):
+    members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     k = counts[b]
     members[b, k] = i
     counts[b] = k + 1
@@ -358,7 +440,8 @@ def _put(i, b, members, counts, where_b, where_k):
 
 
 @numba.njit(cache=True)
-def _remove(i, members, counts, where_b, where_k):
+def _remove(i, front):
+    members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     b = where_b[i]
     if b < 0:
         return
@@ -372,19 +455,17 @@ def _remove(i, members, counts, where_b, where_k):
 
 
 @numba.njit(cache=True)
-def _fail(i, r, r_low, edges, cap, members, counts, where_b, where_k):
+def _fail(i, r, front):
     """Radius r failed at sphere i: lower its cap (and drop it below r_low)."""
-    if r < cap[i]:
-        cap[i] = r
-        _remove(i, members, counts, where_b, where_k)
-        if r >= r_low:
-            _put(i, _bucket(edges, r), members, counts, where_b, where_k)
+    if r < front.cap[i]:
+        front.cap[i] = r
+        _remove(i, front)
+        if r >= front.r_low:
+            _put(i, _bucket(front.edges, r), front)
 
 
 @numba.njit(cache=True)
-def _place(r, r_low, edges, cap, members, counts, where_b, where_k, us, ui, nat,
-           pos, rad, cells, ccount, lo, L, csize, gdim, per, walls, obst, cplanes, req, nreq,
-           delta, rmax, margin, ovl, atol, lpos, lrad, lidx, out):
+def _place(r, front, draws, sph, reg, tol, loc, out):
     """Find a front sphere where radius r fits: random ones whose cap surely exceeds r
     first, then those of r's own bucket with cap > r.
 
@@ -392,6 +473,8 @@ def _place(r, r_low, edges, cap, members, counts, where_b, where_k, us, ui, nat,
     nowhere, -1 = neighbour buffers too small, -2 = uniforms ``us`` used up (ui[0] is
     the next one to use). Failures are recorded in the buckets as they happen.
     """
+    edges, cap, members, counts, r_low = front.edges, front.cap, front.members, front.counts, front.r_low
+    us, ui, nat = draws
     nb = counts.shape[0]
     if r < r_low:
         # a radius below r_low says little about bigger ones (it needs parents closer than
@@ -411,9 +494,7 @@ def _place(r, r_low, edges, cap, members, counts, where_b, where_k, us, ui, nat,
                 b += 1
             i = members[b, k]
             nat[0] += 1
-            kk = _attempt(i, r, pos, rad, cells, ccount, lo, L, csize, gdim, per, walls, obst,
-                          cplanes, req, nreq, delta, rmax, margin, ovl, atol, start, lpos, lrad,
-                          lidx, out)
+            kk = _attempt(i, r, start, sph, reg, tol, loc, out)
             if kk != 0:
                 return (1 if kk > 0 else -1), i, kk
         return 0, -1, 0
@@ -437,13 +518,12 @@ def _place(r, r_low, edges, cap, members, counts, where_b, where_k, us, ui, nat,
             b += 1
         i = members[b, k]
         nat[0] += 1
-        kk = _attempt(i, r, pos, rad, cells, ccount, lo, L, csize, gdim, per, walls, obst,
-                      cplanes, req, nreq, delta, rmax, margin, ovl, atol, start, lpos, lrad, lidx, out)
+        kk = _attempt(i, r, start, sph, reg, tol, loc, out)
         if kk < 0:
             return -1, i, 0
         if kk > 0:
             return 1, i, kk
-        _fail(i, r, r_low, edges, cap, members, counts, where_b, where_k)
+        _fail(i, r, front)
     if br < nb and counts[br] > 0:
         # r's own bucket: random members whose cap exceeds r (at most PARTIAL_TRIES picks,
         # so a crowded bucket does not cost O(bucket) per radius)
@@ -460,12 +540,10 @@ def _place(r, r_low, edges, cap, members, counts, where_b, where_k, us, ui, nat,
             if not (cap[i] > r):
                 continue
             nat[0] += 1
-            kk = _attempt(i, r, pos, rad, cells, ccount, lo, L, csize, gdim, per, walls, obst,
-                          cplanes, req, nreq, delta, rmax, margin, ovl, atol, start, lpos, lrad,
-                          lidx, out)
+            kk = _attempt(i, r, start, sph, reg, tol, loc, out)
             if kk < 0:
                 return -1, i, 0
             if kk > 0:
                 return 1, i, kk
-            _fail(i, r, r_low, edges, cap, members, counts, where_b, where_k)
+            _fail(i, r, front)
     return 0, -1, 0

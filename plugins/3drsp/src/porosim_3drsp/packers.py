@@ -15,9 +15,6 @@ from ._engine import TINY
 from ._stages import contact_tolerance, fill_method1, fill_method2
 from ._tiling import reflect, translate
 
-STAGES = ("corner", "edge", "face", "volume", "seed")
-
-
 def _check_bricks(bricks):
     try:
         b = tuple(bricks)

@@ -34,8 +34,6 @@ class CompactBed:
     filled: tuple = (True, True, True)  # per axis: the grid overflowed the box (last slab pruned)
     times: dict = field(default_factory=dict)
     attempts: int = 1              # grids built (automatic overfill)
-    generated_radii: np.ndarray | None = None
-    kept_mask: np.ndarray | None = None
 
 
 class IterationCapError(RuntimeError):
@@ -58,7 +56,7 @@ def grid_shape(lengths, r_mean, rho_abs, overfill):
 
 
 def compact_bed(lo, hi, periodic, sample_radii, r_mean, *, rho_abs, noise_abs, overfill,
-                n_neighbor, max_iterations, rng, keep_generated=False):
+                n_neighbor, max_iterations, rng):
     """Generate, place, compact and prune a bed filling the box [lo, hi].
 
     ``sample_radii(n, rng)`` draws n radii.  Returns a :class:`CompactBed`.
@@ -102,7 +100,4 @@ def compact_bed(lo, hi, periodic, sample_radii, r_mean, *, rho_abs, noise_abs, o
         reach=reach, filled=filled,
         times={"generate": t1 - t0, "place": t2 - t1, "compact": t3 - t2},
     )
-    if keep_generated:
-        bed.generated_radii = radii
-        bed.kept_mask = keep
     return bed

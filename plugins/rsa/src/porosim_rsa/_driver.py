@@ -14,7 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import _kernel as K
+from . import _kernels as K
 
 #: Size ratio between the radius bounds of consecutive index levels.
 LEVEL_RATIO = 2.0
@@ -42,7 +42,7 @@ REASONS = {K.STOP_TARGET: "target", K.STOP_FAILURES: "max_failures",
 
 @dataclasses.dataclass
 class Index:
-    """A hierarchy of cell lists (see :mod:`porosim_rsa._kernel`)."""
+    """A hierarchy of cell lists (see :mod:`porosim_rsa._kernels`)."""
 
     head: np.ndarray
     lev_off: np.ndarray
@@ -60,6 +60,11 @@ class Index:
     @property
     def cells(self) -> int:
         return int(self.head.size)
+
+    @property
+    def grid(self) -> K.Grid:
+        """The cell lists as the kernels take them."""
+        return K.Grid(self.head, self.lev_off, self.lev_n, self.lev_h, self.lev_R, self.lev_cnt)
 
 
 def plan_index(r_max: float, r_min: float, lengths: np.ndarray,
@@ -107,7 +112,7 @@ def plan_index(r_max: float, r_min: float, lengths: np.ndarray,
 
 @dataclasses.dataclass
 class Voxels:
-    """The exclusion bitmap (see :mod:`porosim_rsa._kernel`); ``on`` False: not used."""
+    """The exclusion bitmap (see :mod:`porosim_rsa._kernels`); ``on`` False: not used."""
 
     bits: np.ndarray
     n: np.ndarray
@@ -118,6 +123,10 @@ class Voxels:
     @classmethod
     def off(cls) -> "Voxels":
         return cls(np.zeros(1, np.uint8), np.ones(3, np.int64), np.ones(3), False, 0.0)
+
+    def bitmap(self, pad: float) -> K.Bitmap:
+        """The bitmap as the kernels take it, with the absolute safety margin ``pad`` (m)."""
+        return K.Bitmap(self.bits, self.n, self.s, self.on, self.r_lo, pad)
 
 
 def plan_voxels(r_lo: float, r_mean: float, lengths: np.ndarray,
@@ -189,10 +198,13 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     pad = 4.0 * np.spacing(np.maximum(np.abs(lo), np.abs(hi)))
     if contains is not None and signed_distance is None:
         raise ValueError("contains needs signed_distance (the prefilter) too")
+    box = K.Cuboid(lo, L, per, pad)
     mode = (K.MODE_BOX if signed_distance is None else
             K.MODE_SDF if contains is None else K.MODE_ASK)
     max_spheres = np.iinfo(np.int64).max if max_spheres is None else int(max_spheres)
     max_attempts = np.iinfo(np.int64).max if max_attempts is None else int(max_attempts)
+    lim = K.Limits(mode, bool(redraw_radius), float(target_volume), int(max_failures),
+                   max_spheres, max_attempts)
 
     def draw_radii() -> np.ndarray:
         q = np.ascontiguousarray(sample_radii(RADIUS_CHUNK), dtype=float)
@@ -218,10 +230,10 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     vpad = 64.0 * float(np.max(np.spacing(np.maximum(np.abs(lo), np.abs(hi)))))
 
     def make_voxels(r_lo: float) -> Voxels:
-        n = int(st_i[0])
+        n = int(st["n"][0])
         vx = plan_voxels(r_lo, float(rad[:n].mean()) if n else float(radii_q.mean()), L)
         if vx.on:
-            K._mark_all(n, pos, rad, vx.bits, vx.n, vx.s, lo, per, vx.r_lo, vpad)
+            K._mark_all(n, K.Spheres(pos, rad, nxt), vx.bitmap(vpad), lo, per)
         return vx
 
     def replan(r_max: float, n: int) -> Index:
@@ -235,8 +247,7 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     pos = np.empty((cap, 3))
     rad = np.empty(cap)
     nxt = np.empty(cap, np.int64)
-    st_i = np.zeros(6, np.int64)
-    st_f = np.zeros(5)
+    st = K.new_state()
     empty = np.empty((0, 3))
 
     def centres(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -253,21 +264,19 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     kernel_time = 0.0
     while True:
         t0 = time.perf_counter()
-        K._rsa_run(st_i, st_f, pos, rad, nxt, index.head, index.lev_off, index.lev_n,
-                   index.lev_h, index.lev_R, index.lev_cnt, lo, L, per, pad, vx.bits, vx.n,
-                   vx.s, vx.on, vx.r_lo, vpad, radii_q, u, X, sd, mode, redraw_radius,
-                   target_volume, max_failures, max_spheres, max_attempts)
+        K._rsa_run(st, K.Spheres(pos, rad, nxt), index.grid, box, vx.bitmap(vpad),
+                   K.Draws(radii_q, u, X, sd), lim)
         kernel_time += time.perf_counter() - t0
-        code = int(st_i[5])
+        code = int(st["code"][0])
         if code in REASONS:
             break
         if code == K.STOP_NEED_UNIFORMS:
             u = rng.random((UNIFORM_CHUNK, 3))
             X, sd = centres(u)
-            st_i[2] = 0
+            st["ui"] = 0
             if progress is not None:
-                progress(float(st_f[0]))
-            n, att = int(st_i[0]), int(st_i[4])
+                progress(float(st["volume"][0]))
+            n, att = int(st["n"][0]), int(st["attempts"][0])
             if (voxels and not vx.on and att > last_attempts
                     and (n - last_n) < VOXEL_ACCEPTANCE * (att - last_attempts)):
                 vx = make_voxels(vx_lo)
@@ -275,20 +284,18 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
             last_n, last_attempts = n, att
             if index.crowded():         # more spheres on a level than its cells planned
                 index = replan(float(index.lev_R[0]), n)
-                K._build(n, pos, rad, nxt, index.head, index.lev_off, index.lev_n,
-                         index.lev_h, index.lev_R, index.lev_cnt, lo)
+                K._build(n, K.Spheres(pos, rad, nxt), index.grid, lo)
                 rebuilds += 1
         elif code == K.STOP_NEED_RADII:
             radii_q = draw_radii()
-            st_i[1] = 0
+            st["ri"] = 0
         elif code == K.STOP_GROW_GRID:
-            n = int(st_i[0])
-            index = replan(r_cap(radii_q[st_i[1]:]), n)
-            K._build(n, pos, rad, nxt, index.head, index.lev_off, index.lev_n, index.lev_h,
-                     index.lev_R, index.lev_cnt, lo)
+            n = int(st["n"][0])
+            index = replan(r_cap(radii_q[int(st["ri"][0]):]), n)
+            K._build(n, K.Spheres(pos, rad, nxt), index.grid, lo)
             rebuilds += 1
         elif code == K.STOP_VOXELS:
-            vx_lo = 0.9 * float(radii_q[st_i[1]:].min())
+            vx_lo = 0.9 * float(radii_q[int(st["ri"][0]):].min())
             vx = make_voxels(vx_lo)
             rebuilds += 1
         elif code == K.STOP_FULL:
@@ -297,23 +304,23 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
             rad = np.concatenate([rad, np.empty_like(rad)])
             nxt = np.concatenate([nxt, np.empty_like(nxt)])
         elif code == K.STOP_PENDING:
-            x, r = st_f[1:4].copy(), float(st_f[4])
+            x = np.array([st["x"][0], st["y"][0], st["z"][0]])
+            r = float(st["r"][0])
             checks += 1
             if bool(np.asarray(contains(x[None, :], np.array([r])))[0]):
-                K._place(x[0], x[1], x[2], r, st_i, st_f, pos, rad, nxt, index.head,
-                         index.lev_off, index.lev_n, index.lev_h, index.lev_R,
-                         index.lev_cnt, lo, per, vx.bits, vx.n, vx.s, vx.on, vx.r_lo, vpad)
+                K._place(x[0], x[1], x[2], r, st, K.Spheres(pos, rad, nxt), index.grid, box,
+                         vx.bitmap(vpad))
             else:
-                K._reject(st_i, redraw_radius)
+                K._reject(st, redraw_radius)
         else:  # pragma: no cover - a kernel bug
             raise RuntimeError(f"rsa kernel returned unknown stop code {code}")
-        st_i[5] = 0
+        st["code"] = 0
     if progress is not None:
-        progress(float(st_f[0]))
-    n = int(st_i[0])
-    last = float(radii_q[st_i[1]]) if st_i[1] < len(radii_q) else math.nan
-    return Result(positions=pos[:n].copy(), radii=rad[:n].copy(), volume=float(st_f[0]),
-                  attempts=int(st_i[4]), failures=int(st_i[3]), reason=REASONS[code],
+        progress(float(st["volume"][0]))
+    n, ri = int(st["n"][0]), int(st["ri"][0])
+    last = float(radii_q[ri]) if ri < len(radii_q) else math.nan
+    return Result(positions=pos[:n].copy(), radii=rad[:n].copy(), volume=float(st["volume"][0]),
+                  attempts=int(st["attempts"][0]), failures=int(st["fails"][0]), reason=REASONS[code],
                   rebuilds=rebuilds, kernel_time=kernel_time, domain_checks=checks,
                   levels=int(index.lev_R.size), last_radius=last,
                   voxels=int(vx.n.prod()) if vx.on else 0)

@@ -1,26 +1,111 @@
-"""Numba kernels of the thermal solver, on plain arrays (SI units).
+"""Numba kernels of the thermal solver, on named records of plain arrays (SI units).
 
-Conventions shared by all kernels
----------------------------------
-* ``T`` (N,) sphere temperatures (K); ``C`` (N,) heat capacities m c_p (J/K).
-* Contacts as a symmetric CSR ``indptr, indices, kdata`` (both directions stored);
-  ``kdata`` the conductance (W/K) of each entry, ``entry_pair`` the index of the
-  undirected contact pair the entry belongs to (for bonds).
-* ``free`` (N,) bool: spheres whose temperature evolves (the others are held fixed).
-* ``acc`` (5,) running energy budget in J: absorbed, convected, radiated, to fixed
-  spheres ("boundary"), and the stored energy (the last is a state, not a sum).
-* Laser exposure as intervals ``iv_part, iv_in, iv_out`` sorted by ``iv_in``; the energy
-  a sphere receives over [a, b] is ``coef[p] * (G(min(b, out)) - G(max(a, in)))`` with
-  G the identity (seed rule) or the piecewise-linear table ``Gt, Gv`` (power-conserving
-  rule). This integrates the source exactly over each step.
+State travels in named records (namedtuples, which numba compiles into structs read by
+field name at no cost):
+
+* :class:`Links` -- the network: heat capacities ``C`` (N,) m c_p (J/K), convection
+  conductances ``kb`` (N,) W/K, ambient ``T_R`` (K), contacts as a symmetric CSR
+  ``indptr, indices, kdata`` (both directions stored; ``kdata`` the conductance in W/K of
+  each entry, ``entry_pair`` the undirected contact pair an entry belongs to, for bonds),
+  ``free`` (N,) bool (spheres whose temperature evolves; the others are held fixed), and
+  the coupling to fixed spheres ``g_fix`` (N,) W/K, ``c_fix`` W (explicit steps only).
+* :class:`Beam` -- laser exposure as intervals ``iv_part, iv_in, iv_out`` sorted by
+  ``iv_in``; the energy a sphere receives over [a, b] is
+  ``coef[p] * (G(min(b, out)) - G(max(a, in)))`` with G the identity (seed rule) or the
+  piecewise-linear table ``Gt, Gv`` (power-conserving rule), so the source is integrated
+  exactly over each step; and its scratch: ``cursor`` (2,) = [next interval to activate
+  (:data:`NEXT`), number active (:data:`ACTIVE`)], ``active``, and the step's output
+  ``idx, E`` (sphere, J).
+* :class:`Nonlinear` -- radiation (``rad_on``, ``hr`` (N,) W/K^4), melting (``melt_on``,
+  latent heats ``mL`` (N,) J, solidus ``Tsol`` and liquidus ``Tliq`` K) and bonding
+  (``bond_on``, sintering temperature ``Ts`` K).
+* :class:`State` -- temperatures ``T`` and ``Told`` (N,) K, ``peak`` (N,) K, bond times
+  ``bond_time`` (pairs,) and ``sphere_bond_time`` (N,) s (NaN: none), and the energy
+  budget ``acc`` / ``acc_old`` (5,) J indexed by :data:`ABSORBED`, :data:`CONVECTED`,
+  :data:`RADIATED`, :data:`BOUNDARY` (to fixed spheres) and :data:`STORED` (a state, not
+  a sum).
+* :class:`Output` -- the requested ``times`` (s), the next one to write ``ptr`` (1,),
+  and the recorded ``T`` (n_out, N) K and ``acc`` (n_out, 5) J.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 _OPTS = dict(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+
+#: Entries of the energy budget ``acc`` (J).
+ABSORBED, CONVECTED, RADIATED, BOUNDARY, STORED = range(5)
+#: Entries of the beam's ``cursor``.
+NEXT, ACTIVE = range(2)
+
+
+class Links(NamedTuple):
+    """The lumped network (see the module docstring)."""
+
+    C: np.ndarray
+    kb: np.ndarray
+    T_R: float
+    indptr: np.ndarray
+    indices: np.ndarray
+    kdata: np.ndarray
+    entry_pair: np.ndarray
+    free: np.ndarray
+    g_fix: np.ndarray
+    c_fix: float
+
+
+class Beam(NamedTuple):
+    """Exposure intervals of the beam and the scratch of one step (see the module docstring)."""
+
+    iv_part: np.ndarray
+    iv_in: np.ndarray
+    iv_out: np.ndarray
+    coef: np.ndarray
+    Gt: np.ndarray
+    Gv: np.ndarray
+    use_G: bool
+    cursor: np.ndarray
+    active: np.ndarray
+    idx: np.ndarray
+    E: np.ndarray
+
+
+class Nonlinear(NamedTuple):
+    """Radiation, melting and bonding switches and coefficients (see the module docstring)."""
+
+    rad_on: bool
+    hr: np.ndarray
+    melt_on: bool
+    mL: np.ndarray
+    Tsol: float
+    Tliq: float
+    bond_on: bool
+    Ts: float
+
+
+class State(NamedTuple):
+    """Temperatures, peaks, bond times and the energy budget (see the module docstring)."""
+
+    T: np.ndarray
+    Told: np.ndarray
+    peak: np.ndarray
+    bond_time: np.ndarray
+    sphere_bond_time: np.ndarray
+    acc: np.ndarray
+    acc_old: np.ndarray
+
+
+class Output(NamedTuple):
+    """Output times and what is recorded there (see the module docstring)."""
+
+    times: np.ndarray
+    ptr: np.ndarray
+    T: np.ndarray
+    acc: np.ndarray
 
 
 @njit(**_OPTS)
@@ -44,16 +129,18 @@ def _interp_sorted(x, xp, fp):
 
 
 @njit(**_OPTS)
-def _source_step(a, b, iv_part, iv_in, iv_out, coef, Gt, Gv, use_G, state, active,
-                 out_idx, out_E):
-    """Energies (J) delivered by the beam during [a, b]; returns how many entries were written.
+def _source_step(a, b, beam):
+    """Energies (J) delivered by the beam during [a, b] into ``beam.idx, beam.E``; returns
+    how many entries were written.
 
-    ``state`` = [next interval to activate, number active]; ``active`` holds the indices of
-    intervals that have started. Intervals that end by ``b`` are retired.
+    ``beam.active`` holds the indices of intervals that have started. Intervals that end
+    by ``b`` are retired.
     """
+    iv_part, iv_in, iv_out, coef, Gt, Gv, use_G = beam[:7]
+    active, out_idx, out_E = beam.active, beam.idx, beam.E
     K = iv_part.shape[0]
-    ptr = state[0]
-    na = state[1]
+    ptr = beam.cursor[NEXT]
+    na = beam.cursor[ACTIVE]
     while ptr < K and iv_in[ptr] < b:
         active[na] = ptr
         na += 1
@@ -78,8 +165,8 @@ def _source_step(a, b, iv_part, iv_in, iv_out, coef, Gt, Gv, use_G, state, activ
             na -= 1
         else:
             k += 1
-    state[0] = ptr
-    state[1] = na
+    beam.cursor[NEXT] = ptr
+    beam.cursor[ACTIVE] = na
     return cnt
 
 
@@ -131,14 +218,16 @@ def _radiate(Ts, C, h, hr, T_R):
 
 
 @njit(**_OPTS)
-def _post_step(t0, h, Told, T, C, free, T_R, rad_on, hr, melt_on, mL, Tsol, Tliq,
-               bond_on, Ts, indptr, indices, entry_pair, bond_time, sphere_bond_time, peak,
-               acc):
+def _post_step(t0, h, net, nl, st):
     """Everything after the linear step on [t0, t0 + h]: radiation, melting, peaks, bonds.
 
-    ``T`` holds the linear-step result on entry and the final temperatures on exit.
-    Updates ``acc[2]`` (radiated) and ``acc[4]`` (stored).
+    ``st.T`` holds the linear-step result on entry and the final temperatures on exit.
+    Updates ``st.acc[RADIATED]`` and ``st.acc[STORED]``.
     """
+    C, free, T_R = net.C, net.free, net.T_R
+    indptr, indices, entry_pair = net.indptr, net.indices, net.entry_pair
+    rad_on, hr, melt_on, mL, Tsol, Tliq, bond_on, Ts = nl
+    T, Told, peak, bond_time, sphere_bond_time, acc = st[:6]
     N = T.shape[0]
     stored = 0.0
     radiated = 0.0
@@ -159,8 +248,8 @@ def _post_step(t0, h, Told, T, C, free, T_R, rad_on, hr, melt_on, mL, Tsol, Tliq
         T[i] = x
         if x > peak[i]:
             peak[i] = x
-    acc[2] += radiated
-    acc[4] = stored
+    acc[RADIATED] += radiated
+    acc[STORED] = stored
     if bond_on:
         t1 = t0 + h
         for i in range(N):
@@ -190,8 +279,10 @@ def _post_step(t0, h, Told, T, C, free, T_R, rad_on, hr, melt_on, mL, Tsol, Tliq
 
 
 @njit(**_OPTS)
-def _record(t0, h, Told, T, acc_old, acc, out_times, out_ptr, out_T, out_acc):
+def _record(t0, h, st, out):
     """Linear interpolation of state and budget at the output times inside (t0, t0 + h]."""
+    T, Told, acc, acc_old = st.T, st.Told, st.acc, st.acc_old
+    out_times, out_ptr, out_T, out_acc = out
     t1 = t0 + h
     k = out_ptr[0]
     n_out = out_times.shape[0]
@@ -211,17 +302,16 @@ def _record(t0, h, Told, T, acc_old, acc, out_times, out_ptr, out_T, out_acc):
 
 
 @njit(**_OPTS)
-def _explicit_steps(n_steps, t_start, h, T, Told, C, kb, T_R, indptr, indices, kdata, free,
-                    g_fix, c_fix,
-                    iv_part, iv_in, iv_out, coef, Gt, Gv, use_G, src_state, active, src_idx, src_E,
-                    rad_on, hr, melt_on, mL, Tsol, Tliq,
-                    bond_on, Ts, entry_pair, bond_time, sphere_bond_time, peak,
-                    acc, acc_old, out_times, out_ptr, out_T, out_acc):
-    """``n_steps`` forward-Euler steps of size ``h`` from ``t_start`` (state in ``T``).
+def _explicit_steps(n_steps, t_start, h, net, beam, nl, st, out):
+    """``n_steps`` forward-Euler steps of size ``h`` from ``t_start`` (state in ``st.T``).
 
     T_i <- T_i + h / C_i [k_b,i (T_R - T_i) + sum_j k_ij (T_j - T_i)] + E_i / C_i,
-    with E_i the exact beam energy of the step. Returns nothing; ``T`` and ``acc`` advance.
+    with E_i the exact beam energy of the step. Returns nothing; ``st.T`` and ``st.acc``
+    advance.
     """
+    C, kb, T_R, indptr, indices, kdata, entry_pair, free, g_fix, c_fix = net
+    T, Told, acc, acc_old = st.T, st.Told, st.acc, st.acc_old
+    src_idx, src_E = beam.idx, beam.E
     N = T.shape[0]
     for n in range(n_steps):
         t0 = t_start + n * h
@@ -243,20 +333,18 @@ def _explicit_steps(n_steps, t_start, h, T, Told, C, kb, T_R, indptr, indices, k
         for i in range(N):
             if free[i] and g_fix[i] != 0.0:
                 bnd += g_fix[i] * Told[i]
-        acc[1] += h * conv
-        acc[3] += h * (bnd - c_fix)
-        cnt = _source_step(t0, t0 + h, iv_part, iv_in, iv_out, coef, Gt, Gv, use_G, src_state,
-                           active, src_idx, src_E)
+        acc[CONVECTED] += h * conv
+        acc[BOUNDARY] += h * (bnd - c_fix)
+        cnt = _source_step(t0, t0 + h, beam)
         absorbed = 0.0
         for k in range(cnt):
             p = src_idx[k]
             if free[p]:
                 T[p] += src_E[k] / C[p]
                 absorbed += src_E[k]
-        acc[0] += absorbed
-        _post_step(t0, h, Told, T, C, free, T_R, rad_on, hr, melt_on, mL, Tsol, Tliq,
-                   bond_on, Ts, indptr, indices, entry_pair, bond_time, sphere_bond_time, peak, acc)
-        _record(t0, h, Told, T, acc_old, acc, out_times, out_ptr, out_T, out_acc)
+        acc[ABSORBED] += absorbed
+        _post_step(t0, h, net, nl, st)
+        _record(t0, h, st, out)
 
 
 @njit(**_OPTS)
@@ -270,10 +358,11 @@ def _csr_matvec(indptr, indices, data, x, out):
 
 
 @njit(**_OPTS)
-def _pcg(indptr, indices, data, dinv, b, x, rtol, maxiter, r, z, p, Ap):
+def _pcg(indptr, indices, data, dinv, b, x, rtol, maxiter, work):
     """Jacobi-preconditioned conjugate gradients for SPD CSR ``data``; ``x`` is the warm start
-    and the answer. Stops when ||b - A x|| <= rtol ||b||; returns the iteration count
-    (-1 if ``maxiter`` was reached)."""
+    and the answer, ``work`` four scratch vectors. Stops when ||b - A x|| <= rtol ||b||;
+    returns the iteration count (-1 if ``maxiter`` was reached)."""
+    r, z, p, Ap = work
     n = b.shape[0]
     bb = 0.0
     for i in range(n):

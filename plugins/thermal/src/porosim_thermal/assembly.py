@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ._errors import ParameterError
+from porosim.errors import ParameterError
+
 
 __all__ = ["Network", "laplacian", "explicit_limits"]
 

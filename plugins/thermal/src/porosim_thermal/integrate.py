@@ -19,8 +19,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
+from porosim.errors import ConvergenceError, ParameterError
+
 from . import _kernels as K
-from ._errors import ConvergenceError, ParameterError
 from .assembly import Network
 from .source import Source
 
@@ -79,35 +80,39 @@ def time_grid(duration: float, dt: float, events=()):
 
 
 def _alloc(net: Network, src: Source, ph: Physics, T0, out_times, n_pairs):
+    """The kernels' records for one run: state, outputs, beam (with scratch), nonlinear terms."""
     N = net.n
     T = np.ascontiguousarray(T0, float).copy()
-    st = dict(
-        T=T, Told=T.copy(), peak=T.copy(),
-        bond_time=np.full(n_pairs, np.nan), sphere_bond_time=np.full(N, np.nan),
-        acc=np.zeros(5), acc_old=np.zeros(5),
-        out_times=np.ascontiguousarray(out_times, float), out_ptr=np.zeros(1, np.int64),
-        out_T=np.zeros((len(out_times), N)), out_acc=np.zeros((len(out_times), 5)),
-        src_state=np.zeros(2, np.int64), active=np.zeros(max(len(src.iv_part), 1), np.int64),
-        src_idx=np.zeros(max(len(src.iv_part), 1), np.int64), src_E=np.zeros(max(len(src.iv_part), 1)),
-        hr=np.zeros(N) if ph.hr is None else np.ascontiguousarray(ph.hr, float),
-        mL=np.zeros(N) if ph.mL is None else np.ascontiguousarray(ph.mL, float),
-    )
-    if ph.mL is not None:
-        H = [K._enthalpy(T[i], net.C[i], st["mL"][i], net.T_R, ph.solidus, ph.liquidus)
+    st = K.State(T=T, Told=T.copy(), peak=T.copy(), bond_time=np.full(n_pairs, np.nan),
+                 sphere_bond_time=np.full(N, np.nan), acc=np.zeros(5), acc_old=np.zeros(5))
+    n_out = len(out_times)
+    out = K.Output(times=np.ascontiguousarray(out_times, float), ptr=np.zeros(1, np.int64),
+                   T=np.zeros((n_out, N)), acc=np.zeros((n_out, 5)))
+    m = max(len(src.iv_part), 1)
+    beam = K.Beam(src.iv_part, src.iv_in, src.iv_out, src.coef, src.Gt, src.Gv, src.use_G,
+                  cursor=np.zeros(2, np.int64), active=np.zeros(m, np.int64),
+                  idx=np.zeros(m, np.int64), E=np.zeros(m))
+    nl = K.Nonlinear(
+        rad_on=ph.hr is not None, hr=np.zeros(N) if ph.hr is None else np.ascontiguousarray(ph.hr, float),
+        melt_on=ph.mL is not None, mL=np.zeros(N) if ph.mL is None else np.ascontiguousarray(ph.mL, float),
+        Tsol=float(ph.solidus), Tliq=float(ph.liquidus), bond_on=ph.bond_temperature is not None,
+        Ts=float(ph.bond_temperature if ph.bond_temperature is not None else np.inf))
+    if nl.melt_on:
+        H = [K._enthalpy(T[i], net.C[i], nl.mL[i], net.T_R, nl.Tsol, nl.Tliq)
              for i in range(N) if net.free[i]]
-        st["acc"][4] = float(np.sum(H))
+        st.acc[K.STORED] = float(np.sum(H))
     else:
-        st["acc"][4] = float(np.sum((net.C * (T - net.T_R))[net.free]))
-    st["acc_old"][:] = st["acc"]
-    return st
+        st.acc[K.STORED] = float(np.sum((net.C * (T - net.T_R))[net.free]))
+    st.acc_old[:] = st.acc
+    return st, out, beam, nl
 
 
-def _post_args(net, ph, st):
-    return (net.C, net.free, net.T_R, ph.hr is not None, st["hr"], ph.mL is not None, st["mL"],
-            float(ph.solidus), float(ph.liquidus), ph.bond_temperature is not None,
-            float(ph.bond_temperature if ph.bond_temperature is not None else np.inf),
-            net.indptr, net.indices, net.entry_pair, st["bond_time"], st["sphere_bond_time"],
-            st["peak"], st["acc"])
+def _links(net: Network, g_fix=None, c_fix: float = 0.0) -> K.Links:
+    """The network as the kernels take it; ``g_fix, c_fix`` couple free spheres to fixed ones
+    (explicit steps only)."""
+    g = np.zeros(net.n) if g_fix is None else np.ascontiguousarray(g_fix, float)
+    return K.Links(net.C, net.kb, float(net.T_R), net.indptr, net.indices, net.kdata,
+                   net.entry_pair, net.free, g, float(c_fix))
 
 
 def integrate(net: Network, src: Source, ph: Physics, T0, *, duration: float, dt: float,
@@ -161,33 +166,34 @@ def integrate(net: Network, src: Source, ph: Physics, T0, *, duration: float, dt
     info["steps"] = int(n_steps)
     info["dt"] = dt
     info["step_sizes"] = sorted({b[2] for b in blocks})
-    st = _alloc(net, src, ph, T0, out_times, len(net.i))
+    rec = _alloc(net, src, ph, T0, out_times, len(net.i))
+    st, out = rec[0], rec[1]
     t_run = time.perf_counter()
     c_run = time.process_time()
     bar = _progress_bar(progress, n_steps, integrator)
     try:
         with _single_threaded_blas():
             if integrator == "explicit":
-                _run_explicit(net, src, ph, st, blocks, bar)
+                _run_explicit(net, rec, blocks, bar)
             elif integrator == "bdf":
-                _run_bdf(net, src, ph, st, blocks, info)
+                _run_bdf(net, src, rec, blocks, info)
             else:
-                _run_theta(net, src, ph, st, blocks, _THETA[integrator], linear_solver, info, bar)
+                _run_theta(net, rec, blocks, _THETA[integrator], linear_solver, info, bar)
     finally:
         if bar is not None:
             bar.close()
     info["integrator_wall_time"] = time.perf_counter() - t_run
     info["integrator_cpu_time"] = time.process_time() - c_run
     info["particle_steps_per_second"] = net.n * n_steps / max(info["integrator_wall_time"], 1e-12)
-    T = st["T"]
+    T = st.T
     if not np.all(np.isfinite(T)):
         raise ConvergenceError("thermal run produced non-finite temperatures")
-    k = int(st["out_ptr"][0])
+    k = int(out.ptr[0])
     if k < len(out_times):  # outputs at the very end (round-off on the last step)
-        st["out_T"][k:] = T
-        st["out_acc"][k:] = st["acc"]
-    return Result(out_times, st["out_T"], st["out_acc"], st["peak"], st["bond_time"],
-                  st["sphere_bond_time"], T.copy(), info)
+        out.T[k:] = T
+        out.acc[k:] = st.acc
+    return Result(out_times, out.T, out.acc, st.peak, st.bond_time, st.sphere_bond_time,
+                  T.copy(), info)
 
 
 def _single_threaded_blas():
@@ -221,24 +227,18 @@ def _chunks(a, n, h, bar):
         yield a + s0 * h, min(size, n - s0)
 
 
-def _run_explicit(net, src, ph, st, blocks, bar=None):
-    A_FF, b, g, c0, F = net.reduced(st["T"])
+def _run_explicit(net, rec, blocks, bar=None):
+    st, out, beam, nl = rec
+    A_FF, b, g, c0, F = net.reduced(st.T)
     gfull = np.zeros(net.n)
     gfull[:] = g
-    post = _post_args(net, ph, st)
+    links = _links(net, gfull, c0)
     chunks = [(a, n, h) for (a0, n0, h) in blocks for (a, n) in _chunks(a0, n0, h, bar)]
     for (a, n, h) in chunks:
         if bar is not None:
             bar.update(n)
-        K._explicit_steps(
-            n, a, h, st["T"], st["Told"], net.C, net.kb, net.T_R, net.indptr, net.indices,
-            net.kdata, net.free, gfull, c0,
-            src.iv_part, src.iv_in, src.iv_out, src.coef, src.Gt, src.Gv, src.use_G,
-            st["src_state"], st["active"], st["src_idx"], st["src_E"],
-            post[3], st["hr"], post[5], st["mL"], post[7], post[8], post[9], post[10],
-            net.entry_pair, st["bond_time"], st["sphere_bond_time"], st["peak"],
-            st["acc"], st["acc_old"], st["out_times"], st["out_ptr"], st["out_T"], st["out_acc"])
-        if not np.all(np.isfinite(st["T"])):
+        K._explicit_steps(n, a, h, links, beam, nl, st, out)
+        if not np.all(np.isfinite(st.T)):
             raise ConvergenceError(f"explicit thermal step produced non-finite temperatures by t={a + n * h:.4g} s")
 
 
@@ -253,7 +253,7 @@ class _CG:
         self.data = A.data.astype(float)
         self.dinv = 1.0 / A.diagonal()
         n = A.shape[0]
-        self.work = [np.zeros(n) for _ in range(4)]
+        self.work = tuple(np.zeros(n) for _ in range(4))
         self.rtol = rtol
         self.maxiter = maxiter
         self.iterations = 0
@@ -262,7 +262,7 @@ class _CG:
     def solve(self, rhs, x0):
         x = np.array(x0, dtype=float, copy=True)
         it = K._pcg(self.indptr, self.indices, self.data, self.dinv, np.ascontiguousarray(rhs), x,
-                    self.rtol, self.maxiter, *self.work)
+                    self.rtol, self.maxiter, self.work)
         if it < 0:
             raise ConvergenceError(f"conjugate gradients did not reach rtol={self.rtol} in {self.maxiter} iterations")
         self.iterations += it
@@ -270,15 +270,16 @@ class _CG:
         return x
 
 
-def _run_theta(net, src, ph, st, blocks, theta, linear_solver, info, bar=None):
-    T = st["T"]
+def _run_theta(net, rec, blocks, theta, linear_solver, info, bar=None):
+    st, out, beam, nl = rec
+    T = st.T
+    links = _links(net)
     A_FF, b, g, c0, F = net.reduced(T)
     CF = net.C[F]
     kbF = net.kb[F]
     gF = g[F]
     loc = np.full(net.n, -1, np.int64)
     loc[F] = np.arange(len(F))
-    post = _post_args(net, ph, st)
     cache = {}
     t_fac = 0.0
     solvers = []
@@ -300,21 +301,19 @@ def _run_theta(net, src, ph, st, blocks, theta, linear_solver, info, bar=None):
             bar.update(n)
         for s in range(n):
             t0 = a + s * h
-            st["Told"][:] = T
-            st["acc_old"][:] = st["acc"]
+            st.Told[:] = T
+            st.acc_old[:] = st.acc
             TF = T[F]
             rhs = (CF / h) * TF + b
             if theta < 1.0:
                 rhs -= (1.0 - theta) * (A_FF @ TF)
-            cnt = K._source_step(t0, t0 + h, src.iv_part, src.iv_in, src.iv_out, src.coef, src.Gt,
-                                 src.Gv, src.use_G, st["src_state"], st["active"], st["src_idx"],
-                                 st["src_E"])
+            cnt = K._source_step(t0, t0 + h, beam)
             if cnt:
-                l = loc[st["src_idx"][:cnt]]
-                E = st["src_E"][:cnt]
+                l = loc[beam.idx[:cnt]]
+                E = beam.E[:cnt]
                 m = l >= 0
                 np.add.at(rhs, l[m], E[m] / h)
-                st["acc"][0] += float(E[m].sum())
+                st.acc[K.ABSORBED] += float(E[m].sum())
             if linear_solver == "splu":
                 TFn = lin.solve(rhs)
             else:
@@ -323,12 +322,11 @@ def _run_theta(net, src, ph, st, blocks, theta, linear_solver, info, bar=None):
             if not np.all(np.isfinite(TFn)):
                 raise ConvergenceError(f"implicit thermal step produced non-finite temperatures at t={t0:.4g} s")
             Tth = theta * TFn + (1.0 - theta) * TF
-            st["acc"][1] += h * float(kbF @ (Tth - net.T_R))
-            st["acc"][3] += h * (float(gF @ Tth) - c0)
+            st.acc[K.CONVECTED] += h * float(kbF @ (Tth - net.T_R))
+            st.acc[K.BOUNDARY] += h * (float(gF @ Tth) - c0)
             T[F] = TFn
-            K._post_step(t0, h, st["Told"], T, *post)
-            K._record(t0, h, st["Told"], T, st["acc_old"], st["acc"], st["out_times"],
-                      st["out_ptr"], st["out_T"], st["out_acc"])
+            K._post_step(t0, h, links, nl, st)
+            K._record(t0, h, st, out)
     info["factorizations"] = len(cache)
     info["factorization_wall_time"] = t_fac
     info["linear_solver"] = linear_solver
@@ -337,7 +335,7 @@ def _run_theta(net, src, ph, st, blocks, theta, linear_solver, info, bar=None):
         info["cg_solves"] = int(sum(s.solves for s in solvers))
 
 
-def _run_bdf(net, src, ph, st, blocks, info):
+def _run_bdf(net, src, rec, blocks, info):
     """Adaptive BDF (scipy) on each event-free interval, with max_step = the block's h.
 
     A library BDF without ``max_step`` sees a zero source at its first trial points and can
@@ -345,14 +343,14 @@ def _run_bdf(net, src, ph, st, blocks, info):
     makes it see the beam. Nonlinear terms are handled as split steps on the sampling grid.
     """
     from scipy.integrate import solve_ivp
-    T = st["T"]
+    st, out, _, nl = rec
+    T = st.T
+    links = _links(net)
     A_FF, b, g, c0, F = net.reduced(T)
     CF = net.C[F]
     kbF = net.kb[F]
     gF = g[F]
-    post = _post_args(net, ph, st)
     nfev = 0
-    Fmask = net.free
 
     def rhs(t, y):
         s = src.rate(t)[F] if len(src.iv_part) else 0.0
@@ -368,17 +366,15 @@ def _run_bdf(net, src, ph, st, blocks, info):
         nfev += sol.nfev
         for s in range(n):
             t0 = a + s * h
-            st["Told"][:] = T
-            st["acc_old"][:] = st["acc"]
+            st.Told[:] = T
+            st.acc_old[:] = st.acc
             TF, TFn = sol.y[:, s], sol.y[:, s + 1]
             E = src.energy(t0, t0 + h)[F]
-            st["acc"][0] += float(E.sum())
+            st.acc[K.ABSORBED] += float(E.sum())
             Tth = 0.5 * (TF + TFn)
-            st["acc"][1] += h * float(kbF @ (Tth - net.T_R))
-            st["acc"][3] += h * (float(gF @ Tth) - c0)
+            st.acc[K.CONVECTED] += h * float(kbF @ (Tth - net.T_R))
+            st.acc[K.BOUNDARY] += h * (float(gF @ Tth) - c0)
             T[F] = TFn
-            K._post_step(t0, h, st["Told"], T, *post)
-            K._record(t0, h, st["Told"], T, st["acc_old"], st["acc"], st["out_times"],
-                      st["out_ptr"], st["out_T"], st["out_acc"])
+            K._post_step(t0, h, links, nl, st)
+            K._record(t0, h, st, out)
     info["function_evaluations"] = int(nfev)
-    _ = Fmask

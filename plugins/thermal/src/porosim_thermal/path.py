@@ -12,7 +12,8 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._errors import ParameterError
+from porosim.errors import ParameterError
+
 
 __all__ = ["LaserPath", "raster", "exposure_intervals"]
 

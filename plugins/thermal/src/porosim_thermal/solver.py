@@ -20,9 +20,9 @@ import numpy as np
 import xarray as xr
 
 import porosim
+from porosim.errors import ParameterError
 from porosim.validate import check_choice, check_int, check_positive
 
-from ._errors import ParameterError
 from .assembly import Network
 from .integrate import INTEGRATORS, Physics, integrate
 from .path import LaserPath, raster
@@ -291,12 +291,7 @@ class ThermalSolver(porosim.Solver):
         return dt
 
     # ---------------------------------------------------------------------------- run
-    def _run(self, packing, effects: tuple[str, ...], progress: bool) -> xr.Dataset:
-        from .integrate import _single_threaded_blas
-        with _single_threaded_blas():
-            return self._run_inner(packing, effects, progress)
-
-    def _run_inner(self, packing, effects: tuple[str, ...], progress: bool = False) -> xr.Dataset:
+    def _run(self, packing, effects: tuple[str, ...], progress: bool = False) -> xr.Dataset:
         n = len(packing)
         if n == 0:
             raise ParameterError("packing is invalid: it has no spheres")

@@ -19,18 +19,22 @@ centre in a marked voxel overlaps sphere ``j`` whatever its radius, so it is rej
 with one memory read. The bitmap only ever rejects candidates the cell lists would reject
 too: the packing is the same with or without it, bit for bit.
 
-State passed between Python and the attempt loop (``_rsa_run``):
-
-``st_i`` (int64): ``[n, ri, ui, fails, attempts, code]`` — spheres placed, index of the
-current radius in the radius queue, index of the next unit triple, consecutive failures,
-attempts so far, stop code (``STOP_*``).
-``st_f`` (float64): ``[volume, x, y, z, r]`` — solid volume placed and, after
-``STOP_PENDING``, the candidate waiting for the domain's own ``contains`` test.
+State travels in named records (numba compiles a namedtuple of arrays into a struct and
+reads its fields by name, at no cost): :class:`Spheres` (the placed spheres), :class:`Grid`
+(the cell lists), :class:`Cuboid` (the bounding box), :class:`Bitmap` (the exclusion
+bitmap), :class:`Draws` (the random numbers of one chunk) and :class:`Limits` (the stop
+conditions). The counters shared by Python and the attempt loop (``_rsa_run``) are one
+record of the structured dtype :data:`STATE`: spheres placed ``n``, index of the current
+radius in the radius queue ``ri``, index of the next unit triple ``ui``, consecutive
+failures ``fails``, attempts so far ``attempts``, stop code ``code`` (``STOP_*``), solid
+volume placed ``volume`` (m3) and, after ``STOP_PENDING``, the candidate ``x, y, z, r``
+waiting for the domain's own ``contains`` test.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -51,6 +55,85 @@ MODE_SDF = 1          # inside iff signed_distance(centre) <= -r (the base Domai
 MODE_ASK = 2          # the domain's own contains decides (STOP_PENDING)
 
 FOUR_THIRDS_PI = 4.0 / 3.0 * math.pi
+
+#: The counters of one run (one record; see the module docstring).
+STATE = np.dtype([("n", np.int64), ("ri", np.int64), ("ui", np.int64), ("fails", np.int64),
+                  ("attempts", np.int64), ("code", np.int64), ("volume", np.float64),
+                  ("x", np.float64), ("y", np.float64), ("z", np.float64), ("r", np.float64)])
+
+
+def new_state() -> np.ndarray:
+    """A zeroed :data:`STATE` array of one record (index it by field name)."""
+    return np.zeros(1, dtype=STATE)
+
+
+class Spheres(NamedTuple):
+    """Placed spheres: centres ``pos`` (cap, 3) m, radii ``rad`` (cap,) m, and ``nxt``
+    (cap,) the next sphere in the same cell (-1 ends a list)."""
+
+    pos: np.ndarray
+    rad: np.ndarray
+    nxt: np.ndarray
+
+
+class Grid(NamedTuple):
+    """The hierarchy of cell lists: ``head`` (cells,) first sphere of each cell; per level
+    ``k`` its first cell ``lev_off``, cells per axis ``lev_n`` (3,), cell sides ``lev_h``
+    (3,) m, radius bound ``lev_R`` m and sphere count ``lev_cnt``."""
+
+    head: np.ndarray
+    lev_off: np.ndarray
+    lev_n: np.ndarray
+    lev_h: np.ndarray
+    lev_R: np.ndarray
+    lev_cnt: np.ndarray
+
+
+class Cuboid(NamedTuple):
+    """The bounding box: lower corner ``lo`` (3,) m, side lengths ``L`` (3,) m, periodic
+    axes ``per`` (3,) bool, and ``pad`` (3,) m, a few ulps kept from the walls."""
+
+    lo: np.ndarray
+    L: np.ndarray
+    per: np.ndarray
+    pad: np.ndarray
+
+
+class Bitmap(NamedTuple):
+    """The exclusion bitmap: ``bits`` (one per voxel), voxels per axis ``n`` (3,), voxel
+    sides ``s`` (3,) m, ``on`` (False: unused), the radius lower bound ``r_lo`` m it was
+    built for and the absolute safety margin ``pad`` m."""
+
+    bits: np.ndarray
+    n: np.ndarray
+    s: np.ndarray
+    on: bool
+    r_lo: float
+    pad: float
+
+
+class Draws(NamedTuple):
+    """Random numbers of one chunk: the radius queue ``radii`` (m), unit triples ``u``
+    (M, 3), and (non-box modes) candidate centres ``X`` (M, 3) m with the domain's signed
+    distance ``sd`` (M,) m there."""
+
+    radii: np.ndarray
+    u: np.ndarray
+    X: np.ndarray
+    sd: np.ndarray
+
+
+class Limits(NamedTuple):
+    """How the attempt loop decides: ``mode`` (``MODE_*``), ``redraw`` (a new radius after
+    every failure), and the stop conditions ``target_volume`` (m3), ``max_failures``,
+    ``max_spheres``, ``max_attempts``."""
+
+    mode: int
+    redraw: bool
+    target_volume: float
+    max_failures: int
+    max_spheres: int
+    max_attempts: int
 
 
 @numba.njit(cache=True, inline="always")
@@ -73,8 +156,10 @@ def _cell_index(x, lo, h, n):
 
 
 @numba.njit(cache=True)
-def _insert(j, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R, lev_cnt, lo):
-    """Link sphere ``j`` (already stored in ``pos``/``rad``) into its level's cell list."""
+def _insert(j, sph, grid, lo):
+    """Link sphere ``j`` (already stored in ``sph``) into its level's cell list."""
+    pos, rad, nxt = sph.pos, sph.rad, sph.nxt
+    head, lev_off, lev_n, lev_h, lev_R, lev_cnt = grid
     k = _level_of(rad[j], lev_R)
     ix = _cell_index(pos[j, 0], lo[0], lev_h[k, 0], lev_n[k, 0])
     iy = _cell_index(pos[j, 1], lo[1], lev_h[k, 1], lev_n[k, 1])
@@ -86,12 +171,12 @@ def _insert(j, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R, lev_cnt, lo):
 
 
 @numba.njit(cache=True)
-def _build(n, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R, lev_cnt, lo):
+def _build(n, sph, grid, lo):
     """(Re)build the index from the first ``n`` spheres."""
-    head[:] = -1
-    lev_cnt[:] = 0
+    grid.head[:] = -1
+    grid.lev_cnt[:] = 0
     for j in range(n):
-        _insert(j, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R, lev_cnt, lo)
+        _insert(j, sph, grid, lo)
 
 
 @numba.njit(cache=True, inline="always")
@@ -127,8 +212,9 @@ def _image(d, L, per):
 
 
 @numba.njit(cache=True, inline="always")
-def _cell_hit(x, y, z, r, cell, pos, rad, nxt, head, L, px, py, pz):
+def _cell_hit(x, y, z, r, cell, sph, head, L, px, py, pz):
     """Whether a sphere in cell ``cell`` overlaps the candidate (x, y, z, r)."""
+    pos, rad, nxt = sph.pos, sph.rad, sph.nxt
     j = head[cell]
     while j >= 0:
         ddx = _image(x - pos[j, 0], L[0], px)
@@ -142,14 +228,15 @@ def _cell_hit(x, y, z, r, cell, pos, rad, nxt, head, L, px, py, pz):
 
 
 @numba.njit(cache=True)
-def _overlaps(x, y, z, r, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R, lev_cnt,
-              lo, L, per):
+def _overlaps(x, y, z, r, sph, grid, box):
     """Whether a sphere (x, y, z, r) overlaps (centre distance < sum of radii) any stored one.
 
     On each level the cells within reach are visited in shells of growing Chebyshev
     distance from the candidate's own cell, so that a rejection (the common case) is
     usually found in the first few cells even when the reach spans many of them.
     """
+    head, lev_off, lev_n, lev_h, lev_R, lev_cnt = grid
+    lo, L, per = box.lo, box.L, box.per
     px = per[0]
     py = per[1]
     pz = per[2]
@@ -180,29 +267,30 @@ def _overlaps(x, y, z, r, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R, lev
                     base = off + (ix * ny + _wrap(iy0 + oy, ny)) * nz
                     if edge_x or oy == sh or oy == -sh:
                         for oz in range(max(-sh, lz), min(sh, hz) + 1):
-                            if _cell_hit(x, y, z, r, base + _wrap(iz0 + oz, nz), pos, rad,
-                                         nxt, head, L, px, py, pz):
+                            if _cell_hit(x, y, z, r, base + _wrap(iz0 + oz, nz), sph,
+                                         head, L, px, py, pz):
                                 return True
                     else:
                         if -sh >= lz:
-                            if _cell_hit(x, y, z, r, base + _wrap(iz0 - sh, nz), pos, rad,
-                                         nxt, head, L, px, py, pz):
+                            if _cell_hit(x, y, z, r, base + _wrap(iz0 - sh, nz), sph,
+                                         head, L, px, py, pz):
                                 return True
                         if sh <= hz and sh > 0:
-                            if _cell_hit(x, y, z, r, base + _wrap(iz0 + sh, nz), pos, rad,
-                                         nxt, head, L, px, py, pz):
+                            if _cell_hit(x, y, z, r, base + _wrap(iz0 + sh, nz), sph,
+                                         head, L, px, py, pz):
                                 return True
     return False
 
 
 @numba.njit(cache=True)
-def _mark(x, y, z, rj, vox, vox_n, vox_s, lo, per, r_lo, pad):
+def _mark(x, y, z, rj, bm, lo, per):
     """Mark the voxels that lie wholly within ``(rj + r_lo)(1 - 1e-9) - pad`` of (x, y, z).
 
     The margin (``1e-9`` relative, ``pad`` of a few ulps of the coordinates, absolute)
     covers the round-off of the cell arithmetic.
     """
-    R = (rj + r_lo) * (1.0 - 1e-9) - pad
+    vox, vox_n, vox_s = bm.bits, bm.n, bm.s
+    R = (rj + bm.r_lo) * (1.0 - 1e-9) - bm.pad
     if R <= 0.0:
         return
     R2 = R * R
@@ -244,15 +332,17 @@ def _mark(x, y, z, rj, vox, vox_n, vox_s, lo, per, r_lo, pad):
 
 
 @numba.njit(cache=True)
-def _mark_all(n, pos, rad, vox, vox_n, vox_s, lo, per, r_lo, pad):
+def _mark_all(n, sph, bm, lo, per):
     """(Re)build the bitmap from the first ``n`` spheres."""
-    vox[:] = 0
+    bm.bits[:] = 0
+    pos, rad = sph.pos, sph.rad
     for j in range(n):
-        _mark(pos[j, 0], pos[j, 1], pos[j, 2], rad[j], vox, vox_n, vox_s, lo, per, r_lo, pad)
+        _mark(pos[j, 0], pos[j, 1], pos[j, 2], rad[j], bm, lo, per)
 
 
 @numba.njit(cache=True, inline="always")
-def _blocked(x, y, z, vox, vox_n, vox_s, lo):
+def _blocked(x, y, z, bm, lo):
+    vox, vox_n, vox_s = bm.bits, bm.n, bm.s
     ix = _cell_index(x, lo[0], vox_s[0], vox_n[0])
     iy = _cell_index(y, lo[1], vox_s[1], vox_n[1])
     iz = _cell_index(z, lo[2], vox_s[2], vox_n[2])
@@ -261,40 +351,39 @@ def _blocked(x, y, z, vox, vox_n, vox_s, lo):
 
 
 @numba.njit(cache=True)
-def _place(x, y, z, r, st_i, st_f, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R,
-           lev_cnt, lo, per, vox, vox_n, vox_s, vox_on, vox_rlo, vox_pad):
+def _place(x, y, z, r, state, sph, grid, box, bm):
     """Store and index an accepted sphere; reset the failure count; next radius."""
-    if vox_on:
-        _mark(x, y, z, r, vox, vox_n, vox_s, lo, per, vox_rlo, vox_pad)
-    n = st_i[0]
-    pos[n, 0] = x
-    pos[n, 1] = y
-    pos[n, 2] = z
-    rad[n] = r
-    _insert(n, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R, lev_cnt, lo)
-    st_i[0] = n + 1
-    st_i[1] += 1
-    st_i[3] = 0
-    st_f[0] += FOUR_THIRDS_PI * r * r * r
+    st = state[0]
+    if bm.on:
+        _mark(x, y, z, r, bm, box.lo, box.per)
+    n = st.n
+    sph.pos[n, 0] = x
+    sph.pos[n, 1] = y
+    sph.pos[n, 2] = z
+    sph.rad[n] = r
+    _insert(n, sph, grid, box.lo)
+    st.n = n + 1
+    st.ri += 1
+    st.fails = 0
+    st.volume += FOUR_THIRDS_PI * r * r * r
 
 
 @numba.njit(cache=True)
-def _reject(st_i, redraw):
-    st_i[3] += 1
+def _reject(state, redraw):
+    st = state[0]
+    st.fails += 1
     if redraw:
-        st_i[1] += 1
+        st.ri += 1
 
 
 @numba.njit(cache=True)
-def _rsa_run(st_i, st_f, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R, lev_cnt,
-             lo, L, per, pad, vox, vox_n, vox_s, vox_on, vox_rlo, vox_pad, radii, u, X, sd,
-             mode, redraw, target_volume, max_failures, max_spheres, max_attempts):
-    """Attempt insertions until a stop condition; the stop code goes to ``st_i[5]``.
+def _rsa_run(state, sph, grid, box, bm, draws, lim):
+    """Attempt insertions until a stop condition; the stop code goes to ``state[0].code``.
 
-    ``u`` (M, 3) holds unit-cube numbers for candidate centres, ``radii`` the queue of
-    radii. In ``MODE_BOX`` the domain is its bounding box: a centre is drawn uniformly
-    where the sphere fits (``[lo + r + pad, hi - r - pad]`` on wall axes, with ``pad`` a
-    few ulps so that rounding never puts a sphere through a wall, ``[lo, hi)`` on
+    ``draws.u`` (M, 3) holds unit-cube numbers for candidate centres, ``draws.radii`` the
+    queue of radii. In ``MODE_BOX`` the domain is its bounding box: a centre is drawn
+    uniformly where the sphere fits (``[lo + r + pad, hi - r - pad]`` on wall axes, with
+    ``pad`` a few ulps so that rounding never puts a sphere through a wall, ``[lo, hi)`` on
     periodic ones) and accepted if it overlaps nothing. Otherwise the centres ``X`` (M, 3)
     are uniform in the bounds (``lo + u L``, computed by the caller, which also evaluated
     the domain's signed distance ``sd`` at exactly these points); a centre must fit
@@ -302,42 +391,48 @@ def _rsa_run(st_i, st_f, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R, lev_
     is placed), in ``MODE_ASK`` ``sd < 0``, after which the loop stops with
     ``STOP_PENDING`` so that the caller asks the domain.
     """
-    cap = pos.shape[0]
+    st = state[0]
+    lo, L, per, pad = box
+    radii, u, X, sd = draws
+    mode, redraw = lim.mode, lim.redraw
+    lev_R = grid.lev_R
+    vox_on, vox_rlo = bm.on, bm.r_lo
+    cap = sph.pos.shape[0]
     nq = radii.shape[0]
     nu = u.shape[0]
     c = np.empty(3)
     while True:
-        if st_f[0] >= target_volume:
-            st_i[5] = STOP_TARGET
+        if st.volume >= lim.target_volume:
+            st.code = STOP_TARGET
             return
-        if st_i[0] >= max_spheres:
-            st_i[5] = STOP_SPHERES
+        if st.n >= lim.max_spheres:
+            st.code = STOP_SPHERES
             return
-        if st_i[3] >= max_failures:
-            st_i[5] = STOP_FAILURES
+        if st.fails >= lim.max_failures:
+            st.code = STOP_FAILURES
             return
-        if st_i[4] >= max_attempts:
-            st_i[5] = STOP_ATTEMPTS
+        if st.attempts >= lim.max_attempts:
+            st.code = STOP_ATTEMPTS
             return
-        if st_i[0] >= cap:
-            st_i[5] = STOP_FULL
+        if st.n >= cap:
+            st.code = STOP_FULL
             return
-        if st_i[1] >= nq:
-            st_i[5] = STOP_NEED_RADII
+        if st.ri >= nq:
+            st.code = STOP_NEED_RADII
             return
-        if st_i[2] >= nu:
-            st_i[5] = STOP_NEED_UNIFORMS
+        if st.ui >= nu:
+            st.code = STOP_NEED_UNIFORMS
             return
-        r = radii[st_i[1]]
+        r = radii[st.ri]
         if r > lev_R[0]:
-            st_i[5] = STOP_GROW_GRID
+            st.code = STOP_GROW_GRID
             return
         if vox_on and r < vox_rlo:
-            st_i[5] = STOP_VOXELS
+            st.code = STOP_VOXELS
             return
-        t = st_i[2]
-        st_i[2] = t + 1
-        st_i[4] += 1
+        t = st.ui
+        st.ui = t + 1
+        st.attempts += 1
         fits = True
         for a in range(3):
             if per[a]:
@@ -370,20 +465,18 @@ def _rsa_run(st_i, st_f, pos, rad, nxt, head, lev_off, lev_n, lev_h, lev_R, lev_
         elif fits and mode == MODE_ASK:
             fits = sd[t] < 0.0
         if fits and vox_on:
-            fits = _blocked(c[0], c[1], c[2], vox, vox_n, vox_s, lo) == 0
+            fits = _blocked(c[0], c[1], c[2], bm, lo) == 0
         if not fits:
-            _reject(st_i, redraw)
+            _reject(state, redraw)
             continue
-        if _overlaps(c[0], c[1], c[2], r, pos, rad, nxt, head, lev_off, lev_n, lev_h,
-                     lev_R, lev_cnt, lo, L, per):
-            _reject(st_i, redraw)
+        if _overlaps(c[0], c[1], c[2], r, sph, grid, box):
+            _reject(state, redraw)
             continue
         if mode == MODE_ASK:
-            st_f[1] = c[0]
-            st_f[2] = c[1]
-            st_f[3] = c[2]
-            st_f[4] = r
-            st_i[5] = STOP_PENDING
+            st.x = c[0]
+            st.y = c[1]
+            st.z = c[2]
+            st.r = r
+            st.code = STOP_PENDING
             return
-        _place(c[0], c[1], c[2], r, st_i, st_f, pos, rad, nxt, head, lev_off, lev_n,
-               lev_h, lev_R, lev_cnt, lo, per, vox, vox_n, vox_s, vox_on, vox_rlo, vox_pad)
+        _place(c[0], c[1], c[2], r, state, sph, grid, box, bm)
