@@ -30,7 +30,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from porosim_lbm.engine import FlowProblem
+from porosim_lbm._driver import FlowProblem
 from porosim_lbm.voxel import voxelise
 
 ROOT = Path(__file__).resolve().parents[1]

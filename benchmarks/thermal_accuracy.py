@@ -79,7 +79,7 @@ def main():
             rows.append((integ, dt, err, wall, int(ds["steps"]), perr))
             print(f"{integ:15s} dt={dt:.3e} err={err:.3e} wall={wall:.3f}", flush=True)
     # explicit just above the stability limit: it diverges (run without the guard)
-    from porosim_thermal.integrate import Physics, integrate
+    from porosim_thermal._driver import Physics, integrate
     from porosim_thermal.assembly import Network
     from porosim_thermal.source import beam_source
     i, j, _ = p.contact_pairs()

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from porosim_3drsp import _kernels as K
-from porosim_3drsp._engine import Engine
+from porosim_3drsp._driver import Engine
 from porosim_3drsp.tangency import solve
 
 

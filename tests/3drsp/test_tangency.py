@@ -10,7 +10,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from porosim_3drsp import plane_row, solve, sphere_row
-from porosim_3drsp.tangency import PLANE, SPHERE
+from porosim_3drsp.tangency import SPHERE
 
 ATOL = 1e-11
 

@@ -1,4 +1,8 @@
-"""The examples in the core's docstrings run and print what they say."""
+"""The examples in the core's docstrings run and print what they say.
+
+Only modules whose docstrings hold examples that run are cases (a case that runs nothing
+cannot fail); the public modules a user learns from must keep theirs.
+"""
 
 import doctest
 import importlib
@@ -8,12 +12,28 @@ import pytest
 
 import porosim
 
+OPTIONS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 MODULES = sorted(m.name for m in pkgutil.iter_modules(porosim.__path__, "porosim.")
                  if m.name not in ("porosim.__main__",))
+#: public modules whose docstrings must teach by example
+REQUIRED = ("porosim.distributions", "porosim.packing", "porosim.units", "porosim.validate")
 
 
-@pytest.mark.parametrize("name", MODULES)
+def examples(name: str) -> int:
+    """How many docstring examples ``doctest.testmod`` would run in module ``name`` (those
+    marked ``+SKIP`` do not count)."""
+    tests = doctest.DocTestFinder().find(importlib.import_module(name))
+    return sum(not e.options.get(doctest.SKIP, False) for t in tests for e in t.examples)
+
+
+WITH_EXAMPLES = [name for name in MODULES if examples(name) > 0]
+
+
+def test_public_modules_have_examples():
+    assert set(REQUIRED) <= set(WITH_EXAMPLES)
+
+
+@pytest.mark.parametrize("name", WITH_EXAMPLES)
 def test_docstring_examples(name):
-    module = importlib.import_module(name)
-    result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    assert result.failed == 0
+    result = doctest.testmod(importlib.import_module(name), optionflags=OPTIONS)
+    assert result.attempted > 0 and result.failed == 0

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from porosim_grid_compact import _compact, _filter
-from porosim_grid_compact._bed import MARGIN, compact_bed, grid_shape
+from porosim_grid_compact import _filter
+from porosim_grid_compact import _kernels
+from porosim_grid_compact._driver import MARGIN, compact_bed, grid_shape
 
 _spec = importlib.util.spec_from_file_location("gc_naive", Path(__file__).with_name("naive.py"))
 naive = importlib.util.module_from_spec(_spec)
@@ -16,13 +17,15 @@ _spec.loader.exec_module(naive)
 
 def _run_kernel(radii, init, shape, lo, hi, rho, n_nb, margin, r_split=None):
     ni, nj, nk = shape
-    cell, ncell, rb = _compact.cell_grid(lo, hi, radii, margin, r_split=r_split)
+    cell, ncell, rb = _kernels.cell_grid(lo, hi, radii, margin, r_split=r_split)
     pos = np.empty_like(init)
     status = np.zeros(len(radii), np.int8)
-    counters = np.zeros(4, np.int64)
-    code = _compact._compact_bed(radii, init, ni, nj, nk, lo, hi, np.zeros(3, np.bool_), rho,
-                                 n_nb, margin, 1000, cell, ncell, rb, pos, status, counters)
-    assert code == _compact.OK
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    box = _kernels.Cuboid(lo, hi, hi - lo, np.zeros(3, np.bool_))
+    opts = _kernels.Compaction(float(rho), int(n_nb), float(margin), 1000)
+    code = _kernels._compact_bed(radii, init, (ni, nj, nk), box, opts, (cell, ncell, rb), pos,
+                                 status, _kernels.new_counters())
+    assert code == _kernels.OK
     return pos, status
 
 
@@ -44,7 +47,7 @@ def test_kernels_match_twins(seed, ni, nj, nk, ratio, noise, n_nb, rho, box, bim
     hi = np.full(3, box * radii.mean())
     margin = MARGIN * radii.mean()
     init = np.empty((n, 3))
-    _compact._initial_positions(radii, noise_arr, ni, nj, nk, lo, margin, init)
+    _kernels._initial_positions(radii, noise_arr, ni, nj, nk, lo, margin, init)
     np.testing.assert_allclose(init, naive.initial_positions(radii, noise_arr, ni, nj, nk, lo, margin),
                                rtol=0, atol=1e-12)
     pos, status = _run_kernel(radii, init, (ni, nj, nk), lo, hi, rho * radii.mean(), n_nb, margin,
@@ -86,7 +89,7 @@ def test_two_level_cell_list_for_a_wide_law():
     bed = compact_bed([0, 0, 0], [0.6, 0.6, 0.6], (False, True, False), draw, 0.0138,
                       rho_abs=0.0007, noise_abs=0.0014, overfill=1.3, n_neighbor=0,
                       max_iterations=1000, rng=rng)
-    cell, ncell, rb = _compact.cell_grid([0] * 3, [0.6] * 3, bed.radii, 1e-11)
+    cell, ncell, rb = _kernels.cell_grid([0] * 3, [0.6] * 3, bed.radii, 1e-11)
     assert len(rb) >= 3 and rb[0] < rb[-1] and ncell[0, 0] > ncell[-1, 0]
     p, r = bed.positions, bed.radii
     i, j = cKDTree(p, boxsize=[1e9, 0.6, 1e9]).query_pairs(2 * r.max(), output_type="ndarray").T

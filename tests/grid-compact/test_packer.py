@@ -232,7 +232,8 @@ def test_normal_radius_law_truncated():
 def test_docstring_example_runs():
     import doctest
     import porosim_grid_compact.packer as mod
-    assert doctest.testmod(mod).failed == 0
+    result = doctest.testmod(mod)
+    assert result.attempted > 0 and result.failed == 0
 
 
 def test_regression_short_periodic_side_other_image_along_the_backoff():

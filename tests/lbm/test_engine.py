@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from porosim_lbm import voxel
-from porosim_lbm.engine import Diverged, FlowProblem, fluid_runs, solve
+from porosim_lbm._driver import Diverged, FlowProblem, fluid_runs, solve
 from porosim_lbm.lattice import C, OPPOSITE, W
 
 from . import naive

@@ -5,7 +5,7 @@ import pytest
 from scipy.linalg import expm
 
 from porosim_thermal.assembly import Network
-from porosim_thermal.integrate import Physics, integrate
+from porosim_thermal._driver import Physics, integrate
 from porosim_thermal.path import LaserPath
 from porosim_thermal.source import Source, beam_source
 

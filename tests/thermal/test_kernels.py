@@ -8,7 +8,7 @@ from scipy.optimize import brentq
 
 from porosim_thermal import _kernels as K
 from porosim_thermal.assembly import Network, explicit_limits, laplacian
-from porosim_thermal.integrate import Physics, integrate, time_grid
+from porosim_thermal._driver import Physics, integrate, time_grid
 from porosim_thermal.path import LaserPath, exposure_intervals, raster
 from porosim_thermal.source import Source, beam_source, visible_from_above
 
@@ -147,7 +147,6 @@ def test_source_step_matches_numpy_twin():
             np.testing.assert_allclose(got, src.energy(a, b), rtol=1e-9, atol=1e-18)
             total += got.sum()
         if model == "conserving":  # exactly Q times the time the beam sees some sphere
-            lit = np.zeros(len(grid) - 1)
             seen = src.energy(0, path.end_time).sum()
             assert total == pytest.approx(seen, rel=1e-12)
             t = np.linspace(0, path.end_time, 200001)
@@ -155,7 +154,6 @@ def test_source_step_matches_numpy_twin():
             for p_, a_, b_ in zip(src.iv_part, src.iv_in, src.iv_out):
                 anyone |= (t >= a_) & (t < b_)
             assert total == pytest.approx(100.0 * anyone.mean() * path.end_time, rel=2e-3)
-            del lit
 
 
 def test_visible_from_above():
@@ -175,7 +173,7 @@ def test_time_grid_restarts_at_events():
 def test_pcg_kernel_matches_direct_solve():
     import scipy.sparse as sp
     from scipy.sparse.linalg import spsolve
-    from porosim_thermal.integrate import _CG
+    from porosim_thermal._driver import _CG
     rng = np.random.default_rng(7)
     net, _ = random_network(rng, 200, conduct=(1e-7, 1e-4))
     M = (sp.diags(net.C / 1e-5) + net.matrix()).tocsr()

@@ -10,7 +10,7 @@ from scipy.integrate import solve_ivp
 
 from porosim.errors import ParameterError
 from porosim_thermal.assembly import Network
-from porosim_thermal.integrate import Physics, integrate
+from porosim_thermal._driver import Physics, integrate
 from porosim_thermal.path import LaserPath
 from porosim_thermal.source import Source, beam_source
 

@@ -1,6 +1,6 @@
 """Numba kernels of the placement engine: a cell list and the placement attempt.
 
-All arrays are plain numpy; the engine (``_engine.py``) owns them and hands them over in
+All arrays are plain numpy; the engine (``_driver.py``) owns them and hands them over in
 named records (namedtuples, which numba compiles into structs read by field name):
 :class:`Spheres` (the spheres and their cell list), :class:`Region` (walls, obstacles,
 centre planes and the required rows), :class:`Tolerances`, :class:`Local` (neighbour

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from ._engine import Engine
+from ._driver import Engine
 
 CORNER, EDGE, FACE, VOLUME, SEED = 0, 1, 2, 3, 4
 

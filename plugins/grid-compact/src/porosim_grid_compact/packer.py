@@ -10,7 +10,7 @@ import porosim
 from porosim.errors import PackingError, ParameterError
 from porosim.validate import check_bool, check_fraction, check_int, check_positive, check_real
 
-from ._bed import IterationCapError, compact_bed
+from ._driver import IterationCapError, compact_bed
 from ._filter import radius_weights, select
 
 #: growth of the automatic overfill factor between attempts, and the number of attempts

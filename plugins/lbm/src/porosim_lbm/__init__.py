@@ -1,7 +1,7 @@
 """porosim-lbm: D3Q19 lattice Boltzmann permeability of packings (the ``lbm`` solver).
 
 The numerical layers work on plain numpy masks and do not import porosim:
-:mod:`porosim_lbm.engine` (the run), :mod:`porosim_lbm.voxel` (voxeliser, wall
+:mod:`porosim_lbm._driver` (the run), :mod:`porosim_lbm.voxel` (voxeliser, wall
 fractions), :mod:`porosim_lbm._codegen` (the generated stream-collide kernel).
 :class:`LBMSolver` (the porosim ``Solver``) is imported on first use.
 """

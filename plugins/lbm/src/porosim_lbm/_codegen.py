@@ -1,8 +1,9 @@
 """Generate the fused stream-collide D3Q19 kernel for one grid size.
 
 Why generate: with the array strides known only at run time LLVM sees 38 possibly
-aliasing pointer streams and keeps the loop scalar (about a third of the bandwidth roof
-here, see ``/work/shared/MEASURED.md``).  When the strides are literals and both lattices
+aliasing pointer streams and keeps the loop scalar (about a third of the memory-bandwidth
+roof, measured on a 2-core machine; ``benchmarks/lbm_speed.py`` times the kernel against
+that roof).  When the strides are literals and both lattices
 live in one flat array at fixed literal offsets, LLVM proves the loads and stores cannot
 overlap and the inner loop vectorises.  So a kernel is generated per padded grid shape,
 written to a small module in a cache directory and compiled with ``cache=True``: the second

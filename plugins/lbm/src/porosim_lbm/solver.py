@@ -21,7 +21,7 @@ from porosim.validate import check_choice, check_int, check_positive
 from porosim.errors import ConvergenceError, ParameterError
 
 from . import connectivity
-from .engine import Diverged, FlowProblem, solve
+from ._driver import Diverged, FlowProblem, solve
 from .lattice import CS2, MAGIC, viscosity
 from .reference import kozeny_carman
 from .voxel import voxelise

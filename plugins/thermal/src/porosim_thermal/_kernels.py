@@ -37,8 +37,9 @@ from numba import njit
 
 _OPTS = dict(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 
-#: Entries of the energy budget ``acc`` (J).
+#: Entries of the energy budget ``acc`` (J), and their names in that order.
 ABSORBED, CONVECTED, RADIATED, BOUNDARY, STORED = range(5)
+ACC_NAMES = ("absorbed", "convected", "radiated", "boundary", "stored")
 #: Entries of the beam's ``cursor``.
 NEXT, ACTIVE = range(2)
 

@@ -7,7 +7,7 @@ All lengths in metres, times in seconds, speeds in m/s. The beam moves in the x-
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree

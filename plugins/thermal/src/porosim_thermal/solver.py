@@ -24,7 +24,7 @@ from porosim.errors import ParameterError
 from porosim.validate import check_choice, check_int, check_positive
 
 from .assembly import Network
-from .integrate import INTEGRATORS, Physics, integrate
+from ._driver import ACC_NAMES, INTEGRATORS, Physics, integrate
 from .path import LaserPath, raster
 from .source import Source, beam_source
 
@@ -374,12 +374,12 @@ class ThermalSolver(porosim.Solver):
             "sphere_z": ("sphere", pos[:, 2], {"units": "m", "long_name": "sphere centre z"}),
             "sphere_radius": ("sphere", packing.radii, {"units": "m", "long_name": "sphere radius"}),
         }
-        B = res.budget
+        B = dict(zip(ACC_NAMES, res.budget.T))   # energy budget columns (J) by name
         v: dict[str, Any] = {
             "temperature": (("time", "sphere"), res.temperature,
                             {"units": "K", "long_name": "sphere temperature"}),
             "peak_temperature": ("sphere", res.peak, {"units": "K", "long_name": "peak sphere temperature"}),
-            "stored_energy": ("time", B[:, 4], {"units": "J", "long_name":
+            "stored_energy": ("time", B["stored"], {"units": "J", "long_name":
                               "energy stored in the free spheres above ambient (sensible + latent)"}),
             "time_step": ((), float(res.info["dt"]), {"units": "s", "long_name": "largest time step"}),
             "steps": ((), int(res.info["steps"]), {"units": "1", "long_name": "number of time steps"}),
@@ -399,21 +399,22 @@ class ThermalSolver(porosim.Solver):
                                 "highest temperature any sphere reached"})
         v["mean_temperature"] = ((), float(C @ res.final / C.sum()), {"units": "K", "long_name":
                                  "heat-capacity-weighted mean temperature at the end"})
-        resid = (B[:, 4] - B[0, 4]) - (B[:, 0] - B[:, 1] - B[:, 2] - B[:, 3]) + (B[0, 0] - B[0, 1] - B[0, 2] - B[0, 3])
+        balance = B["absorbed"] - B["convected"] - B["radiated"] - B["boundary"]
+        resid = (B["stored"] - B["stored"][0]) - balance + balance[0]
         v["energy_residual"] = ("time", resid, {"units": "J", "long_name":
                                 "stored - (absorbed - convected - radiated - to fixed spheres) since t=0"})
         if "laser" in effects:
-            v["absorbed_energy"] = ("time", B[:, 0], {"units": "J", "long_name": "laser energy absorbed since t=0"})
+            v["absorbed_energy"] = ("time", B["absorbed"], {"units": "J", "long_name": "laser energy absorbed since t=0"})
             xy = path.position(t)
             v["beam_x"] = ("time", xy[:, 0], {"units": "m", "long_name": "beam centre x"})
             v["beam_y"] = ("time", xy[:, 1], {"units": "m", "long_name": "beam centre y"})
             v["beam_on"] = ("time", path.is_on(t).astype(np.int8), {"units": "1", "long_name": "beam on (1) or off (0)"})
         if "convection" in effects:
-            v["convected_energy"] = ("time", B[:, 1], {"units": "J", "long_name": "energy lost to the gas since t=0"})
+            v["convected_energy"] = ("time", B["convected"], {"units": "J", "long_name": "energy lost to the gas since t=0"})
         if "radiation" in effects:
-            v["radiated_energy"] = ("time", B[:, 2], {"units": "J", "long_name": "energy radiated since t=0"})
+            v["radiated_energy"] = ("time", B["radiated"], {"units": "J", "long_name": "energy radiated since t=0"})
         if "conduction" in effects:
-            v["boundary_energy"] = ("time", B[:, 3], {"units": "J", "long_name":
+            v["boundary_energy"] = ("time", B["boundary"], {"units": "J", "long_name":
                                     "energy conducted into the fixed spheres since t=0"})
         if "melting" in effects:
             f = np.clip((res.temperature - self.solidus_temperature) /

@@ -6,12 +6,11 @@ import math
 import time
 
 import numpy as np
-import porosim
 from porosim import Box, Packer, Packing
 from porosim.validate import check_bool, check_fraction, check_int
 from porosim.errors import PackingError, ParameterError
 
-from ._engine import TINY
+from ._driver import TINY
 from ._stages import contact_tolerance, fill_method1, fill_method2
 from ._tiling import reflect, translate
 

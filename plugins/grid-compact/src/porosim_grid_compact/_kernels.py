@@ -12,8 +12,15 @@ Status codes written to ``status``:
 * ``PRUNED`` (1)    after compaction the sphere sticks out of the box (the paper's pruning);
 * ``DELETED`` (2)   the sphere overlapped an earlier sphere even at its initial position
                     (possible only across a periodic seam) and was removed.
+
+State travels in named records (numba compiles namedtuples into structs read by field
+name): :class:`Cuboid` (the box), :class:`CellList` (kept spheres in the cell-list
+hierarchy), :class:`Compaction` (the parameters of Algorithm 2), and the counters of a
+run, one record of the structured dtype :data:`COUNTERS`.
 """
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -27,6 +34,53 @@ OK = 0
 ITERATION_CAP = 1
 
 BISECTION_STEPS = 40
+
+#: Counters of :func:`_compact_bed` (one record): compaction moves in total, spheres moved
+#: back, spheres deleted, and the index of the sphere that hit the iteration cap.
+COUNTERS = np.dtype([("moves", np.int64), ("moved_back", np.int64), ("deleted", np.int64),
+                     ("failed", np.int64)])
+
+
+def new_counters() -> np.ndarray:
+    """A zeroed :data:`COUNTERS` array of one record (index it by field name)."""
+    return np.zeros(1, dtype=COUNTERS)
+
+
+class Cuboid(NamedTuple):
+    """The box: corners ``lo``, ``hi`` (3,) m, side ``length`` = hi - lo (3,) m, and the
+    periodic axes ``periodic`` (3,) bool."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    length: np.ndarray
+    periodic: np.ndarray
+
+
+class CellList(NamedTuple):
+    """Spheres ``pos`` (n, 3) m, ``radii`` (n,) m in a hierarchy of cell lists (see the
+    comment above :func:`_overlaps_any`): ``head`` (cells,) and ``nxt`` (n,) the linked
+    lists, per level the cell sides ``cell`` (L, 3) m, cells per axis ``ncell`` (L, 3), head
+    offset ``hoff`` (L,), largest radius ``rb`` (L,) m and sphere count ``count`` (L,)."""
+
+    pos: np.ndarray
+    radii: np.ndarray
+    head: np.ndarray
+    nxt: np.ndarray
+    cell: np.ndarray
+    ncell: np.ndarray
+    hoff: np.ndarray
+    rb: np.ndarray
+    count: np.ndarray
+
+
+class Compaction(NamedTuple):
+    """Parameters of Algorithm 2: stop distance ``rho`` (m), neighbours ``n_nb`` bounding a
+    sphere, clearance ``margin`` (m) and the cap on moves of one sphere ``max_iter``."""
+
+    rho: float
+    n_nb: int
+    margin: float
+    max_iter: int
 
 
 @numba.njit(cache=True)
@@ -127,10 +181,11 @@ def _axis_range(a_lo, a_hi, lo, cell, n, periodic):
 # touches, in each non-empty level.
 
 @numba.njit(cache=True)
-def _overlaps_any(p, r, pos, radii, head, nxt, lo, length, periodic, cell, ncell, hoff, rb,
-                  count, margin):
+def _overlaps_any(p, r, cl, box, margin):
     """True if a sphere (p, r) comes closer than ``margin`` to a sphere in the cell list
     (minimum image on periodic axes, and its own image when a periodic side is too short)."""
+    pos, radii, head, nxt, cell, ncell, hoff, rb, count = cl
+    lo, length, periodic = box.lo, box.length, box.periodic
     for a in range(3):
         if periodic[a] and length[a] < 2.0 * r + margin:
             return True
@@ -170,14 +225,16 @@ def _overlaps_any(p, r, pos, radii, head, nxt, lo, length, periodic, cell, ncell
 
 
 @numba.njit(cache=True)
-def _gather(p0, dx, dy, dz, aa, ta, tb, r, pos, radii, head, nxt, lo, length, periodic,
-            cell, ncell, hoff, rb, count, margin, slack, buf):
-    """Blocking intervals along the segment p0 + t d of every sphere within reach of its
-    piece t in [ta, tb], into ``buf`` rows [index, t1, t2, image shift x, y, z]."""
+def _gather(p0, d, aa, ta, tb, r, cl, box, margin, slack, buf):
+    """Blocking intervals along the segment p0 + t d (``d`` a 3-tuple, ``aa`` = |d|^2) of
+    every sphere within reach of its piece t in [ta, tb], into ``buf`` rows
+    [index, t1, t2, image shift x, y, z]."""
+    pos, radii, head, nxt, cell, ncell, hoff, rb, count = cl
+    lo, length, periodic = box.lo, box.length, box.periodic
+    dx, dy, dz = d
     p1x = p0[0] + dx
     p1y = p0[1] + dy
     p1z = p0[2] + dz
-    d = (dx, dy, dz)
     m = 0
     for lev in range(rb.shape[0]):
         if count[lev] == 0:
@@ -246,8 +303,7 @@ def _gather(p0, dx, dy, dz, aa, ta, tb, r, pos, radii, head, nxt, lo, length, pe
 
 
 @numba.njit(cache=True)
-def _last_free_t(p0, p1, r, pos, radii, head, nxt, lo, length, periodic, cell, ncell, hoff,
-                 rb, count, margin, buf):
+def _last_free_t(p0, p1, r, cl, box, margin, buf):
     """Largest t in [0, 1] such that p0 + t (p1 - p0) keeps ``margin`` from every sphere
     in the cell list, solving one quadratic per neighbour of the segment (each neighbour
     blocks the open interval between the two roots).  The segment is searched backwards
@@ -256,6 +312,7 @@ def _last_free_t(p0, p1, r, pos, radii, head, nxt, lo, length, periodic, cell, n
     Returns ``(t, ok, buf)``: ``ok`` says that the point at t passed a direct distance
     check against every neighbour gathered (False only if rounding defeated the roots;
     the caller then bisects).  ``buf`` is a scratch array, grown when needed."""
+    pos, radii, cell = cl.pos, cl.radii, cl.cell
     dx = p1[0] - p0[0]
     dy = p1[1] - p0[1]
     dz = p1[2] - p0[2]
@@ -271,8 +328,7 @@ def _last_free_t(p0, p1, r, pos, radii, head, nxt, lo, length, periodic, cell, n
     t = 1.0
     while True:
         bottom = max(0.0, top - step)
-        m, buf = _gather(p0, dx, dy, dz, aa, bottom, top, r, pos, radii, head, nxt, lo,
-                         length, periodic, cell, ncell, hoff, rb, count, margin, slack, buf)
+        m, buf = _gather(p0, (dx, dy, dz), aa, bottom, top, r, cl, box, margin, slack, buf)
         t = top
         changed = True
         while changed:
@@ -315,24 +371,30 @@ def _inside_box(p, r, lo, hi, periodic):
 
 
 @numba.njit(cache=True)
-def _compact_bed(radii, init, ni, nj, nk, lo, hi, periodic, rho, n_nb, margin,
-                 max_iter, cell, ncell, rb, pos, status, counters):
+def _compact_bed(radii, init, shape, box, opts, levels, pos, status, counters):
     """Algorithm 2 plus pruning plus the exact no-overlap guarantee.
 
     For each sphere in grid order: the distances dx, dy, dz of its surface to the three
     planes of :func:`_boundaries` (plus ``margin``); while the largest is >= rho, move the
     sphere by a third of it along that axis (towards lower coordinates).  More than
-    ``max_iter`` moves for one sphere stops with ``ITERATION_CAP`` (``counters[3]`` holds
-    the sphere's index).  The planes only see a neighbourhood, so the result is then
+    ``max_iter`` moves for one sphere stops with ``ITERATION_CAP`` (``failed`` of
+    ``counters`` holds the sphere's index).  The planes only see a neighbourhood, so the result is then
     checked against every earlier kept sphere with a cell list; on an overlap the sphere
     is moved back along the segment towards its initial position (to the last free point,
     found exactly from one quadratic per neighbour, bisection as a fallback; the initial
     position cannot overlap an earlier compacted sphere, because compaction only lowers
     coordinates).  A sphere that sticks out of the box is pruned at once.
 
-    ``counters``: [moves in total, spheres moved back, spheres deleted, failing index].
-    Returns OK or ITERATION_CAP.
+    ``shape`` (ni, nj, nk) is the grid, ``box`` a :class:`Cuboid`, ``opts`` a
+    :class:`Compaction`, ``levels`` (cell, ncell, rb) the cell-list hierarchy of
+    :func:`cell_grid`; ``pos`` (n, 3) and ``status`` (n,) are written, and ``counters`` is a
+    :data:`COUNTERS` array. Returns OK or ITERATION_CAP.
     """
+    ni, nj, nk = shape
+    lo, hi, periodic = box.lo, box.hi, box.periodic
+    rho, n_nb, margin, max_iter = opts
+    cell, ncell, rb = levels
+    ctr = counters[0]
     n = ni * nj * nk
     nlev = rb.shape[0]
     hoff = np.zeros(nlev, np.int64)
@@ -343,7 +405,7 @@ def _compact_bed(radii, init, ni, nj, nk, lo, hi, periodic, rho, n_nb, margin,
     head = np.full(total, -1, np.int64)
     count = np.zeros(nlev, np.int64)
     nxt = np.full(n, -1, np.int64)
-    length = hi - lo
+    cl = CellList(pos, radii, head, nxt, cell, ncell, hoff, rb, count)
     any_periodic = periodic[0] or periodic[1] or periodic[2]
     p = np.empty(3)
     q = np.empty(3)
@@ -377,24 +439,19 @@ def _compact_bed(radii, init, ni, nj, nk, lo, hi, periodic, rho, n_nb, margin,
                         dz = p[2] - r - bz
                     it += 1
                     if it > max_iter:
-                        counters[3] = idx
+                        ctr.failed = idx
                         return ITERATION_CAP
-                counters[0] += it
+                ctr.moves += it
                 if not _inside_box(p, r, lo, hi, periodic):
                     status[idx] = PRUNED
-                elif _overlaps_any(p, r, pos, radii, head, nxt, lo, length, periodic,
-                                   cell, ncell, hoff, rb, count, margin):
+                elif _overlaps_any(p, r, cl, box, margin):
                     # p0 cannot overlap an earlier compacted sphere (compaction only lowers
                     # coordinates); across a periodic seam it can
-                    if any_periodic and _overlaps_any(p0, r, pos, radii, head, nxt, lo,
-                                                      length, periodic, cell, ncell, hoff,
-                                                      rb, count, margin):
+                    if any_periodic and _overlaps_any(p0, r, cl, box, margin):
                         status[idx] = DELETED
-                        counters[2] += 1
+                        ctr.deleted += 1
                     else:
-                        t_lo, ok, buf = _last_free_t(p0, p, r, pos, radii, head, nxt, lo,
-                                                     length, periodic, cell, ncell, hoff, rb,
-                                                     count, margin, buf)
+                        t_lo, ok, buf = _last_free_t(p0, p, r, cl, box, margin, buf)
                         t_hi = t_lo
                         if ok and any_periodic:
                             # the roots used the image nearest to the compacted point; on a
@@ -402,8 +459,7 @@ def _compact_bed(radii, init, ni, nj, nk, lo, hi, periodic, rho, n_nb, margin,
                             # segment: check the result with the minimum image
                             for a in range(3):
                                 q[a] = p0[a] + t_lo * (p[a] - p0[a])
-                            ok = not _overlaps_any(q, r, pos, radii, head, nxt, lo, length,
-                                                   periodic, cell, ncell, hoff, rb, count, margin)
+                            ok = not _overlaps_any(q, r, cl, box, margin)
                         if not ok:
                             # rounding defeated the exact solution: fall back to bisection
                             t_lo = 0.0
@@ -412,14 +468,13 @@ def _compact_bed(radii, init, ni, nj, nk, lo, hi, periodic, rho, n_nb, margin,
                             t = 0.5 * (t_lo + t_hi)
                             for a in range(3):
                                 q[a] = p0[a] + t * (p[a] - p0[a])
-                            if _overlaps_any(q, r, pos, radii, head, nxt, lo, length,
-                                             periodic, cell, ncell, hoff, rb, count, margin):
+                            if _overlaps_any(q, r, cl, box, margin):
                                 t_hi = t
                             else:
                                 t_lo = t
                         for a in range(3):
                             p[a] = p0[a] + t_lo * (p[a] - p0[a])
-                        counters[1] += 1
+                        ctr.moved_back += 1
                         if _inside_box(p, r, lo, hi, periodic):
                             status[idx] = KEPT
                         else:

@@ -10,8 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._compact import (ITERATION_CAP, KEPT, PRUNED, DELETED, _compact_bed,
-                       _initial_positions, cell_grid)
+from ._kernels import (ITERATION_CAP, KEPT, PRUNED, DELETED, Compaction, Cuboid, _compact_bed,
+                       _initial_positions, cell_grid, new_counters)
 
 #: relative safety gap (of the mean radius) kept between spheres and planes, so that
 #: touching spheres stay apart in floating point; far below any physical tolerance
@@ -80,11 +80,13 @@ def compact_bed(lo, hi, periodic, sample_radii, r_mean, *, rho_abs, noise_abs, o
     cell, ncell, rb = cell_grid(lo, hi, radii, margin)
     pos = np.empty((n, 3))
     status = np.zeros(n, np.int8)
-    counters = np.zeros(4, np.int64)
-    code = _compact_bed(radii, init, ni, nj, nk, lo, hi, per, float(rho_abs), int(n_neighbor),
-                        margin, int(max_iterations), cell, ncell, rb, pos, status, counters)
+    counters = new_counters()
+    code = _compact_bed(radii, init, (ni, nj, nk), Cuboid(lo, hi, hi - lo, per),
+                        Compaction(float(rho_abs), int(n_neighbor), margin, int(max_iterations)),
+                        (cell, ncell, rb), pos, status, counters)
+    ctr = counters[0]
     if code == ITERATION_CAP:
-        raise IterationCapError(int(counters[3]), max_iterations)
+        raise IterationCapError(int(ctr["failed"]), max_iterations)
     del init
     t3 = time.perf_counter()
     keep = status == KEPT
@@ -95,8 +97,8 @@ def compact_bed(lo, hi, periodic, sample_radii, r_mean, *, rho_abs, noise_abs, o
     reach = (kp + kr[:, None]).max(axis=0) if len(kr) else lo.copy()
     bed = CompactBed(
         positions=kp, radii=kr, shape=(ni, nj, nk), n_generated=n,
-        n_pruned=int(np.count_nonzero(status == PRUNED)), n_moved_back=int(counters[1]),
-        n_deleted=int(np.count_nonzero(status == DELETED)), moves=int(counters[0]),
+        n_pruned=int(np.count_nonzero(status == PRUNED)), n_moved_back=int(ctr["moved_back"]),
+        n_deleted=int(np.count_nonzero(status == DELETED)), moves=int(ctr["moves"]),
         reach=reach, filled=filled,
         times={"generate": t1 - t0, "place": t2 - t1, "compact": t3 - t2},
     )

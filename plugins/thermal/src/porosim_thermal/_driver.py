@@ -30,7 +30,7 @@ __all__ = ["Physics", "Result", "integrate", "time_grid", "INTEGRATORS"]
 INTEGRATORS = ("explicit", "backward-euler", "crank-nicolson", "bdf")
 _THETA = {"explicit": 0.0, "backward-euler": 1.0, "crank-nicolson": 0.5}
 AUTO_SPLU_MAX = 200_000  # "auto": sparse LU up to this many free spheres, CG above (LU 2.3x faster per solve at 100k, measured)
-ACC_NAMES = ("absorbed", "convected", "radiated", "boundary", "stored")
+ACC_NAMES = K.ACC_NAMES   # columns of Result.budget
 
 
 @dataclass
