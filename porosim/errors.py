@@ -50,3 +50,9 @@ class FileFormatError(PorosimError, ValueError):
 
 class SceneError(PorosimError, ValueError):
     """Raised when a scene asks for an effect no installed solver provides, or is malformed."""
+
+
+class EffectWarning(UserWarning):
+    """Issued when a requested effect cannot act on the packing (e.g. no contacts for
+    ``conduction`` or ``bonding``, a beam that never reaches a sphere, a zero coefficient):
+    the run is valid but that effect contributes nothing."""

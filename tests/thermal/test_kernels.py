@@ -8,7 +8,7 @@ from scipy.optimize import brentq
 
 from porosim_thermal import _kernels as K
 from porosim_thermal.assembly import Network, explicit_limits, laplacian
-from porosim_thermal.integrate import Physics, integrate, time_grid
+from porosim_thermal._driver import Physics, integrate, time_grid
 from porosim_thermal.path import LaserPath, exposure_intervals, raster
 from porosim_thermal.source import Source, beam_source, visible_from_above
 
@@ -133,21 +133,20 @@ def test_source_step_matches_numpy_twin():
     path = raster((5e-4, 5e-4), 6e-4, 5e-5, speed=1.0)
     for model in ("seed", "conserving"):
         src = beam_source(path, pos, r, laser_power=100.0, laser_radius=5e-5, laser_model=model)
-        state = np.zeros(2, np.int64)
-        active = np.zeros(len(src.iv_part), np.int64)
-        idx = np.zeros(len(src.iv_part), np.int64)
-        E = np.zeros(len(src.iv_part))
+        m = len(src.iv_part)
+        idx = np.zeros(m, np.int64)
+        E = np.zeros(m)
+        beam = K.Beam(src.iv_part, src.iv_in, src.iv_out, src.coef, src.Gt, src.Gv, src.use_G,
+                      cursor=np.zeros(2, np.int64), active=np.zeros(m, np.int64), idx=idx, E=E)
         grid = np.linspace(0, path.end_time, 997)
         total = 0.0
         for a, b in zip(grid[:-1], grid[1:]):
-            cnt = K._source_step(a, b, src.iv_part, src.iv_in, src.iv_out, src.coef, src.Gt, src.Gv,
-                                 src.use_G, state, active, idx, E)
+            cnt = K._source_step(a, b, beam)
             got = np.zeros(len(r))
             np.add.at(got, idx[:cnt], E[:cnt])
             np.testing.assert_allclose(got, src.energy(a, b), rtol=1e-9, atol=1e-18)
             total += got.sum()
         if model == "conserving":  # exactly Q times the time the beam sees some sphere
-            lit = np.zeros(len(grid) - 1)
             seen = src.energy(0, path.end_time).sum()
             assert total == pytest.approx(seen, rel=1e-12)
             t = np.linspace(0, path.end_time, 200001)
@@ -155,7 +154,6 @@ def test_source_step_matches_numpy_twin():
             for p_, a_, b_ in zip(src.iv_part, src.iv_in, src.iv_out):
                 anyone |= (t >= a_) & (t < b_)
             assert total == pytest.approx(100.0 * anyone.mean() * path.end_time, rel=2e-3)
-            del lit
 
 
 def test_visible_from_above():
@@ -175,7 +173,7 @@ def test_time_grid_restarts_at_events():
 def test_pcg_kernel_matches_direct_solve():
     import scipy.sparse as sp
     from scipy.sparse.linalg import spsolve
-    from porosim_thermal.integrate import _CG
+    from porosim_thermal._driver import _CG
     rng = np.random.default_rng(7)
     net, _ = random_network(rng, 200, conduct=(1e-7, 1e-4))
     M = (sp.diags(net.C / 1e-5) + net.matrix()).tocsr()

@@ -7,12 +7,13 @@ All lengths in metres, times in seconds, speeds in m/s. The beam moves in the x-
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._errors import ParameterError
+from porosim.errors import ParameterError
+
 
 __all__ = ["LaserPath", "raster", "exposure_intervals"]
 
