@@ -16,8 +16,8 @@ import porosim
 from porosim import units
 from porosim.errors import ConvergenceError, ParameterError
 
-from porosim_lbm import engine, solver as lbm_solver
-from porosim_lbm.engine import _divergence
+from porosim_lbm import _driver, solver as lbm_solver
+from porosim_lbm._driver import _divergence
 from porosim_lbm.solver import (ONE_PERCENT_CELLS, ResolutionWarning, SlowConvergenceWarning)
 
 L = 100 * units.um
@@ -209,7 +209,7 @@ def test_still_growing_k_at_max_steps_is_a_convergence_error():
 
 def test_a_negative_final_k_is_never_returned(monkeypatch):
     p, a = sc_array(0.216)
-    real = engine.solve
+    real = _driver.solve
 
     def negative(problem, **kw):
         r = real(problem, **kw)
