@@ -135,7 +135,7 @@ def packing_from_dataset(ds: xr.Dataset, cls: type, where: str = "dataset"):
                 dtype = np.dtype(attrs.get("porosim_dtype", arr.dtype))
                 arrays[attrs.get("porosim_array", var[len(_ARRAY_PREFIX):])] = arr.astype(dtype)
         return cls(ds["positions"].values.astype(np.float64),
-                       ds["radii"].values.astype(np.float64), domain, info=info, arrays=arrays)
+                   ds["radii"].values.astype(np.float64), domain, info=info, arrays=arrays)
     except (KeyError, json.JSONDecodeError, TypeError) as exc:
         raise FileFormatError(f"{where} is a damaged porosim packing file ({type(exc).__name__}: {exc})") from exc
 

@@ -17,6 +17,7 @@ from typing import Any
 
 from .errors import ParameterError, PluginError, UnknownNameError
 
+
 class PluginNameWarning(UserWarning):
     """Two installed distributions register the same plugin name in one group."""
 
@@ -215,7 +216,6 @@ def packer(name: Any, **params: Any):
 def domain(name: Any, **params: Any):
     """A domain by name, e.g. ``porosim.domain("box", lengths=(1e-3,) * 3)``."""
     from .domains import Domain
-
     return _make("domains", name, params, Domain)
 
 
@@ -228,10 +228,8 @@ def solver(name: Any, **params: Any):
 def distribution(name_or_law: Any, **params: Any):
     """A radius law: a name (``"uniform"``, ...), a frozen scipy.stats law (keywords
     ``low``/``high`` truncate it) or a :class:`RadiusDistribution`."""
-    from scipy.stats._distn_infrastructure import rv_continuous_frozen
-
-    from .distributions import RadiusDistribution
-    if isinstance(name_or_law, rv_continuous_frozen):
+    from .distributions import RadiusDistribution, is_frozen_law
+    if is_frozen_law(name_or_law):
         bad = set(params) - {"low", "high"}
         if bad:
             raise ParameterError(f"a frozen scipy.stats law takes only low and high, not {sorted(bad)}")
