@@ -345,7 +345,7 @@ class LBMSolver(porosim.Solver):
         msg = (f"lbm: not converged after max_steps={self.max_steps} steps (last k = {k * dx * dx:.6g} "
                "m2")
         if len(hist) >= 3:
-            from .engine import remaining_change
+            from ._driver import remaining_change
             msg += (f", estimated remaining change {remaining_change(hist) / abs(k):.2g} of k against "
                     f"tolerance={self.tolerance:g}")
         msg += "); raise max_steps or tolerance"
