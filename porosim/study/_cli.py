@@ -11,101 +11,78 @@ from typing import Any
 
 from ..errors import SceneError
 from ._cases import PackerCase, SolverCase
-from ._report import plot, plot_response, summary
+from ._report import plot, summary
 from ._sweep import sweep
-
-#: sweep keywords a file cannot set: its [case] and [knobs], and the command's own
-_NOT_IN_FILE = {"case", "knobs", "path", "progress", "title"}
 
 
 def load(source: Any) -> tuple[dict, dict]:
-    """The keywords of :func:`sweep` and the ``[output]`` table (``path``, ``figure``) of a
-    study file (a path, or TOML text). Quantities may be strings with a unit of
-    :mod:`porosim.units` (``"2 us"``); a packing file is found relative to the study file::
-
-        title = "midpoint rule against n"
-        [case]                    # one of: function = "module:attr" (params bound to it),
-        function = "porosim.study:example_quadrature"   # packer = ... (domain, radii, params,
-        params = {rule = "midpoint"}        # outputs), solver = ... (packing, params, effects,
-        [knobs]                             # outputs); packing = {file = ...} or a packer table
-        n = {values = [4, 16, 64], long_name = "cells"}
-        [sweep]                   # any keyword of porosim.study.sweep but case, knobs, path
-        seeds = 2
-        reference = 3.141592653589793       # or {n = 64}: the finest setting
-        [output]
-        path = "quad.nc"
-        figure = "quad.png"
+    """The keywords of :func:`sweep` and the ``[output]`` table (``path``, ``figure``) of a study
+    file (a path or TOML text): ``title``; ``[case]``, ``function = "module:attr"`` (``params``
+    bound to it) or the fields of a :class:`PackerCase` or :class:`SolverCase` (``packing =
+    {file = ...}``, beside the study file, or a packer table); ``[knobs]``; ``[sweep]``, other
+    keywords of :func:`sweep`. Quantities may be strings with units (``"2 us"``).
 
     >>> kwargs, output = load('[case]\\nfunction = "math:hypot"\\n[knobs]\\nx = [1, 2]\\n[sweep]\\nseeds = 2\\n')
     >>> kwargs["case"].__name__, kwargs["knobs"], kwargs["seeds"], output
     ('hypot', {'x': [1, 2]}, 2, {})
     """
     from ..config import quantity
-    text, base = (source, Path(".")) if isinstance(source, str) and "\n" in source else (Path(source).read_text(), Path(source).parent)
+    text = source if isinstance(source, str) and "\n" in source else Path(source).read_text()
     try:
         config = quantity(tomllib.loads(text))
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"study TOML is malformed: {exc}") from exc
-    unknown = set(config) - {"title", "case", "knobs", "sweep", "output"}
-    missing = {"case", "knobs"} - set(config)
-    if unknown or missing:
-        raise SceneError(f"study file has unknown table(s) {sorted(unknown)} or lacks {sorted(missing)}: it takes "
-                         "title, [case], [knobs], [sweep] and [output]")
-    options = dict(config.get("sweep", {}))
-    allowed = set(inspect.signature(sweep).parameters) - _NOT_IN_FILE
-    if set(options) - allowed:
-        raise SceneError(f"[sweep] has unknown key(s) {sorted(set(options) - allowed)}; it takes {', '.join(sorted(allowed))}")
-    output = dict(config.get("output", {}))
-    if set(output) - {"path", "figure"}:
-        raise SceneError(f"[output] has unknown key(s) {sorted(set(output) - {'path', 'figure'})}; it takes path, figure")
-    return {"case": _case(dict(config["case"]), base), "knobs": config["knobs"], "title": config.get("title", ""),
-            **options}, output
+    options, output = dict(config.get("sweep", {})), dict(config.get("output", {}))
+    allowed = set(inspect.signature(sweep).parameters) - {"case", "knobs", "path", "progress", "title"}
+    for name, table, keys in (("study file", config, {"title", "case", "knobs", "sweep", "output"}),
+                              ("[sweep]", options, allowed), ("[output]", output, {"path", "figure"})):
+        if set(table) - keys or (table is config and {"case", "knobs"} - set(config)):
+            raise SceneError(f"{name} has unknown key(s) {sorted(set(table) - keys)} or lacks [case] or [knobs]; "
+                             f"it takes {', '.join(sorted(keys))}")
+    case = _case(dict(config["case"]), Path(".") if text is source else Path(source).parent)
+    return {"case": case, "knobs": config["knobs"], "title": config.get("title", ""), **options}, output
 
 
 def _case(t: dict, base: Path) -> Any:
-    kinds = [k for k in ("function", "packer", "solver") if k in t]
-    allowed = {"function": {"params"}, "packer": {"domain", "radii", "params", "outputs"},
-               "solver": {"packing", "params", "effects", "outputs"}}.get(kinds[0] if len(kinds) == 1 else "", set())
-    if len(kinds) != 1 or set(t) - allowed - set(kinds):
-        raise SceneError(f"[case] {t!r} is invalid: it needs exactly one of function, packer, solver, and "
-                         f"then only {', '.join(sorted(allowed)) or 'their keys'}")
-    if "outputs" in t:
-        t["outputs"] = tuple(t["outputs"])
-    if "function" in t:
+    """The case of a ``[case]`` table."""
+    kind = [k for k in ("function", "packer", "solver") if k in t]
+    if len(kind) != 1 or (kind == ["function"] and set(t) - {"function", "params"}):
+        raise SceneError(f"[case] {t!r} is invalid: it needs exactly one of function (with params), packer, solver")
+    if kind == ["function"]:
         module, _, attr = t["function"].partition(":")
         try:
             func = functools.reduce(getattr, attr.split("."), importlib.import_module(module))
         except (ImportError, AttributeError, ValueError) as exc:
-            raise SceneError(f"[case] function={t['function']!r} is invalid: cannot import it as 'module:attr' ({exc})") from exc
+            raise SceneError(f"[case] function={t['function']!r} is invalid: cannot import it as 'module:attr' ({exc})")
         return functools.partial(func, **t["params"]) if t.get("params") else func
-    if "packer" in t:
-        return PackerCase(**t)
-    packing = t.get("packing")
-    if isinstance(packing, dict) and set(packing) == {"file"}:
-        t["packing"] = str(base / packing["file"])
-    elif isinstance(packing, dict):
-        t["packing"] = PackerCase(**packing)
-    return SolverCase(**t)
+    t = {**t, "outputs": tuple(t["outputs"])} if "outputs" in t else t
+    if isinstance(t.get("packing"), dict):
+        t["packing"] = str(base / t["packing"]["file"]) if set(t["packing"]) == {"file"} else PackerCase(**t["packing"])
+    try:
+        return (PackerCase if kind == ["packer"] else SolverCase)(**t)
+    except TypeError as exc:
+        raise SceneError(f"[case] {t!r} is invalid: {exc}") from exc
 
 
 def cmd_sweep(args: Any) -> int:
     kwargs, output = load(args.study)
     path = Path(args.output or output.get("path") or Path(args.study).with_suffix(".nc").name)
     figure = Path(args.figure or output.get("figure") or path.with_suffix(".png"))
-    for key in ("client", "workers"):
-        kwargs[key] = getattr(args, key) or kwargs.get(key)
-    kwargs["retry_failed"] = args.retry_failed or kwargs.get("retry_failed", False)
-    where = "in this process" if kwargs["client"] is None else f"on Dask ({kwargs['client']})"
-    print(f"porosim: sweep {args.study} {where}; results in {path.resolve()}")
+    kwargs.update(client=args.client or kwargs.get("client"), workers=args.workers or kwargs.get("workers"),
+                  retry_failed=args.retry_failed or kwargs.get("retry_failed", False))
+    print(f"porosim: sweep {args.study} {'on Dask' if kwargs['client'] else 'in this process'}; results in {path}")
     ds = sweep(**kwargs, path=path, resume=not args.restart, progress=not args.quiet)
     print(f"{ds.attrs['cases_finished']} of {ds.attrs['cases']} cases finished ({ds.attrs['cases_reused']} from "
           f"the results file), {ds.attrs['cases_failed']} failed; wrote {path}")
     if "error" in ds:
         print(summary(ds))
-        plot(ds, figure)
-    elif ds.attrs["cases_finished"]:
-        plot_response(ds, path=figure)
-    print(f"wrote {figure}")
+        print(f"wrote {plot(ds, figure)}")
+    elif ds.attrs["cases_finished"] and len(kwargs["knobs"]) <= 2:  # a parameter study: xarray's own plot
+        from matplotlib.figure import Figure
+        fig, first = Figure(layout="constrained"), next(v for v in ds.data_vars.values() if "porosim_study_output" in v.attrs)
+        first.mean("seed").plot.line(x=first.dims[0], marker="o", ax=fig.add_subplot())
+        fig.savefig(figure)
+        print(f"wrote {figure}")
     return 0
 
 

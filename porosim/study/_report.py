@@ -17,34 +17,30 @@ def _fmt(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
-def _pct(ds: xr.Dataset, err: float) -> str:
-    """An error as text: in % when it is dimensionless."""
+def _pct(ds: xr.Dataset, err: float) -> str:  # an error as text, in % when it is dimensionless
     return f"{100 * err:.3g} %" if ds["error"].attrs.get("units", "1") == "1" else f"{err:.3g}"
 
 
 def _curves(ds: xr.Dataset):
-    """Per curve (each setting of the knobs after the first): the setting, the first knob,
-    its values, the mean wall time, the worst and best error over seeds, and which point
-    is the reference run itself."""
+    """Per curve (a setting of the knobs after the first): that setting, the first knob and its
+    values, the mean wall time, the worst and best error over seeds, which point is the reference."""
     if "error" not in ds:
         raise ParameterError("the Dataset has no 'error': run the sweep with a reference")
     primary, *others = [d for d in ds["error"].dims if d != "seed"]
-    worst, best, wall = ds["error"].max("seed", skipna=False), ds["error"].min("seed", skipna=False), ds["wall_time"].mean("seed")
     ref = json.loads(ds["error"].attrs.get("reference_case", "{}"))
+    arrays = (ds["wall_time"].mean("seed"), ds["error"].max("seed", skipna=False), ds["error"].min("seed", skipna=False))
     xs = ds[primary].values.tolist()
     for combo in itertools.product(*(ds[o].values.tolist() for o in others)):
         sel = dict(zip(others, combo))
         is_ref = np.array([bool(ref) and all({primary: x, **sel}.get(k) == v for k, v in ref.items()) for x in xs])
-        yield (sel, primary, xs, *(a.sel(sel).transpose(primary).values for a in (wall, worst, best)), is_ref)
+        yield (sel, primary, xs, *(a.sel(sel).transpose(primary).values for a in arrays), is_ref)
 
 
 def fastest(ds: xr.Dataset, target_error: float | None = None) -> list[dict]:
-    """Per curve, the cheapest setting whose worst error over seeds is at most
-    ``target_error`` (default: the sweep's); the reference run itself does not count.
-
-    Each item has ``curve`` (the other knobs' values), ``knob``, ``value`` (None when no
-    setting reaches the target), ``wall_time`` (s), ``error``, and ``best``, the most
-    accurate setting as ``(value, error, wall_time)``.
+    """Per curve, the cheapest setting whose worst error over seeds is at most ``target_error``
+    (default: the sweep's); the reference run itself does not count. Each item has ``curve``
+    (the other knobs' values), ``knob``, ``value`` (None if no setting reaches the target),
+    ``wall_time`` (s), ``error``, and ``best`` (the most accurate: value, error, wall time).
 
     >>> import math, porosim.study as study
     >>> ds = study.sweep(study.example_quadrature, {"n": [2, 10, 1000]}, reference=math.pi)
@@ -56,8 +52,7 @@ def fastest(ds: xr.Dataset, target_error: float | None = None) -> list[dict]:
     out = []
     for sel, primary, xs, wall, worst, _, is_ref in _curves(ds):
         ok = np.isfinite(worst) & np.isfinite(wall) & ~is_ref
-        item = {"curve": sel, "knob": primary, "value": None, "wall_time": np.nan, "error": np.nan,
-                "best": None, "target_error": goal}
+        item = dict(curve=sel, knob=primary, value=None, wall_time=np.nan, error=np.nan, best=None, target_error=goal)
         if ok.any():
             i = int(np.nanargmin(np.where(ok, worst, np.nan)))
             item["best"] = (xs[i], float(worst[i]), float(wall[i]))
@@ -69,8 +64,8 @@ def fastest(ds: xr.Dataset, target_error: float | None = None) -> list[dict]:
 
 
 def _line(ds: xr.Dataset, it: dict) -> str:
-    head = "".join(f"{k}={_fmt(v)}, " for k, v in it["curve"].items()).removesuffix(", ")
-    head, goal = head + ": " if head else "", _pct(ds, it["target_error"])
+    head = ", ".join(f"{k}={_fmt(v)}" for k, v in it["curve"].items()) + (": " if it["curve"] else "")
+    goal = _pct(ds, it["target_error"])
     if it["value"] is not None:
         return (f"{head}{it['knob']}={_fmt(it['value'])} reaches {goal} fastest ({it['wall_time']:.3g} s, "
                 f"error {_pct(ds, it['error'])})")
@@ -99,83 +94,37 @@ def summary(ds: xr.Dataset, target_error: float | None = None) -> str:
     return "\n".join(lines)
 
 
-def _finish(fig: Any, ax: Any, path: Any, dpi: int) -> Any:
-    if fig is None:
-        return ax
-    if path is None:
-        return fig
-    fig.savefig(path, dpi=dpi)
-    return Path(path)
-
-
-def _axes(ax: Any, size: tuple) -> tuple[Any, Any]:
-    if ax is not None:
-        return None, ax
-    from matplotlib.figure import Figure
-    fig = Figure(figsize=size, layout="constrained")
-    return fig, fig.add_subplot()
-
-
 def plot(ds: xr.Dataset, path: Any = None, *, target_error: float | None = None, ax: Any = None,
          title: str | None = None, dpi: int = 120) -> Any:
-    """Error against wall time, log-log: one curve per setting of the knobs after the first,
-    each point labelled with its value of the first knob; the marker is the worst seed, the
-    bar reaches down to the best; the target error dashed, the fastest setting that reaches
-    it ringed, and each curve's :func:`summary` line in the legend. Points of error 0 (the
-    reference run) have no place on a log axis and are left out.
-
-    Returns ``path`` when given (a PNG is written), else the ``Figure`` (the ``Axes`` if
-    ``ax`` is passed)."""
+    """Error against wall time, log-log: a curve per setting of the knobs after the first, each
+    point labelled by its value of the first knob; the marker is the worst seed, the bar
+    reaches down to the best; the target error dashed, the fastest setting that reaches it
+    ringed, each curve's :func:`summary` line in the legend. Points of error 0 (the reference
+    run) have no place on a log axis. Returns ``path`` when given (a PNG is written), else
+    the ``Figure`` (the ``Axes`` if ``ax`` is passed)."""
     goal = float(ds.attrs.get("target_error", 0.01) if target_error is None else target_error)
-    fig, ax = _axes(ax, (7.0, 5.4))
+    fig = None
+    if ax is None:
+        from matplotlib.figure import Figure
+        fig = Figure(figsize=(7.0, 5.4), layout="constrained")
+        ax = fig.add_subplot()
     for n, (item, (_, primary, xs, wall, worst, best, _)) in enumerate(zip(fastest(ds, goal), _curves(ds))):
-        ok = np.isfinite(wall) & (wall > 0) & np.isfinite(worst) & (worst > 0)
-        color = f"C{n % 10}"
+        ok, color = np.isfinite(wall) & (wall > 0) & np.isfinite(worst) & (worst > 0), f"C{n % 10}"
         ax.plot(wall[ok], worst[ok], "o-", color=color, label=_line(ds, item))
         ax.vlines(wall[ok], np.where(best[ok] > 0, best[ok], worst[ok]), worst[ok], color=color, alpha=0.5)
         for x, y, v in zip(wall[ok], worst[ok], np.asarray(xs, dtype=object)[ok]):
             ax.annotate(_fmt(v), (x, y), textcoords="offset points", xytext=(4, 4), fontsize=8, color=color)
         if item["value"] is not None and item["error"] > 0:
             ax.plot([item["wall_time"]], [item["error"]], "o", ms=13, mfc="none", color=color)
+    knob = ds[next(d for d in ds["error"].dims if d != "seed")]
+    units = "" if knob.attrs.get("units", "1") == "1" else f" ({knob.attrs['units']})"
+    ax.axhline(goal, ls="--", color="0.5", lw=1, label=f"target {_pct(ds, goal)}")
     ax.set(xscale="log", yscale="log", xlabel="wall time per case (s), mean over seeds",
            ylabel=f"{ds['error'].attrs['long_name']} (worst seed)")
-    ax.axhline(goal, ls="--", color="0.5", lw=1, label=f"target {_pct(ds, goal)}")
-    knob = ds[primary]
-    units = "" if knob.attrs.get("units", "1") == "1" else f" ({knob.attrs['units']})"
-    ax.set_title(title if title is not None else
-                 f"{ds.attrs.get('title', '')}\npoints labelled by {knob.attrs.get('long_name', primary)}{units}", fontsize=10)
+    ax.set_title(f"{ds.attrs.get('title', '')}\npoints labelled by {knob.attrs.get('long_name', knob.name)}{units}"
+                 if title is None else title, fontsize=10)
     ax.grid(True, which="both", alpha=0.2)
     ax.legend(fontsize=7)
-    return _finish(fig, ax, path, dpi)
-
-
-def plot_response(ds: xr.Dataset, output: str | None = None, path: Any = None, *, logx: bool = False,
-                  logy: bool = False, ax: Any = None, title: str | None = None, dpi: int = 120) -> Any:
-    """An output (default: the first) against the first knob - a parameter study's answer:
-    one curve per setting of the other knobs, the mean over seeds, a bar from the lowest to
-    the highest seed. Returns ``path``, the ``Figure`` or the ``Axes`` as :func:`plot`."""
-    outputs = {v.attrs["porosim_study_output"]: n for n, v in ds.data_vars.items() if "porosim_study_output" in v.attrs}
-    var = outputs.get(output, output) if output is not None else next(iter(outputs), None)
-    if var not in ds:
-        raise ParameterError(f"output={output!r} is invalid: the sweep's outputs are {sorted(outputs)}")
-    da = ds[var].where(ds["status"] == 1)
-    primary, *others = [d for d in da.dims if d != "seed"]
-    fig, ax = _axes(ax, (7.0, 5.0))
-    x = ds[primary].values
-    pos = x if x.dtype.kind in "iuf" else np.arange(len(x))
-    for n, combo in enumerate(itertools.product(*(ds[o].values.tolist() for o in others))):
-        sel = dict(zip(others, combo))
-        m, lo, hi = (getattr(da, f)("seed").sel(sel).transpose(primary).values for f in ("mean", "min", "max"))
-        ax.plot(pos, m, "o-", color=f"C{n % 10}", label=", ".join(f"{k}={_fmt(v)}" for k, v in sel.items()) or None)
-        ax.vlines(pos, lo, hi, color=f"C{n % 10}", alpha=0.5)
-    label = {n: ds[n].attrs.get("long_name", n) + ("" if ds[n].attrs.get("units", "1") == "1" else f" ({ds[n].attrs['units']})")
-             for n in (primary, var)}
-    ax.set(xscale="log" if logx else "linear", yscale="log" if logy else "linear", xlabel=label[primary],
-           ylabel=f"{label[var]}, mean over seeds")
-    if x.dtype.kind not in "iuf":
-        ax.set_xticks(pos, [str(v) for v in x])
-    ax.set_title(ds.attrs.get("title", "") if title is None else title, fontsize=10)
-    ax.grid(True, which="both", alpha=0.2)
-    if others:
-        ax.legend(fontsize=8)
-    return _finish(fig, ax, path, dpi)
+    if fig is not None and path is not None:
+        fig.savefig(path, dpi=dpi)
+    return ax if fig is None else fig if path is None else Path(path)

@@ -57,9 +57,9 @@ RADII = {"name": "uniform", "low": 3e-5, "high": 4e-5}
 
 
 def test_packer_case_sweeps_packer_parameters_and_reports_fidelity(tiny_plugins):
-    case = study.PackerCase("study-cubic", BOX, RADII, outputs=("volume_fraction", "spheres", "ks_distance", "overlap"))
+    case = study.PackerCase("study-cubic", BOX, RADII, outputs=("volume_fraction", "spheres", "ks_distance", "coordination"))
     ds = study.sweep(case, {"spacing": [2e-4, 1e-4]}, seeds=2)
-    assert list(ds["spheres"].sel(seed=0).values) == [8, 64] and (ds["overlap"] == 0).all()
+    assert list(ds["spheres"].sel(seed=0).values) == [8, 64] and (ds["coordination"] == 0).all()
     assert (ds["volume_fraction"].sel(spacing=1e-4) > ds["volume_fraction"].sel(spacing=2e-4)).all()
     assert ((ds["ks_distance"] > 0) & (ds["ks_distance"] < 1)).all()
     assert ds["volume_fraction"].attrs["long_name"] == "solid volume fraction"
@@ -94,15 +94,14 @@ def test_solver_case_converges_to_the_analytic_porosity(tiny_plugins, tmp_path):
     assert "output 'permeability' is not a 0-d variable" in missing["message"].item()
     with pytest.raises(ParameterError, match="resolution"):
         study.sweep(study.SolverCase("study-voxels", one), {"resolution": [8, 1]})
-    with pytest.raises(ParameterError, match="packing=PackerCase"):
-        study.sweep(study.SolverCase("study-voxels", one), {"packing.spacing": [1e-4]})
-    # the packing packed per seed by a PackerCase, with a packing knob
-    case = study.SolverCase("study-voxels", study.PackerCase("study-cubic", BOX, RADII), outputs=("porosity",))
-    ds = study.sweep(case, {"resolution": [16, 40], "packing.spacing": [2e-4, 1e-4]}, seeds=2,
-                     reference={"resolution": 40, "packing.spacing": 1e-4})
-    assert ds["error"].attrs["reference_case"] == '{"resolution": 40, "packing.spacing": 0.0001}'
+    with pytest.raises(ParameterError, match="no parameter 'spacing'"):
+        study.sweep(study.SolverCase("study-voxels", one), {"spacing": [1e-4]})
+    # the packing packed for each seed by a PackerCase: its radii differ from seed to seed
+    case = study.SolverCase("study-voxels", study.PackerCase("study-cubic", BOX, RADII, params={"spacing": 1e-4}))
+    ds = study.sweep(case, {"resolution": [16, 40]}, seeds=2, reference={"resolution": 40})
+    assert ds["error"].attrs["reference_case"] == '{"resolution": 40}' and (ds["error"].sel(resolution=40) == 0).all()
     fine = ds["porosity"].sel(resolution=40)
-    assert (fine.sel({"packing.spacing": 1e-4}) < fine.sel({"packing.spacing": 2e-4})).all()
+    assert fine.sel(seed=0) != fine.sel(seed=1) and (ds["error"].sel(resolution=16) > 0).all()
 
 
 STUDY_TOML = """
@@ -185,9 +184,9 @@ def test_study_files_with_packer_and_solver_cases(tiny_plugins, tmp_path):
     assert (ds["status"] == 1).all() and float(ds["error"].sel(resolution=16, seed=0)) == 0.0
     with pytest.raises(porosim.SceneError, match=r"\[sweep\] has unknown key.*'repeats'"):
         study.load(PACKER_TOML + "repeats = 2\n")
-    with pytest.raises(porosim.SceneError, match="unknown table"):
+    with pytest.raises(porosim.SceneError, match=r"study file has unknown key\(s\) \[.extra.\]"):
         study.load("[case]\nfunction = 'a:b'\n[knobs]\nn = [1]\n[extra]\nx = 1\n")
-    with pytest.raises(porosim.SceneError, match=r"lacks \['knobs'\]"):
+    with pytest.raises(porosim.SceneError, match=r"lacks \[case\] or \[knobs\]"):
         study.load("[case]\nfunction = 'porosim.study:example_quadrature'\n")
     with pytest.raises(porosim.SceneError, match="exactly one of"):
         study.load("[case]\nfunction = 'a:b'\nsolver = 'lbm'\n[knobs]\nn = [1]\n")

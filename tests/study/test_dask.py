@@ -133,5 +133,5 @@ def test_local_cluster_options_share_the_cores(monkeypatch):
     monkeypatch.setattr(distributed, "Client", FakeClient)
     from porosim.study._dask import connect
     c, owned = connect("local", 1)
-    assert owned == [c, c.cluster] and seen["n_workers"] == 1 and seen["threads_per_worker"] == 1
+    assert owned == [c.cluster] and seen["n_workers"] == 1 and seen["threads_per_worker"] == 1
     assert seen["env"]["NUMBA_NUM_THREADS"] == str(os.cpu_count() or 1)

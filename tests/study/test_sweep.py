@@ -83,20 +83,17 @@ def test_summary_names_the_fastest_setting_per_curve():
     assert lines[2].startswith("fastest overall:")
 
 
-def test_plots_write_pngs_and_the_cost_plot_needs_an_error(tmp_path):
+def test_the_cost_plot_writes_a_png_and_needs_an_error(tmp_path):
     ds = study.sweep(study.example_quadrature, KNOBS, seeds=2, reference=math.pi, title="quadrature")
     out = study.plot(ds, tmp_path / "curve.png")
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
-    fig = study.plot(ds)
-    assert len(fig.axes[0].lines) >= 2 and "reaches 1 % fastest" in fig.axes[0].get_legend().texts[0].get_text()
-    plain = study.sweep(study.example_quadrature, KNOBS, seeds=2)   # no reference: a parameter study
-    assert study.plot_response(plain, "integral", tmp_path / "r.png", logx=True).read_bytes()[:4] == b"\x89PNG"
-    by_rule = study.sweep(functools.partial(study.example_quadrature, n=8), {"rule": ["midpoint", "stratified"]})
-    assert study.plot_response(by_rule).axes[0].get_xticklabels()[0].get_text() == "midpoint"
-    with pytest.raises(ParameterError, match="outputs are"):
-        study.plot_response(plain, "permeability")
+    ax = study.plot(ds).axes[0]
+    legend = [t.get_text() for t in ax.get_legend().texts]
+    assert legend[0].startswith("rule=midpoint: n=") and legend[1].startswith("rule=stratified: n=")
+    assert "reaches 1 % fastest" in legend[0] and legend[2] == "target 1 %"
+    assert ax.get_xscale() == ax.get_yscale() == "log" and ax.get_title().startswith("quadrature")
     with pytest.raises(ParameterError, match="no 'error'"):
-        study.plot(plain)
+        study.plot(study.sweep(study.example_quadrature, KNOBS))   # no reference: nothing to plot
 
 
 @pytest.mark.parametrize("knobs, match", [
@@ -104,8 +101,8 @@ def test_plots_write_pngs_and_the_cost_plot_needs_an_error(tmp_path):
     ({"n": "16"}, "list of distinct values"), ({"n": []}, "non-empty list"), ({"n": [16, 16]}, "distinct"),
     ({"n": [16, "a"]}, "all finite numbers or all strings"), ({"n": [True, False]}, "all finite numbers"),
     ({"n": [1.0, float("nan")]}, "finite"), ({"seed": [1, 2]}, "knob name"), ({"error": [1, 2]}, "knob name"),
-    ({"n": {"values": [1], "unit": "s"}}, "'values'"), ({"m": [1, 2]}, r"no keyword\(s\) \['m'\]"),
-    ({"rule": ["midpoint"]}, r"needs \['n'\]"),
+    ({"n": {"values": [1], "unit": "s"}}, "'values'"), ({"m": [1, 2]}, "missing a required argument: 'n'"),
+    ({"n": [1], "m": [1, 2]}, "unexpected keyword argument 'm'"),
 ])
 def test_bad_knobs_raise_parameter_error(knobs, match):
     with pytest.raises(ParameterError, match=match):
@@ -114,10 +111,10 @@ def test_bad_knobs_raise_parameter_error(knobs, match):
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"seeds": []}, "seeds"), ({"seeds": [1, 1]}, "distinct"), ({"seeds": [-1]}, "seeds"), ({"seeds": 0}, "seeds=0"),
-    ({"reference": "finest"}, "naming the finest setting"), ({"reference": {"n": 5}}, "not among"),
-    ({"reference": {"m": 4}}, "not among"), ({"reference": 0.0}, "absolute"), ({"error": "squared"}, "error"),
+    ({"reference": "finest"}, "naming the finest setting"), ({"reference": {"n": 5}}, r"among \{'n'"),
+    ({"reference": {"m": 4}}, "finest setting among"), ({"reference": 0.0}, "absolute"), ({"error": "squared"}, "error"),
     ({"target_error": -1}, "target_error"), ({"errors": "ignore"}, "errors"), ({"client": 3.5}, "client"),
-    ({"repeat": 0}, "repeat"), ({"checkpoint": -1}, "checkpoint"),
+    ({"repeat": 0}, "repeat"),
 ])
 def test_bad_sweep_options_raise_parameter_error(kwargs, match):
     pytest.importorskip("distributed") if "client" in kwargs else None
@@ -224,11 +221,6 @@ def test_callables_that_cannot_be_told_apart_are_refused_with_a_path(tmp_path):
     assert not (tmp_path / "l.nc").exists()
     ds = study.sweep(lambda n, seed: float(n), {"n": [1, 2]})  # without a file there is nothing to confuse
     assert list(ds["value"].values[:, 0]) == [1.0, 2.0]
-
-
-def test_checkpoint_interval_still_writes_every_case_at_the_end(tmp_path):
-    ds = study.sweep(_flaky, {"n": [1, 2, 4]}, path=tmp_path / "c.nc", checkpoint=3600)
-    assert (porosim.open_result(tmp_path / "c.nc")["status"] == 1).all() and (ds["status"] == 1).all()
 
 
 def test_failed_cases_are_kept_on_resume_unless_retried(tmp_path):
