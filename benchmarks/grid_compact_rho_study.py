@@ -115,14 +115,13 @@ def main() -> None:
                                     params={"overfill": 1.6},
                                     outputs=("volume_fraction", "moved_back_count"))
     ds = porosim.study.sweep(case, knobs={"rho": RHOS, "n_neighbor": NEIGHBOURS[:2]},
-                             seeds=seeds, reference="finest", target="volume_fraction",
-                             finest={"rho": "min", "n_neighbor": "each"},
-                             target_error=0.01, progress=False)
+                             seeds=seeds, reference={"rho": min(RHOS)}, target="volume_fraction",
+                             target_error=0.01)
     png2 = PAGE.parent / "grid-compact-rho-study.png"
     porosim.study.plot(ds, png2, title="grid-compact: compact fraction vs rho (porosim.study)")
     text += ["### Through `porosim.study`", "",
              "`porosim.study.sweep(PackerCase('grid-compact', ...), knobs={'rho': [...], "
-             "'n_neighbor': [0, 1]}, reference='finest', finest={'rho': 'min', 'n_neighbor': 'each'})`: the error is the relative "
+             "'n_neighbor': [0, 1]}, reference={'rho': min(rhos)})`: the error is the relative "
              "difference of the compact fraction from that at the smallest rho (same seed and "
              "n_neighbor), "
              "against the wall time of the pack.", "",

@@ -154,8 +154,8 @@ def lbm_sc(cells_per_diameter: float, seed: int = 0, boundary: str = "cli",
         _LBM_COMPILE[n] = time.perf_counter() - start
     ds = porosim.solver("lbm", resolution=n, tau=1.5, boundary=boundary, tolerance=tolerance,
                         threads=1).run(packing)
-    return {"permeability": float(ds["permeability"]), "cells_across": n,
-            "steps": float(ds.attrs["steps"]), "compile_time": _LBM_COMPILE[n],
+    return {"permeability": (float(ds["permeability"]), "m2", "permeability"), "cells_across": n,
+            "steps": float(ds.attrs["steps"]), "compile_time": (_LBM_COMPILE[n], "s"),
             "wall_time": float(ds.attrs["wall_time"])}
 
 
@@ -169,9 +169,7 @@ def section_lbm(quick: bool, resume: bool) -> str:
     a = sc_array()[1]
     grids = (8, 16, 24) if quick else (8, 12, 16, 24, 32, 40, 48)
     d_values = [round(n * 2 * a / SC_SIDE, 2) for n in grids]
-    units_ = {"permeability": "m2", "cells_across": "1", "steps": "1", "compile_time": "s"}
-    case = study.FunctionCase(lbm_sc, units=units_, long_names={"permeability": "permeability"})
-    res = run_sweep("lbm_resolution", case,
+    res = run_sweep("lbm_resolution", lbm_sc,
                     {"cells_per_diameter": {"values": d_values, "long_name": "cells per sphere diameter"},
                      "boundary": ["halfway", "cli"]},
                     reference=k_ref, target="permeability", warmup=True, resume=resume, repeat=2,
@@ -179,7 +177,7 @@ def section_lbm(quick: bool, resume: bool) -> str:
     study.plot(res, OUT / "study_lbm_resolution.png")
     tols = (1e-2, 1e-4, 1e-6) if quick else (1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
     d_tol = round(24 * 2 * a / SC_SIDE, 2)
-    case = study.FunctionCase(lbm_sc, params={"cells_per_diameter": d_tol}, units=units_)
+    case = functools.partial(lbm_sc, cells_per_diameter=d_tol)
     tol = run_sweep("lbm_tolerance", case, {"tolerance": list(tols)}, reference=k_ref,
                     target="permeability", warmup=True, resume=resume, repeat=3,
                     title=f"LBM, c = 0.216, {d_tol} cells per diameter (CLI): error against tolerance")
@@ -235,8 +233,9 @@ def thermal_case(dt: float, integrator: str, seed: int = 0, scale: float = 0.2) 
     err = float(np.max(np.abs(T - ref)) / (ref.max() - ambient))
     # the cost that dt changes is the time integration; set-up (contact graph, assembly) is
     # the same at every dt (its time is kept as solver_time)
-    return {"temperature_error": err, "peak_temperature": float(T.max()), "steps": float(ds["steps"]),
-            "solver_time": float(ds.attrs["wall_time"]), "wall_time": float(ds["integrator_wall_time"])}
+    return {"temperature_error": (err, "1", "largest temperature error / largest rise"),
+            "peak_temperature": (float(T.max()), "K"), "steps": float(ds["steps"]),
+            "solver_time": (float(ds.attrs["wall_time"]), "s"), "wall_time": float(ds["integrator_wall_time"])}
 
 
 def section_thermal(quick: bool, resume: bool) -> str:
@@ -249,10 +248,7 @@ def section_thermal(quick: bool, resume: bool) -> str:
     us = 1e-6
     dts = (0.5, 2, 8, 24) if quick else (0.25, 0.5, 1, 2, 4, 8, 16, 24, 48)
     integrators = ["explicit", "backward-euler", "crank-nicolson"]
-    case = study.FunctionCase(thermal_case, units={"temperature_error": "1", "peak_temperature": "K",
-                                                   "solver_time": "s"},
-                              long_names={"temperature_error": "largest temperature error / largest rise"})
-    ds = run_sweep("thermal_dt", case, {"dt": {"values": [v * us for v in dts], "units": "s",
+    ds = run_sweep("thermal_dt", thermal_case, {"dt": {"values": [v * us for v in dts], "units": "s",
                                                "long_name": "time step"},
                                         "integrator": integrators},
                    reference=0.0, error="absolute", target="temperature_error", warmup=True,
@@ -307,7 +303,7 @@ def section_packers(quick: bool, resume: bool) -> str:
                                 outputs=("volume_fraction", "ks_distance", "coordination", "spheres"))
         contacts = (0.05, 0.2) if quick else (0.02, 0.05, 0.1, 0.2, 0.4)
         ds = run_sweep("3drsp_contact", case, {"contact": list(contacts)}, seeds=2 if quick else 3,
-                       reference="finest", target="volume_fraction", warmup=True, resume=resume,
+                       reference={"contact": min(contacts)}, target="volume_fraction", warmup=True, resume=resume,
                        repeat=2, title="3drsp-method2: fill fraction against contact")
         study.plot(ds, OUT / "study_3drsp_contact.png")
         lines += [f"Box of side {side / um:g} um (walls), the paper's Weibull radii (k = 3.55, "
@@ -337,7 +333,7 @@ def section_packers(quick: bool, resume: bool) -> str:
                                 outputs=("volume_fraction", "ks_distance", "spheres"))
         rhos = (0.01, 0.1, 1.0) if quick else (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
         ds = run_sweep("grid_compact_rho", case, {"rho": list(rhos)}, seeds=2 if quick else 3,
-                       reference="finest", target="volume_fraction", warmup=True, resume=resume,
+                       reference={"rho": min(rhos)}, target="volume_fraction", warmup=True, resume=resume,
                        repeat=3, title="grid-compact: compact fraction against rho")
         study.plot(ds, OUT / "study_grid_compact_rho.png")
         lines += [f"Box of side {side * 1e3:g} mm (walls), radii uniform on [40, 60] um, no target "
@@ -375,8 +371,9 @@ Run your own study the same way, in this process or on a Dask cluster:
 ```python
 import porosim
 ds = porosim.study.sweep(porosim.study.SolverCase("lbm", "bed.nc", outputs=["permeability"]),
-                         knobs={"resolution": [32, 48, 64, 96]}, reference="finest",
-                         path="lbm_study.nc", client=None)   # or client="local" / "tcp://host:8786"
+                         knobs={"resolution": [32, 48, 64, 96]},
+                         reference={"resolution": 96},        # you name the finest setting
+                         path="lbm_study.nc", client=None)    # or client="local" / "tcp://host:8786"
 porosim.study.plot(ds, "lbm_study.png"); print(porosim.study.summary(ds))
 ```
 

@@ -2,8 +2,9 @@
 
 ``porosim.study.sweep`` runs one case for every combination of knob values and every seed,
 and returns an ``xarray.Dataset`` (dims: the knobs, then ``seed``) with each output, its
-``wall_time`` and its ``error`` against a reference; ``plot`` draws error against wall time
-(log-log) with the knob values beside the points, and ``summary`` says which setting
+``wall_time`` and its ``error`` against the reference you give (a value, a function of the
+knobs, or the finest setting, named by its knob values); ``plot`` draws error against wall
+time (log-log) with the knob values beside the points, and ``summary`` says which setting
 reaches 1 % fastest. With ``path=`` results are saved after every case, and a sweep that
 was interrupted resumes where it stopped.
 
@@ -29,9 +30,10 @@ QUICK = os.environ.get("POROSIM_QUICK") == "1"  # POROSIM_QUICK=1: smaller sweep
 POINTS = [1_000, 8_000, 64_000] if QUICK else [1_000, 8_000, 64_000, 512_000]
 
 
-# 1. A case is any top-level function f(seed=..., **knobs) -> dict of floats (top level, so
-#    that Dask workers can run it too). Here: the solid volume fraction of a small bed,
-#    estimated from n sample points, either random (Monte Carlo) or on a regular grid.
+# 1. A case is any callable f(seed=..., **knobs) -> dict of floats, defined at the top level
+#    of a module or script (so that Dask workers can import it and a results file can tell it
+#    apart from other cases). Here: the solid volume fraction of a small bed, estimated from
+#    n sample points, either random (Monte Carlo) or on a regular grid.
 def bed() -> porosim.Packing:
     axis = (np.arange(3) + 0.5) * L / 3
     centres = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
@@ -59,7 +61,7 @@ function = "porosim.study:example_quadrature"
 [knobs]
 n = [10, 100, 1000, 10000]
 rule = ["midpoint", "stratified"]
-[study]
+[sweep]
 seeds = 2
 reference = 3.141592653589793
 [output]
@@ -77,7 +79,7 @@ def main() -> None:
     # 2. The sweep: 4 x 2 settings (3 x 2 when quick), 3 seeds each; saved after every case.
     start = time.perf_counter()
     ds = study.sweep(solid_fraction, knobs, seeds=3, reference=exact, path="study_sweep.nc",
-                     title="volume fraction from sample points", progress=False)
+                     title="volume fraction from sample points")
     print(f"{ds.attrs['cases_finished']} cases in {time.perf_counter() - start:.2f} s")
     print(ds[["volume_fraction", "error", "wall_time"]].mean("seed").to_dataframe())
     print(study.summary(ds))                          # one line per curve (method)
@@ -86,15 +88,16 @@ def main() -> None:
     # 3. Resume: the same call finds every case in study_sweep.nc and computes none of them
     #    (a grown grid, e.g. one more n, would compute only the new cases).
     start = time.perf_counter()
-    again = study.sweep(solid_fraction, knobs, seeds=3, reference=exact, path="study_sweep.nc",
-                        progress=False)
-    print(f"resumed: nothing recomputed ({time.perf_counter() - start:.2f} s), identical: "
+    again = study.sweep(solid_fraction, knobs, seeds=3, reference=exact, path="study_sweep.nc")
+    print(f"resumed: {again.attrs['cases_reused']} cases read back, none recomputed "
+          f"({time.perf_counter() - start:.2f} s), identical: "
           f"{bool((again['volume_fraction'] == ds['volume_fraction']).all())}")
     print("reopened:", porosim.open_result("study_sweep.nc")["error"].attrs["reference"])
 
-    # 4. The reference can also be the finest run itself (self-convergence, seed by seed)...
-    fine = study.sweep(solid_fraction, {"n": POINTS, "method": ["grid"]},
-                       seeds=2, reference="finest", progress=False)
+    # 4. The reference can also be the finest run (self-convergence, seed by seed): you say
+    #    which setting is the finest, here the most sample points.
+    fine = study.sweep(solid_fraction, {"n": POINTS, "method": ["grid"]}, seeds=2,
+                       reference={"n": max(POINTS)})
     print("against the finest run:", study.summary(fine))
 
     # ...and a packer or a solver is swept through its parameters (here rsa's target volume
@@ -103,8 +106,8 @@ def main() -> None:
         case = study.PackerCase("rsa", {"name": "box", "lengths": [L] * 3},
                                 {"name": "uniform", "low": 20 * um, "high": 40 * um},
                                 outputs=("volume_fraction", "ks_distance", "spheres"))
-        rsa = study.sweep(case, {"volume_fraction": [0.05, 0.1, 0.2]}, seeds=2,
-                          reference=lambda volume_fraction: volume_fraction, progress=False)
+        rsa = study.sweep(case, {"volume_fraction": [0.05, 0.1, 0.2]}, seeds=2, target="volume_fraction",
+                          reference=lambda volume_fraction: volume_fraction)
         # (the packed fraction is "volume_fraction_result": the knob has the name "volume_fraction")
         print(rsa[["volume_fraction_result", "ks_distance", "error"]].mean("seed").to_dataframe())
 
@@ -117,8 +120,7 @@ def main() -> None:
     #    a cluster object (dask-jobqueue) or an address "tcp://host:8786" work the same way.
     if "--dask" in sys.argv:
         start = time.perf_counter()
-        there = study.sweep(solid_fraction, knobs, seeds=3, reference=exact, client="local",
-                            workers=2, progress=False)
+        there = study.sweep(solid_fraction, knobs, seeds=3, reference=exact, client="local", workers=2)
         print(f"on a LocalCluster: {time.perf_counter() - start:.1f} s, same result: "
               f"{bool((there['volume_fraction'] == ds['volume_fraction']).all())}")
 

@@ -256,7 +256,7 @@ def test_time_step_study_with_porosim_study(bed):
     study = pytest.importorskip("porosim.study")
     case = study.SolverCase("thermal", bed, params={"path": path_over(bed), "integrator": "crank-nicolson"},
                             effects=["laser", "conduction"], outputs=("max_temperature", "mean_temperature"))
-    ds = study.sweep(case, knobs={"dt": [2e-5, 1e-5, 5e-6]}, reference="finest", progress=False)
+    ds = study.sweep(case, knobs={"dt": [2e-5, 1e-5, 5e-6]}, reference={"dt": 5e-6})
     assert int(ds.attrs["cases_failed"]) == 0
     err = ds["error"].values.ravel()
     assert err[0] >= err[1] >= err[2] == 0.0
