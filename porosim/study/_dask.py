@@ -50,8 +50,7 @@ def run(case: Callable, pending: list, client: Any, workers: int | None, raise_e
     it; the scheduler reruns them elsewhere (a case that kills workers too often is recorded
     as failed), and ``done`` records each case once."""
     from distributed import as_completed
-    c, owned = connect(client, workers)
-    futures = {}
+    (c, owned), futures = connect(client, workers), {}
     try:
         if warmup:  # every worker runs the first case once, unrecorded
             c.run(_execute, case, pending[0][1], pending[0][2], False)

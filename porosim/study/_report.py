@@ -96,20 +96,21 @@ def summary(ds: xr.Dataset, target_error: float | None = None) -> str:
 
 def plot(ds: xr.Dataset, path: Any = None, *, target_error: float | None = None, ax: Any = None,
          title: str | None = None, dpi: int = 120) -> Any:
-    """Error against wall time, log-log: a curve per setting of the knobs after the first, each
-    point labelled by its value of the first knob; the marker is the worst seed, the bar
-    reaches down to the best; the target error dashed, the fastest setting that reaches it
-    ringed, each curve's :func:`summary` line in the legend. Points of error 0 (the reference
-    run) have no place on a log axis. Returns ``path`` when given (a PNG is written), else
-    the ``Figure`` (the ``Axes`` if ``ax`` is passed)."""
+    """Error against wall time, log-log: a curve per setting of the knobs after the first, its
+    points labelled by the first knob, the marker the worst seed, the bar down to the best; the
+    target error dashed, the fastest setting reaching it ringed, :func:`summary` lines in the
+    legend; errors of 0 (the reference run) have no place on a log axis. Returns ``path`` (a
+    PNG is written) if given, else the ``Figure`` (the ``Axes`` if ``ax`` is given)."""
     goal = float(ds.attrs.get("target_error", 0.01) if target_error is None else target_error)
     fig = None
     if ax is None:
         from matplotlib.figure import Figure
         fig = Figure(figsize=(7.0, 5.4), layout="constrained")
         ax = fig.add_subplot()
+    drawn = False  # anything with a positive error and wall time: log axes need one
     for n, (item, (_, primary, xs, wall, worst, best, _)) in enumerate(zip(fastest(ds, goal), _curves(ds))):
         ok, color = np.isfinite(wall) & (wall > 0) & np.isfinite(worst) & (worst > 0), f"C{n % 10}"
+        drawn |= bool(ok.any())
         ax.plot(wall[ok], worst[ok], "o-", color=color, label=_line(ds, item))
         ax.vlines(wall[ok], np.where(best[ok] > 0, best[ok], worst[ok]), worst[ok], color=color, alpha=0.5)
         for x, y, v in zip(wall[ok], worst[ok], np.asarray(xs, dtype=object)[ok]):
@@ -119,8 +120,10 @@ def plot(ds: xr.Dataset, path: Any = None, *, target_error: float | None = None,
     knob = ds[next(d for d in ds["error"].dims if d != "seed")]
     units = "" if knob.attrs.get("units", "1") == "1" else f" ({knob.attrs['units']})"
     ax.axhline(goal, ls="--", color="0.5", lw=1, label=f"target {_pct(ds, goal)}")
-    ax.set(xscale="log", yscale="log", xlabel="wall time per case (s), mean over seeds",
+    ax.set(xscale="log" if drawn else "linear", yscale="log", xlabel="wall time per case (s), mean over seeds",
            ylabel=f"{ds['error'].attrs['long_name']} (worst seed)")
+    if not drawn:
+        ax.text(0.5, 0.5, "no finished case with an error above 0", transform=ax.transAxes, ha="center")
     ax.set_title(f"{ds.attrs.get('title', '')}\npoints labelled by {knob.attrs.get('long_name', knob.name)}{units}"
                  if title is None else title, fontsize=10)
     ax.grid(True, which="both", alpha=0.2)

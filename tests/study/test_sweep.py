@@ -192,8 +192,8 @@ def test_resume_after_interruption_recomputes_nothing_finished(tmp_path, monkeyp
     again = study.sweep(_interruptible, knobs, seeds=[0, 1], path=path)
     assert CALLS == [] and (again["x"] == ds["x"]).all() and again.attrs["cases_reused"] == 8
     # a grown grid computes only the new cases; resume=False recomputes all
-    study.sweep(_interruptible, {"n": [1, 2, 3, 4, 5]}, seeds=[0, 1], path=path)
-    assert sorted(CALLS) == [(5, 0), (5, 1)]
+    grown = study.sweep(_interruptible, {"n": [1, 2, 3, 4, 5]}, seeds=[0, 1], path=path)
+    assert sorted(CALLS) == [(5, 0), (5, 1)] and grown.attrs["cases_reused"] == 8 and (grown["status"] == 1).all()
     CALLS.clear()
     assert study.sweep(_interruptible, knobs, seeds=[0], path=path, resume=False).attrs["cases_reused"] == 0
     assert len(CALLS) == 4
@@ -225,7 +225,8 @@ def test_callables_that_cannot_be_told_apart_are_refused_with_a_path(tmp_path):
 
 def test_failed_cases_are_kept_on_resume_unless_retried(tmp_path):
     path = tmp_path / "f.nc"
-    study.sweep(_flaky, {"n": [1, 3]}, path=path)
+    first = study.sweep(_flaky, {"n": [1, 3]}, path=path)
+    assert first.attrs["cases_failed"] == 1 and first.attrs["cases_reused"] == 0
     kept = study.sweep(_flaky, {"n": [1, 3]}, path=path)
     assert list(kept["status"].values[:, 0]) == [1, -1] and kept.attrs["cases_reused"] == 2
     retried = study.sweep(_flaky, {"n": [1, 3]}, path=path, retry_failed=True)
@@ -300,3 +301,11 @@ def test_any_grid_gives_one_cell_per_case_with_its_own_key(knobs, seeds):
     for idx in np.ndindex(ds["total"].shape):
         point = {k: ds[k].values[i].item() for k, i in zip(knobs, idx)}
         assert ds["total"].values[idx] == _echo(ds["seed"].values[idx[-1]].item(), **point)["total"]
+
+
+def test_the_cost_plot_of_errors_that_are_all_zero_says_so(tmp_path):
+    ds = study.sweep(lambda n, seed: {"x": 1.0}, {"n": [1, 2, 3]}, reference={"n": 3})  # every error is 0
+    assert (ds["error"] == 0).all() and study.summary(ds).startswith("n=1 reaches 1 % fastest")
+    ax = study.plot(ds).axes[0]
+    assert ax.get_xscale() == "linear" and "no finished case with an error above 0" in [t.get_text() for t in ax.texts]
+    assert study.plot(ds, tmp_path / "zero.png").stat().st_size > 1000
