@@ -8,7 +8,6 @@ import uuid
 from typing import Any, Callable
 
 from ..errors import ParameterError, PorosimError
-from ._sweep import _execute, failed
 
 
 def connect(client: Any, workers: int | None) -> tuple[Any, list]:
@@ -44,18 +43,18 @@ def connect(client: Any, workers: int | None) -> tuple[Any, list]:
 
 
 def run(case: Callable, pending: list, client: Any, workers: int | None, raise_errors: bool,
-        repeat: int, warmup: bool, done: Callable) -> None:
+        repeat: int, warmup: bool, done: Callable, *, execute: Callable, failed: Callable) -> None:
     """Submit every pending ``(index, setting, seed, key)``; hand each record to ``done(key,
-    setting, seed, record)`` as it arrives. A worker that dies takes its running cases with
+    setting, seed, record)`` as it arrives (``execute`` and ``failed`` come from the sweep module). A worker that dies takes its running cases with
     it; the scheduler reruns them elsewhere (a case that kills workers too often is recorded
     as failed), and ``done`` records each case once."""
     from distributed import as_completed
     (c, owned), futures = connect(client, workers), {}
     try:
         if warmup:  # every worker runs the first case once, unrecorded
-            c.run(_execute, case, pending[0][1], pending[0][2], False)
+            c.run(execute, case, pending[0][1], pending[0][2], False)
         for _, point, seed, key in pending:
-            fut = c.submit(_execute, case, point, seed, raise_errors, repeat, pure=False,
+            fut = c.submit(execute, case, point, seed, raise_errors, repeat, pure=False,
                            key=f"porosim-case-{key}-{uuid.uuid4().hex[:8]}")
             futures[fut] = (key, point, seed)
         for fut in as_completed(list(futures)):

@@ -115,7 +115,8 @@ def sweep(case: Callable, knobs: Mapping, *, seeds: Any = (0,), reference: Any =
                 done(key, point, seed, _execute(case, point, seed, errors == "raise", repeat))
         elif pending:
             from ._dask import run
-            run(case, pending, client, workers, errors == "raise", repeat, warmup, done)
+            run(case, pending, client, workers, errors == "raise", repeat, warmup, done,
+                execute=_execute, failed=failed)
     return result()
 
 

@@ -98,9 +98,6 @@ def test_core_import_graph_has_no_cycle():
     assert cycle is None, "import cycle in porosim: " + " -> ".join(cycle)
 
 
-@pytest.mark.xfail(strict=True, reason="porosim.study._cli -> porosim.study._study -> "
-                   "porosim.study._cli: the rewrite of porosim.study (issue 10, part 6) "
-                   "removes it; then drop this marker")
 def test_package_import_graph_has_no_cycle_study_included():
     cycle = find_cycle(import_graph())
     assert cycle is None, "import cycle in porosim: " + " -> ".join(cycle)
