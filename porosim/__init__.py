@@ -24,9 +24,10 @@ from .scene import Plan, Scene
 
 
 def __getattr__(name: str):
-    if name == "study":  # imported on first use: it pulls in dask only when asked
+    if name in ("study", "analysis", "plot", "image", "exchange"):
+        # imported on first use: they pull in dask, porespy, matplotlib, pyvista only when asked
         import importlib
-        return importlib.import_module(".study", __name__)
+        return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'porosim' has no attribute {name!r}")
 
 

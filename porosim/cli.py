@@ -177,11 +177,16 @@ def cmd_info(args: argparse.Namespace) -> int:
     kind = ds.attrs.get("porosim_format")
     print(f"{args.file}: porosim {kind or 'unknown'} file, {ds.attrs.get('source', '')}")
     if kind == "packing":
-        print("\n".join(_summary_packing(packing_from_dataset(ds, repr(args.file)))))
+        packing = packing_from_dataset(ds, repr(args.file))
+        print("\n".join(_summary_packing(packing)))
     elif kind == "result":
         print("\n".join(_summary_result(ds)))
     else:
         raise FileFormatError(f"{args.file!r} is not a porosim file (no 'porosim_format' attribute)")
+    if args.plot:
+        from .plot import write_pictures
+        for path in write_pictures(packing if kind == "packing" else ds, Path(args.file)):
+            print(f"wrote {path}")
     return 0
 
 
@@ -199,6 +204,8 @@ def build_parser() -> argparse.ArgumentParser:
     plugins.set_defaults(func=cmd_plugins)
     info = sub.add_parser("info", help="summarise a porosim netCDF file")
     info.add_argument("file")
+    info.add_argument("--plot", action="store_true",
+                      help="also write pictures beside the file (overview PNG; 3-D renders with porosim[viz])")
     info.set_defaults(func=cmd_info)
     from .study import add_sweep_command
     add_sweep_command(sub)

@@ -258,16 +258,32 @@ class Packing:
         from .io import packing_from_dataset
         return packing_from_dataset(ds)
 
-    def write(self, path: Any) -> None:
-        """Write a netCDF4 file atomically (a temporary file renamed into place)."""
-        from .io import write_packing
-        write_packing(self, path)
+    def write(self, path: Any, format: str | None = None, **options) -> None:
+        """Write the packing atomically in the format of the suffix: ``.nc`` (netCDF4,
+        exact), ``.vtp`` (ParaView), ``.xyz`` (OVITO/ASE), ``.data`` (LAMMPS sphere),
+        ``.csv``, ``.npy``; any other suffix is refused (see :mod:`porosim.exchange`)."""
+        from .exchange import write
+        write(self, path, format, **options)
 
     @classmethod
-    def read(cls, path: Any) -> "Packing":
-        """Read a file written by :meth:`write`."""
-        from .io import read_packing
-        return read_packing(path)
+    def read(cls, path: Any, format: str | None = None, domain: Domain | None = None) -> "Packing":
+        """Read a file written by :meth:`write` (``domain`` for files that hold none)."""
+        from .exchange import read
+        return read(path, format, domain)
+
+    def to_image(self, resolution: int = 128, *, partial_volume: bool = False,
+                 samples: int = 4, outside: str = "solid"):
+        """The voxelised solid as an ``xarray.DataArray`` [z, y, x], coordinates in m
+        (see :func:`porosim.image.to_image` for the definition)."""
+        from .image import to_image
+        return to_image(self, resolution, partial_volume=partial_volume, samples=samples,
+                        outside=outside)
+
+    def plot(self, path: Any = None, **options):
+        """A matplotlib overview (slab, radius histogram, porosity profile); see
+        :func:`porosim.plot.overview`."""
+        from .plot import overview
+        return overview(self, path, **options)
 
     def to_atoms(self, symbol: str = "X"):
         """An ``ase.Atoms``: positions in ångström relative to the domain origin,

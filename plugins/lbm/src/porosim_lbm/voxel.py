@@ -1,4 +1,5 @@
-"""Voxelise spheres and measure where their surfaces cut lattice links.
+"""Voxelise spheres (the core's :func:`porosim.image.voxelise`) and measure where their
+surfaces cut lattice links.
 
 Grid convention (lattice units): cell ``(i, j, k)`` along (x, y, z) has its centre at
 ``(i + 1/2, j + 1/2, k + 1/2)``; arrays are indexed ``[k, j, i]`` (z slowest).  A cell is
@@ -12,6 +13,8 @@ import math
 
 import numba
 import numpy as np
+
+from porosim.image import voxelise  # noqa: F401  (the core's public voxelisation)
 
 from .lattice import C
 
@@ -28,47 +31,6 @@ def _wrap(i, n, periodic):
 def _box(c, r):
     """First and last cell index whose centre may lie within r of c."""
     return math.floor(c - r - 0.5), math.ceil(c + r - 0.5)
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _voxelise(centres, radii, shape, periodic, solid):
-    nz, ny, nx = shape[0], shape[1], shape[2]
-    for s in range(radii.size):
-        cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
-        r = radii[s]
-        r2 = r * r
-        (x0, x1), (y0, y1), (z0, z1) = _box(cx, r), _box(cy, r), _box(cz, r)
-        for k in range(z0, z1 + 1):
-            kw = _wrap(k, nz, periodic[2])
-            if kw < 0:
-                continue
-            dz = k + 0.5 - cz
-            for j in range(y0, y1 + 1):
-                jw = _wrap(j, ny, periodic[1])
-                if jw < 0:
-                    continue
-                dy = j + 0.5 - cy
-                for i in range(x0, x1 + 1):
-                    iw = _wrap(i, nx, periodic[0])
-                    if iw < 0:
-                        continue
-                    dx = i + 0.5 - cx
-                    if dx * dx + dy * dy + dz * dz < r2:
-                        solid[kw, jw, iw] = True
-    return solid
-
-
-def voxelise(centres, radii, shape, periodic=(False, False, False)):
-    """Solid mask ``[z, y, x]`` of ``shape`` for spheres given in lattice units.
-
-    ``centres`` (N, 3) are (x, y, z) positions measured from the grid origin in cells,
-    ``radii`` (N,) in cells, ``periodic`` per axis (x, y, z).
-    """
-    centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 3)
-    radii = np.ascontiguousarray(radii, dtype=np.float64).ravel()
-    solid = np.zeros(tuple(int(s) for s in shape), dtype=np.bool_)
-    return _voxelise(centres, radii, np.array(shape, dtype=np.int64),
-                     np.array(periodic, dtype=np.bool_), solid)
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -1,0 +1,218 @@
+"""The voxel image of a packing: the public voxelisation (the LBM's, moved into the core).
+
+Definition (also in ``docs/image.md``):
+
+- Grid. The cell size is ``dx = max(L) / resolution`` (m), ``L`` the lengths of the domain's
+  bounding box; an axis of length ``L_a`` has ``max(1, rint(L_a / dx))`` cells. Cell
+  ``(i, j, k)`` has its centre at ``lo + (i + 1/2, j + 1/2, k + 1/2) dx``; the array is
+  indexed ``[z, y, x]`` (z slowest, the order PoreSpy and the LBM use).
+- Binary image (default). A cell is solid when its centre lies strictly inside a sphere.
+- Periodic wrap. On a periodic axis a sphere that crosses the boundary also fills the
+  cells of its periodic image; on a wall axis the part beyond the box is dropped.
+- Partial volume (``partial_volume=True``). Each cell holds its solid fraction, estimated
+  from ``samples**3`` points on a regular sub-grid of the cell, computed only for cells
+  that a sphere surface may cut (the others are 0 or 1 exactly). Fractions of different
+  spheres add, clipped at 1: exact for non-overlapping spheres up to the sub-grid error.
+- Curved domains (``domain.fills_bounds`` false). With ``outside="solid"`` (default, as
+  the LBM does) cells whose centre lies outside the domain count as solid; with
+  ``outside="pore"`` they are left as they are.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .errors import ParameterError
+from .validate import check_choice, check_int
+
+AXES = ("x", "y", "z")
+
+
+@numba.njit(cache=True, inline="always")
+def _wrap(i, n, periodic):
+    """Index i on an axis of n cells: wrapped when periodic, else -1 when outside."""
+    if periodic:
+        return i % n
+    return i if 0 <= i < n else -1
+
+
+@numba.njit(cache=True, inline="always")
+def _span(c, r):
+    """First and last cell index whose centre may lie within r of c."""
+    return math.floor(c - r - 0.5), math.ceil(c + r - 0.5)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _voxelise(centres, radii, shape, periodic, solid):
+    nz, ny, nx = shape[0], shape[1], shape[2]
+    for s in range(radii.size):
+        cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
+        r = radii[s]
+        r2 = r * r
+        (x0, x1), (y0, y1), (z0, z1) = _span(cx, r), _span(cy, r), _span(cz, r)
+        for k in range(z0, z1 + 1):
+            kw = _wrap(k, nz, periodic[2])
+            if kw < 0:
+                continue
+            dz = k + 0.5 - cz
+            for j in range(y0, y1 + 1):
+                jw = _wrap(j, ny, periodic[1])
+                if jw < 0:
+                    continue
+                dy = j + 0.5 - cy
+                for i in range(x0, x1 + 1):
+                    iw = _wrap(i, nx, periodic[0])
+                    if iw < 0:
+                        continue
+                    dx = i + 0.5 - cx
+                    if dx * dx + dy * dy + dz * dz < r2:
+                        solid[kw, jw, iw] = True
+    return solid
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _fractions(centres, radii, shape, periodic, samples, frac):
+    nz, ny, nx = shape[0], shape[1], shape[2]
+    h = 0.8660254037844386  # half the cell diagonal, sqrt(3)/2
+    w = 1.0 / (samples * samples * samples)
+    for s in range(radii.size):
+        cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
+        r = radii[s]
+        r2 = r * r
+        rin = max(r - h, 0.0)
+        rin2 = rin * rin if r > h else -1.0
+        rout2 = (r + h) * (r + h)
+        (x0, x1), (y0, y1), (z0, z1) = _span(cx, r + 0.5), _span(cy, r + 0.5), _span(cz, r + 0.5)
+        for k in range(z0, z1 + 1):
+            kw = _wrap(k, nz, periodic[2])
+            if kw < 0:
+                continue
+            dz = k + 0.5 - cz
+            for j in range(y0, y1 + 1):
+                jw = _wrap(j, ny, periodic[1])
+                if jw < 0:
+                    continue
+                dy = j + 0.5 - cy
+                for i in range(x0, x1 + 1):
+                    iw = _wrap(i, nx, periodic[0])
+                    if iw < 0:
+                        continue
+                    dx = i + 0.5 - cx
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 >= rout2:
+                        continue
+                    if d2 < rin2:
+                        frac[kw, jw, iw] += 1.0
+                        continue
+                    hit = 0
+                    for a in range(samples):
+                        sz = k + (a + 0.5) / samples - cz
+                        for b in range(samples):
+                            sy = j + (b + 0.5) / samples - cy
+                            for c in range(samples):
+                                sx = i + (c + 0.5) / samples - cx
+                                if sx * sx + sy * sy + sz * sz < r2:
+                                    hit += 1
+                    frac[kw, jw, iw] += hit * w
+    return frac
+
+
+def voxelise(centres, radii, shape, periodic=(False, False, False)):
+    """Solid mask ``[z, y, x]`` of ``shape`` for spheres given in lattice units.
+
+    ``centres`` (N, 3) are (x, y, z) positions measured from the grid origin in cells,
+    ``radii`` (N,) in cells, ``periodic`` per axis (x, y, z). A cell is solid when its
+    centre lies strictly inside a sphere.
+    """
+    centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 3)
+    radii = np.ascontiguousarray(radii, dtype=np.float64).ravel()
+    solid = np.zeros(tuple(int(s) for s in shape), dtype=np.bool_)
+    return _voxelise(centres, radii, np.array(shape, dtype=np.int64),
+                     np.array(periodic, dtype=np.bool_), solid)
+
+
+def solid_fractions(centres, radii, shape, periodic=(False, False, False), samples=4):
+    """Solid fraction ``[z, y, x]`` (float32, in [0, 1]) of each cell, lattice units as
+    :func:`voxelise`, from ``samples**3`` sub-cell points where a surface may cut the cell."""
+    centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 3)
+    radii = np.ascontiguousarray(radii, dtype=np.float64).ravel()
+    frac = np.zeros(tuple(int(s) for s in shape), dtype=np.float32)
+    _fractions(centres, radii, np.array(shape, dtype=np.int64),
+               np.array(periodic, dtype=np.bool_), int(samples), frac)
+    np.minimum(frac, 1.0, out=frac)
+    return frac
+
+
+def grid(domain, resolution):
+    """Cell size ``dx`` (m), shape ``(nz, ny, nx)`` and origin ``lo`` (m) of the image grid."""
+    lo, hi = (np.asarray(b, dtype=float) for b in domain.bounds)
+    lengths = hi - lo
+    dx = float(lengths.max()) / resolution
+    n = np.maximum(1, np.rint(lengths / dx).astype(int))
+    return dx, (int(n[2]), int(n[1]), int(n[0])), lo
+
+
+def to_image(packing, resolution=128, *, partial_volume=False, samples=4, outside="solid"):
+    """The voxelised solid of ``packing`` as an ``xarray.DataArray`` (dims z, y, x; m).
+
+    Parameters
+    ----------
+    resolution : int
+        Cells along the longest side of the domain's bounding box (>= 1).
+    partial_volume : bool
+        False: boolean image (cell centre inside a sphere). True: float32 solid fraction.
+    samples : int
+        Sub-grid points per axis for the partial-volume estimate (1 to 16).
+    outside : {"solid", "pore"}
+        What cells whose centre lies outside a curved domain count as.
+
+    Examples
+    --------
+    >>> import porosim
+    >>> cell = porosim.Box(lengths=(1e-4,) * 3, periodic=True)
+    >>> p = porosim.Packing(positions=[[5e-5] * 3], radii=[3e-5], domain=cell)
+    >>> im = p.to_image(resolution=64)
+    >>> im.dims, round(float(im.mean()), 3)
+    (('z', 'y', 'x'), 0.113)
+    """
+    import xarray as xr
+    resolution = check_int("resolution", resolution, minimum=1)
+    if not isinstance(partial_volume, (bool, np.bool_)):
+        raise ParameterError(f"partial_volume={partial_volume!r} is invalid: must be True or False")
+    samples = check_int("samples", samples, minimum=1, maximum=16)
+    outside = check_choice("outside", outside, ("solid", "pore"))
+    domain = packing.domain
+    dx, shape, lo = grid(domain, resolution)
+    if math.prod(shape) > 2**34:
+        raise ParameterError(f"resolution={resolution} is invalid: the image would have "
+                             f"{math.prod(shape)} cells (at most 2**34)")
+    periodic = tuple(bool(p) for p in domain.periodic)
+    centres = (np.asarray(packing.positions, dtype=float) - lo) / dx
+    radii = np.asarray(packing.radii, dtype=float) / dx
+    if partial_volume:
+        data = solid_fractions(centres, radii, shape, periodic, samples)
+    else:
+        data = voxelise(centres, radii, shape, periodic)
+    if outside == "solid" and not getattr(domain, "fills_bounds", False):
+        z, y, x = (np.arange(s) + 0.5 for s in shape)
+        yy, xx = np.meshgrid(y, x, indexing="ij")
+        for k in range(shape[0]):
+            pts = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, z[k])]) * dx + lo
+            out = (domain.signed_distance(pts) > 0).reshape(shape[1], shape[2])
+            data[k][out] = 1
+    coords = {}
+    for a, name in enumerate(AXES):
+        n = shape[2 - a]
+        coords[name] = (name, lo[a] + (np.arange(n) + 0.5) * dx,
+                        {"units": "m", "long_name": f"{name} of the cell centre", "axis": name.upper()})
+    attrs = {"units": "1",
+             "long_name": "solid fraction of the cell" if partial_volume else "cell is solid",
+             "voxel_size": dx, "voxel_size_units": "m", "resolution": resolution,
+             "partial_volume": int(bool(partial_volume)), "outside": outside,
+             "periodic": [int(p) for p in periodic]}
+    if partial_volume:
+        attrs["samples"] = samples
+    return xr.DataArray(data, dims=("z", "y", "x"), coords=coords, name="solid", attrs=attrs)
