@@ -313,12 +313,25 @@ def tortuosity(obj, axis: str = "z", resolution: int = 128) -> xr.Dataset:
               "voxel_size": float(image.attrs["voxel_size"])})
 
 
-def extract_network(obj, resolution: int = 128, sigma: float = 0.4, r_max: int = 4) -> Any:
+def extract_network(obj, resolution: int = 128, sigma: float = 0.4, r_max: int = 4,
+                    boundary_width: int = 3) -> Any:
     """Pore network by SNOW (Gostick 2017, Phys. Rev. E 96, 023307) through
-    ``porespy.networks.snow2``, returned as an ``openpnm.network.Network`` in metres."""
+    ``porespy.networks.snow2``, returned as an ``openpnm.network.Network`` in metres.
+
+    ``pore.coords`` are moved into the packing's frame (PoreSpy measures them from the
+    corner of the image padded by ``boundary_width`` voxels, in which it puts the boundary
+    pores labelled ``pore.xmin`` ... ``pore.zmax``; those lie just outside the domain)."""
     ps = _require("porespy")
     op = _require("openpnm")
     image = _image(obj, check_int("resolution", resolution, minimum=4))
-    snow = ps.networks.snow2(porespy_image(image), voxel_size=float(image.attrs["voxel_size"]),
+    dx = float(image.attrs["voxel_size"])
+    width = check_int("boundary_width", boundary_width, minimum=0)
+    snow = ps.networks.snow2(porespy_image(image), voxel_size=dx, boundary_width=width,
                              sigma=check_positive("sigma", sigma), r_max=check_int("r_max", r_max, minimum=1))
-    return op.io.network_from_porespy(snow.network)
+    net = op.io.network_from_porespy(snow.network)
+    # image axes are (z, y, x): PoreSpy's coordinate columns follow them
+    lo = np.array([float(image[a][0]) for a in ("z", "y", "x")])
+    coords = np.asarray(net["pore.coords"], dtype=float)
+    coords = coords - width * dx + lo
+    net["pore.coords"] = coords[:, ::-1]  # to (x, y, z), the packing's order
+    return net
