@@ -161,7 +161,7 @@ def specific_surface(p) -> xr.DataArray:
 
 # --- radial distribution ----------------------------------------------------------------
 def radial_distribution(p, r_max: float | None = None, bins: int = 100) -> xr.DataArray:
-    """Pair correlation g(r) of the sphere centres, from a k-d tree (never all pairs).
+    """Pair correlation g(r) of the sphere centres, from a cell list (never all pairs).
 
     Minus-sampling estimator (Stoyan & Stoyan 1994, "Fractals, random shapes and point
     fields", Wiley): reference centres are those at least ``r_max`` from every wall; on
@@ -171,7 +171,7 @@ def radial_distribution(p, r_max: float | None = None, bins: int = 100) -> xr.Da
 
     Returns a DataArray ``g`` (units 1) on the bin centres ``r`` (m), attrs ``n_reference``.
     """
-    from scipy.spatial import cKDTree
+    from ._pair_histogram import pair_histogram
     p = _packing(p)
     bins = check_int("bins", bins, minimum=1, maximum=10**6)
     if len(p) < 2:
@@ -183,32 +183,23 @@ def radial_distribution(p, r_max: float | None = None, bins: int = 100) -> xr.Da
     x = p.positions - lo
     ref = np.ones(len(p), dtype=bool)
     ref_len = lengths.copy()
-    box = np.empty(3)
     for a in range(3):
         if periodic[a]:
             if r_max > lengths[a] / 2:
                 raise ParameterError(f"r_max={r_max!r} is invalid: at most half the period "
                                      f"along {AXES[a]} ({lengths[a] / 2!r} m)")
             x[:, a] = np.mod(x[:, a], lengths[a])
-            box[a] = lengths[a]
         else:
             if 2 * r_max >= lengths[a]:
                 raise ParameterError(f"r_max={r_max!r} is invalid: less than half the box "
                                      f"along {AXES[a]} ({lengths[a] / 2!r} m) is needed")
             ref &= (x[:, a] >= r_max) & (x[:, a] <= lengths[a] - r_max)
             ref_len[a] = lengths[a] - 2 * r_max
-            box[a] = 4 * (lengths[a] + r_max)
-            x[:, a] += r_max  # into [0, box) with room enough that nothing wraps
-    x = np.minimum(x, np.nextafter(box, 0))
     n_ref = int(ref.sum())
     if n_ref == 0:
         raise ParameterError(f"r_max={r_max!r} is invalid: no centre lies that far from the walls")
-    tree = cKDTree(x, boxsize=box)
+    dn = pair_histogram(x, lengths, periodic, ref, r_max, bins).astype(float)
     edges = np.linspace(0.0, r_max, bins + 1)
-    counts = cKDTree(x[ref], boxsize=box).count_neighbors(tree, edges, cumulative=True)
-    counts = counts.astype(float)
-    counts -= n_ref  # each reference finds itself at distance 0
-    dn = np.diff(counts)
     rho = n_ref / float(np.prod(ref_len))
     shell = 4.0 / 3.0 * math.pi * (edges[1:] ** 3 - edges[:-1] ** 3)
     g = dn / (n_ref * rho * shell)

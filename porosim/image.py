@@ -9,9 +9,10 @@ Definition (also in ``docs/image.md``):
 - Binary image (default). A cell is solid when its centre lies strictly inside a sphere.
 - Periodic wrap. On a periodic axis a sphere that crosses the boundary also fills the
   cells of its periodic image; on a wall axis the part beyond the box is dropped.
-- Partial volume (``partial_volume=True``). Each cell holds its solid fraction, estimated
-  from ``samples**3`` points on a regular sub-grid of the cell, computed only for cells
-  that a sphere surface may cut (the others are 0 or 1 exactly). Fractions of different
+- Partial volume (``partial_volume=True``). Each cell holds its solid fraction: cells a
+  sphere surface may cut get ``samples**2`` lines along x through a regular (y, z)
+  sub-grid of the cell, each adding the exact length of its chord inside the cell (the
+  others are 0 or 1 exactly). Fractions of different
   spheres add, clipped at 1: exact for non-overlapping spheres up to the sub-grid error.
 - Curved domains (``domain.fills_bounds`` false). With ``outside="solid"`` (default, as
   the LBM does) cells whose centre lies outside the domain count as solid; with
@@ -63,7 +64,15 @@ def _voxelise(centres, radii, shape, periodic, solid):
                 if jw < 0:
                     continue
                 dy = j + 0.5 - cy
-                for i in range(x0, x1 + 1):
+                rem = r2 - dy * dy - dz * dz
+                if rem <= 0.0:
+                    continue
+                # only the chord of this row, with a cell of margin for rounding; the
+                # test itself is unchanged (centre strictly inside)
+                h = math.sqrt(rem)
+                a0 = max(x0, math.floor(cx - h - 0.5) - 1)
+                a1 = min(x1, math.ceil(cx + h - 0.5) + 1)
+                for i in range(a0, a1 + 1):
                     iw = _wrap(i, nx, periodic[0])
                     if iw < 0:
                         continue
@@ -75,16 +84,18 @@ def _voxelise(centres, radii, shape, periodic, solid):
 
 @numba.njit(cache=True, error_model="numpy")
 def _fractions(centres, radii, shape, periodic, samples, frac):
+    """Solid fraction per cell: cells wholly inside (centre within r - sqrt(3)/2) count 1;
+    cells a surface may cut get ``samples**2`` lines along x through their (y, z)
+    sub-grid, each contributing the exact length of its chord inside the cell."""
     nz, ny, nx = shape[0], shape[1], shape[2]
-    h = 0.8660254037844386  # half the cell diagonal, sqrt(3)/2
-    w = 1.0 / (samples * samples * samples)
+    hd = 0.8660254037844386  # half the cell diagonal, sqrt(3)/2
+    w = 1.0 / (samples * samples)
     for s in range(radii.size):
         cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
         r = radii[s]
         r2 = r * r
-        rin = max(r - h, 0.0)
-        rin2 = rin * rin if r > h else -1.0
-        rout2 = (r + h) * (r + h)
+        rin2 = (r - hd) * (r - hd) if r > hd else -1.0
+        rout2 = (r + hd) * (r + hd)
         (x0, x1), (y0, y1), (z0, z1) = _span(cx, r + 0.5), _span(cy, r + 0.5), _span(cz, r + 0.5)
         for k in range(z0, z1 + 1):
             kw = _wrap(k, nz, periodic[2])
@@ -96,7 +107,13 @@ def _fractions(centres, radii, shape, periodic, samples, frac):
                 if jw < 0:
                     continue
                 dy = j + 0.5 - cy
-                for i in range(x0, x1 + 1):
+                rem = rout2 - dy * dy - dz * dz
+                if rem <= 0.0:
+                    continue
+                h = math.sqrt(rem)
+                a0 = max(x0, math.floor(cx - h - 0.5) - 1)
+                a1 = min(x1, math.ceil(cx + h - 0.5) + 1)
+                for i in range(a0, a1 + 1):
                     iw = _wrap(i, nx, periodic[0])
                     if iw < 0:
                         continue
@@ -107,16 +124,20 @@ def _fractions(centres, radii, shape, periodic, samples, frac):
                     if d2 < rin2:
                         frac[kw, jw, iw] += 1.0
                         continue
-                    hit = 0
+                    f = 0.0
                     for a in range(samples):
                         sz = k + (a + 0.5) / samples - cz
                         for b in range(samples):
                             sy = j + (b + 0.5) / samples - cy
-                            for c in range(samples):
-                                sx = i + (c + 0.5) / samples - cx
-                                if sx * sx + sy * sy + sz * sz < r2:
-                                    hit += 1
-                    frac[kw, jw, iw] += hit * w
+                            c2 = r2 - sy * sy - sz * sz
+                            if c2 <= 0.0:
+                                continue
+                            c = math.sqrt(c2)
+                            lo = max(i - cx, -c)
+                            hi = min(i + 1.0 - cx, c)
+                            if hi > lo:
+                                f += hi - lo
+                    frac[kw, jw, iw] += f * w
     return frac
 
 
@@ -136,7 +157,7 @@ def voxelise(centres, radii, shape, periodic=(False, False, False)):
 
 def solid_fractions(centres, radii, shape, periodic=(False, False, False), samples=4):
     """Solid fraction ``[z, y, x]`` (float32, in [0, 1]) of each cell, lattice units as
-    :func:`voxelise`, from ``samples**3`` sub-cell points where a surface may cut the cell."""
+    :func:`voxelise`, from ``samples**2`` exact chords where a surface may cut the cell."""
     centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 3)
     radii = np.ascontiguousarray(radii, dtype=np.float64).ravel()
     frac = np.zeros(tuple(int(s) for s in shape), dtype=np.float32)
@@ -165,7 +186,7 @@ def to_image(packing, resolution=128, *, partial_volume=False, samples=4, outsid
     partial_volume : bool
         False: boolean image (cell centre inside a sphere). True: float32 solid fraction.
     samples : int
-        Sub-grid points per axis for the partial-volume estimate (1 to 16).
+        Sub-grid lines per axis (y and z) for the partial-volume estimate (1 to 16).
     outside : {"solid", "pore"}
         What cells whose centre lies outside a curved domain count as.
 

@@ -305,3 +305,22 @@ def test_importing_porosim_and_its_analysis_imports_no_heavy_library():
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0 and "ok" in out.stdout, out.stderr
+
+
+@given(n=st.integers(2, 60), periodic=st.tuples(*(st.booleans(),) * 3),
+       frac=st.floats(0.05, 0.5), nbins=st.integers(1, 12), seed=st.integers(0, 10**6))
+def test_pair_histogram_kernel_matches_all_pairs(n, periodic, frac, nbins, seed):
+    from porosim._pair_histogram import pair_histogram
+    from porosim.neighbors import minimum_image
+    rng = np.random.default_rng(seed)
+    lengths = rng.uniform(1.0, 3.0, 3)
+    x = rng.random((n, 3)) * lengths
+    ref = rng.random(n) < 0.7
+    r_max = frac * lengths.min()
+    got = pair_histogram(x, lengths, periodic, ref, r_max, nbins)
+    want = np.zeros(nbins, np.int64)
+    for i in np.flatnonzero(ref):
+        d = np.linalg.norm(minimum_image(x - x[i], lengths, periodic), axis=1)
+        d = d[(np.arange(n) != i) & (d < r_max)]
+        want += np.bincount(np.minimum((d * nbins / r_max).astype(int), nbins - 1), minlength=nbins)
+    assert np.array_equal(got, want)
