@@ -69,7 +69,7 @@ def main() -> None:
     rows.append((f"to_image, binary, {res}^3", t, f"solid fraction {float(image.mean()):.4f}"))
     del image
     frac, t = timed(lambda: p.to_image(resolution=res, partial_volume=True))
-    rows.append((f"to_image, partial volume (4^3 samples), {res}^3", t, f"solid fraction {float(frac.mean()):.4f}"))
+    rows.append((f"to_image, partial volume (4^2 chords per cut cell), {res}^3", t, f"solid fraction {float(frac.mean()):.4f}"))
     del frac
     prof, t = timed(lambda: analysis.porosity_profile(p, axis="z", bins=res))
     rows.append((f"porosity_profile, {res} slabs (exact)", t, f"mean porosity {float(prof.mean()):.4f} "
