@@ -196,8 +196,10 @@ def to_image(packing, resolution=128, *, partial_volume=False, samples=4, outsid
     >>> cell = porosim.Box(lengths=(1e-4,) * 3, periodic=True)
     >>> p = porosim.Packing(positions=[[5e-5] * 3], radii=[3e-5], domain=cell)
     >>> im = p.to_image(resolution=64)
-    >>> im.dims, round(float(im.mean()), 3)
-    (('z', 'y', 'x'), 0.113)
+    >>> im.dims, round(float(im.mean()), 3)       # sphere volume / box volume = 0.1131
+    (('z', 'y', 'x'), 0.112)
+    >>> round(float(p.to_image(resolution=64, partial_volume=True).mean()), 4)
+    0.1131
     """
     import xarray as xr
     resolution = check_int("resolution", resolution, minimum=1)

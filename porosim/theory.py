@@ -57,7 +57,7 @@ def percus_yevick_g(r, diameter: float, volume_fraction: float) -> np.ndarray:
     at centre distances ``r`` (m): 0 inside contact, the PY curve beyond."""
     d = check_positive("diameter", diameter)
     phi = check_fraction("volume_fraction", volume_fraction, low=0.0, high=0.5)
-    x = np.atleast_1d(np.asarray(r, dtype=float)) / d
+    x = np.asarray(r, dtype=float).ravel() / d
     rho = 6 * phi / math.pi  # number density, units d^-3
     dk = 0.05  # aliasing period 2 pi / dk = 125 d, far beyond any r asked for
     k = np.arange(1, 100_000) * dk  # up to k d = 5000: the tail of k gamma_hat falls as k^-3
@@ -68,4 +68,4 @@ def percus_yevick_g(r, diameter: float, volume_fraction: float) -> np.ndarray:
     for m, xm in enumerate(x):
         if xm >= 1:
             out[m] = 1.0 + float(kg @ np.sin(k * xm)) / xm
-    return out.reshape(np.shape(r)) if np.ndim(r) else out[0]
+    return out.reshape(np.shape(r)) if np.ndim(r) else float(out[0])
