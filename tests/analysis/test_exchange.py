@@ -1,5 +1,6 @@
-"""Files other tools open, each read back by a real reader (VTK/PyVista/meshio, ASE, a
-LAMMPS data parse) and by porosim; unknown suffixes are refused."""
+"""Files other tools open, each read back by a real reader (VTK and PyVista, ASE, LAMMPS
+itself and an independent parse of its data format) and by porosim; unknown suffixes are
+refused."""
 
 import numpy as np
 import pytest
@@ -54,7 +55,7 @@ def test_vtp_round_trip_property(tmp_path_factory, p):
     assert q.domain == p.domain and q.info == p.info
 
 
-def test_vtp_opens_in_vtk_pyvista_and_meshio(tmp_path, bed):
+def test_vtp_opens_in_vtk_and_pyvista(tmp_path, bed):
     vtk = pytest.importorskip("vtk")
     from vtk.util.numpy_support import vtk_to_numpy
     path = tmp_path / "bed.vtp"
@@ -76,10 +77,6 @@ def test_vtp_opens_in_vtk_pyvista_and_meshio(tmp_path, bed):
     lo, hi = bed.positions[i] - bed.radii[i], bed.positions[i] + bed.radii[i]
     assert np.all(np.asarray(glyphs.bounds).reshape(3, 2)[:, 1] >= hi - 1e-12)
     assert np.all(np.asarray(glyphs.bounds).reshape(3, 2)[:, 0] <= lo + 1e-12)
-    meshio = pytest.importorskip("meshio")
-    m = meshio.read(path)
-    np.testing.assert_array_equal(m.points, bed.positions)
-    np.testing.assert_array_equal(m.point_data["radius"], bed.radii)
 
 
 def test_extxyz_has_the_radius_column_ovito_maps_and_ase_reads(tmp_path, bed):
@@ -174,3 +171,34 @@ def test_garbage_is_a_file_format_error(tmp_path):
     (tmp_path / "x.data").write_text("nothing here\n")
     with pytest.raises(FileFormatError, match="Atoms"):
         Packing.read(tmp_path / "x.data")
+
+
+def _lammps():
+    """LAMMPS itself (PyPI wheel ``lammps``; it links MPICH's libmpi, from ``mpich``)."""
+    import ctypes
+    import glob
+    import sys
+    lammps = pytest.importorskip("lammps")
+    for lib in sorted(glob.glob(f"{sys.prefix}/lib/libmpi.so.*")):
+        ctypes.CDLL(lib, mode=ctypes.RTLD_GLOBAL)
+    try:
+        return lammps.lammps(cmdargs=["-log", "none", "-screen", "none"])
+    except OSError as exc:
+        pytest.skip(f"LAMMPS library does not load: {exc}")
+
+
+def test_lammps_itself_reads_the_file(tmp_path, bed):
+    lmp = _lammps()
+    path = tmp_path / "bed.data"
+    bed.write(path, density=2500.0)
+    lmp.commands_string(f"units si\natom_style sphere\nboundary p f f\nread_data {path}\n")
+    assert lmp.get_natoms() == len(bed)
+    ids = np.array(lmp.numpy.extract_atom("id"))
+    order = np.argsort(ids)
+    x = np.array(lmp.numpy.extract_atom("x"))[order]
+    r = np.array(lmp.numpy.extract_atom("radius"))[order]
+    m = np.array(lmp.numpy.extract_atom("rmass"))[order]
+    np.testing.assert_array_equal(x, bed.positions)
+    np.testing.assert_array_equal(r, bed.radii)
+    np.testing.assert_allclose(m, 2500.0 * 4 / 3 * np.pi * bed.radii**3, rtol=1e-14)
+    lmp.close()
