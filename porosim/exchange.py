@@ -51,8 +51,9 @@ def format_of(path: Any, format: str | None = None) -> str:
     suffix = Path(path).suffix.lower()
     if suffix not in FORMATS:
         known = ", ".join(f"{s} ({f})" for s, f in FORMATS.items())
-        raise FileFormatError(f"{str(path)!r}: porosim does not write or read {suffix or 'files without a suffix'!s}"
-                              f" packing files; known suffixes: {known} (or pass format=...)")
+        what = f"{suffix!r} packing files" if suffix else "packing files without a suffix"
+        raise FileFormatError(f"{str(path)!r}: porosim does not write or read {what}; "
+                              f"known suffixes: {known} (or pass format=...)")
     return FORMATS[suffix]
 
 
@@ -75,7 +76,14 @@ def write(p, path: Any, format: str | None = None, **options) -> Path:
     path = Path(path)
     if fmt == "netcdf":
         from .io import write_packing
+        if options:
+            raise ParameterError(f"{next(iter(options))}= is invalid for the netcdf format: it takes no options")
         return write_packing(p, path)
+    allowed = {"lammps-data": {"density"}}.get(fmt, set())
+    for key in options:
+        if key not in allowed:
+            raise ParameterError(f"{key}={options[key]!r} is invalid for the {fmt} format: "
+                                 f"it takes {', '.join(sorted(allowed)) or 'no options'}")
     writer = {"vtp": vtp_bytes, "extxyz": extxyz_bytes, "lammps-data": lammps_bytes,
               "csv": csv_bytes, "npy": npy_bytes}[fmt]
     return _atomic_write(path, writer(p, **options))

@@ -202,3 +202,11 @@ def test_lammps_itself_reads_the_file(tmp_path, bed):
     np.testing.assert_array_equal(r, bed.radii)
     np.testing.assert_allclose(m, 2500.0 * 4 / 3 * np.pi * bed.radii**3, rtol=1e-14)
     lmp.close()
+
+
+def test_options_belong_to_their_format(tmp_path, bed):
+    with pytest.raises(ParameterError, match="density"):
+        bed.write(tmp_path / "bed.vtp", density=1000.0)
+    with pytest.raises(ParameterError, match="density"):
+        bed.write(tmp_path / "bed.data", density=-1.0)
+    assert not list(tmp_path.iterdir())
