@@ -13,7 +13,8 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 WALKED = ("plugins", "docs", "tutorials")
 # what a plugin may import from the core (docs/plugins.md, "The public API")
-PLUGIN_API = {"porosim", "porosim.validate", "porosim.errors", "porosim.units", "porosim.testing"}
+PLUGIN_API = {"porosim", "porosim.validate", "porosim.errors", "porosim.units", "porosim.testing",
+              "porosim.image", "porosim.analysis"}
 
 _DOTTED = re.compile(r"(?<![\w.])porosim((?:\.[A-Za-z_]\w*)+)")
 _FENCE = re.compile(r"```(?:python|py)\n(.*?)```", re.S)
