@@ -123,6 +123,18 @@ def test_resolution_warning_names_cells_per_diameter_and_the_one_percent_resolut
             assert not [w for w in rec2 if issubclass(w.category, ResolutionWarning)]
 
 
+def test_no_accuracy_warning_when_nothing_runs():
+    # a sphere filling a walled box's cross-section: k = 0 exactly, whatever the resolution
+    box = porosim.domain("box", lengths=(L, L, L))
+    p = porosim.Packing(positions=[[L / 2] * 3], radii=[0.75 * L], domain=box)
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        ds = porosim.solver("lbm", resolution=8, tau=0.55).run(p)
+    assert float(ds["permeability"]) == 0.0
+    assert not [w for w in rec if issubclass(w.category, (ResolutionWarning, SlowConvergenceWarning))]
+    assert any("no connected path" in str(w.message) for w in rec)
+
+
 def test_accuracy_study_table_supports_the_threshold():
     """The threshold is read from docs/accuracy.md: CLI reaches 1 % at the first row at or
     above it and not at the row below."""

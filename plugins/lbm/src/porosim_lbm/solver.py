@@ -212,7 +212,7 @@ class LBMSolver(porosim.Solver):
         return self.drive
 
     def _check_lattice(self, packing, dx, solid, radii, periodic, drive):
-        """Refuse an infinite permeability; warn about an under-resolved or slow run."""
+        """Refuse an infinite permeability (before any work)."""
         walls = drive == "pressure" or not all(periodic[a] for a in range(3)
                                                if _AXES[a] != self.axis)
         if not solid.any() and not walls:
@@ -227,6 +227,10 @@ class LBMSolver(porosim.Solver):
                                  f"{across[1]}), so there are no walls; give it spheres"
                                  + (" or a finer resolution" if len(radii) else "")
                                  + " or walls across the flow")
+
+    def _warn_accuracy(self, packing, dx, radii):
+        """ResolutionWarning below ONE_PERCENT_CELLS; SlowConvergenceWarning for tau near 1/2
+        (only for a run that happens: pores that do not connect give k = 0 exactly)."""
         if len(radii):
             d = 2.0 * radii  # diameters in cells
             d32 = float(np.sum(d ** 3) / np.sum(d ** 2))
@@ -303,6 +307,7 @@ class LBMSolver(porosim.Solver):
             threads = numba.config.NUMBA_NUM_THREADS if isolid.size >= 2 ** 18 else 1
         result = None
         if connected:
+            self._warn_accuracy(packing, dx, radii)
             streaming = self.streaming
             if streaming == "auto":
                 streaming = "aa" if drive == "force" else "two"
