@@ -142,8 +142,8 @@ class Engine:
         if self.out.shape[0] != maxout:
             self.out = np.empty((maxout, 3))
         while True:
-            k = K._attempt(int(i), float(r), float(start), self.spheres(), reg, self.tol,
-                           self.local, self.out)
+            k = K._attempt_call(int(i), float(r), float(start), tuple(self.spheres()),
+                                tuple(reg), tuple(self.tol), tuple(self.local), self.out)
             if k >= 0:
                 break
             self._lbuf *= 2
@@ -155,7 +155,8 @@ class Engine:
         """Whether a sphere (x, r) fits where it is (no overlap, inside the region)."""
         x = np.asarray(x, float)
         while True:
-            k = K._is_free(x, float(r), self.spheres(), self.region(), self.tol, self.local)
+            k = K._is_free_call(x, float(r), tuple(self.spheres()), tuple(self.region()),
+                                tuple(self.tol), tuple(self.local))
             if k >= 0:
                 break
             self._lbuf *= 2
@@ -216,12 +217,15 @@ class Engine:
             mem[:, :m] = st["members"]
             st["members"] = mem
 
+        fixed = (tuple(reg), tuple(self.tol))
+
         def place(r):
             nonlocal draws
             while True:
                 fr = front_record()
-                status, i, k = K._place(float(r), fr, draws, self.spheres(), reg, self.tol,
-                                        self.local, self.out)
+                status, i, k = K._place_call(float(r), tuple(fr), tuple(draws),
+                                             tuple(self.spheres()), *fixed, tuple(self.local),
+                                             self.out)
                 if status == -2:
                     ui[0] = 0
                     draws = K.Draws(rng.random(8192), ui, self.nat)
