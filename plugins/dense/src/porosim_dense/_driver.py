@@ -1,0 +1,311 @@
+"""Driver of the dense packer: plain arrays in, relaxed sphere centres out.
+
+No porosim objects here. Lengths are in units of the mean diameter ``d`` of the drawn
+radii (the packer scales), the box is ``[0, L)``. A state is the centres ``x`` with radii
+``s * r`` (``r`` the drawn radii, ``s`` a common scale): growing ``s`` at fixed centres is
+the same as shrinking the domain around fixed radii, so a packing jammed at ``s < 1``
+holds too many spheres for the domain and one with ``s >= 1`` can be shown at the drawn
+radii without overlap.
+
+The protocol (O'Hern et al. 2003, Phys. Rev. E 68, 011306, Sec. II): minimise the soft
+energy (FIRE) at a scale; if the minimum has no overlap, grow ``s`` by a step in volume
+fraction; if it stays overlapped (forces balanced: jammed), go back to the last overlap-
+free scale and halve the step; the jamming scale is known once the step is below
+``ds_min``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from . import _kernels as K
+
+#: Verlet skin (mean diameters).
+SKIN = 0.25
+#: FIRE time steps (units with unit contact stiffness and unit mass of a mean sphere).
+DT_START = 0.1
+DT_MAX = 0.6
+#: Jammed when the rms net force is below this fraction of the rms contact force.
+JAM_RATIO = 1e-3
+#: Step (central differences) of the signed-distance gradient (mean diameters).
+SDF_STEP = 1e-5
+#: Spheres are re-sorted by cell every this many list builds (memory locality).
+SORT_EVERY = 8
+
+
+@dataclasses.dataclass
+class Stage:
+    """One minimisation: scale, status and what it ended at."""
+
+    scale: float
+    status: int
+    iterations: int
+    energy: float
+    max_overlap: float
+
+
+class Engine:
+    """Soft spheres in a box: centres, velocities, Verlet list, FIRE state.
+
+    ``walls[a]``: plane walls at 0 and ``L[a]`` (domains that fill their bounds).
+    ``sdf``: for other domains, the signed distance (negative inside) of (M, 3) points in
+    the box's units, wrapped on periodic axes by the engine; ``None`` for planes only.
+    """
+
+    def __init__(self, x, r, L, periodic, walls, sdf: Callable | None = None,
+                 skin: float = SKIN):
+        self.x = np.ascontiguousarray(x, dtype=float)
+        self.r = np.ascontiguousarray(r, dtype=float)
+        self.ids = np.arange(len(self.r))
+        self.L = np.ascontiguousarray(L, dtype=float)
+        self.per = np.array(periodic, dtype=np.bool_)
+        self.wall = np.array(walls, dtype=np.bool_) & ~self.per
+        self.sdf = sdf
+        self.skin = float(skin)
+        self.scale = 1.0
+        n = len(self.r)
+        self.v = np.zeros((n, 3))
+        self.F = np.zeros((n, 3))
+        self.ext_F = np.zeros((n, 3))
+        self.ext_stats = np.zeros(4)
+        self.stats = np.zeros(5)
+        self.fire = np.array([DT_START, K.FIRE_ALPHA0])
+        self.fire_n = np.zeros(1, np.int64)
+        self.nbr = np.empty(max(16, 16 * n), np.int64)
+        self.start = np.zeros(n + 1, np.int64)
+        self.xref = self.x.copy()
+        self.list_scale = -1.0
+        self.builds = 0
+        self.iterations = 0
+        self.cand = np.zeros(0, np.int64)
+        self._set_mass()
+
+    # --- bookkeeping ---------------------------------------------------------------
+    @property
+    def n(self) -> int:
+        return len(self.r)
+
+    def _set_mass(self) -> None:
+        # heavier large spheres: their many contacts would otherwise limit the time step
+        self.inv_m = 1.0 / np.maximum(1.0, (2.0 * self.r) ** 2)
+
+    @property
+    def rs(self) -> np.ndarray:
+        return self.scale * self.r
+
+    def volume(self, scale: float = 1.0) -> float:
+        return float(4.0 / 3.0 * math.pi * np.sum((scale * self.r) ** 3))
+
+    def wrap(self, x: np.ndarray) -> np.ndarray:
+        return np.where(self.per, np.mod(x, self.L), x)
+
+    def remove(self, keep: np.ndarray) -> None:
+        """Keep only the spheres ``keep`` (bool mask); the list is rebuilt."""
+        for name in ("x", "r", "ids", "v", "F", "ext_F", "xref"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
+        self.start = np.zeros(self.n + 1, np.int64)
+        self._set_mass()
+        self.list_scale = -1.0
+
+    def snapshot(self) -> tuple:
+        return self.x.copy(), self.r.copy(), self.ids.copy(), self.scale
+
+    def restore(self, snap: tuple) -> None:
+        x, r, ids, scale = snap
+        self.x, self.r, self.ids, self.scale = x.copy(), r.copy(), ids.copy(), scale
+        self.v[:] = 0.0
+        self._set_mass()
+        self.list_scale = -1.0
+
+    # --- neighbour lists ------------------------------------------------------------
+    def rebuild(self) -> None:
+        self.x = np.ascontiguousarray(self.wrap(self.x))
+        rs = self.rs
+        h = 2.0 * float(rs.max()) + self.skin if self.n else 1.0
+        ncell = np.maximum(1, np.floor(self.L / h)).astype(np.int64)
+        while int(np.prod(ncell)) > 4 * self.n + 27:     # memory: a few cells per sphere
+            h *= 1.25
+            ncell = np.maximum(1, np.floor(self.L / h)).astype(np.int64)
+        hc = self.L / ncell
+        if self.builds % SORT_EVERY == 0 and self.n > 1:
+            _, order = K.cell_sort(self.x, ncell, hc)
+            for name in ("x", "r", "ids", "v", "ext_F"):
+                setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+            self._set_mass()
+            rs = self.rs
+        while True:
+            start, m = K.verlet_build(self.x, rs, self.L, self.per, ncell, hc, self.skin,
+                                      self.nbr)
+            if m >= 0:
+                break
+            self.nbr = np.empty(2 * len(self.nbr), np.int64)
+        self.start = start
+        self.xref = self.x.copy()
+        self.list_scale = self.scale
+        self.builds += 1
+        if self.sdf is not None:
+            g = self.sdf(self.wrap(self.x))
+            self.cand = np.flatnonzero(g + rs > -self.skin)
+
+    def _budget2(self) -> float:
+        grow = max(0.0, self.scale - self.list_scale) * float(self.r.max())
+        b = 0.5 * (self.skin - 2.0 * grow)
+        return b * b if b > 0 else -1.0
+
+    # --- the generic boundary -------------------------------------------------------
+    def boundary(self) -> None:
+        """Forces and stats of the signed-distance boundary on the candidates, at ``x``."""
+        self.ext_F[:] = 0.0
+        self.ext_stats[:] = 0.0
+        c = self.cand
+        if len(c) == 0:
+            return
+        p = self.wrap(self.x[c])
+        e = SDF_STEP
+        pts = [p]
+        for a in range(3):
+            for sgn in (1.0, -1.0):
+                q = p.copy()
+                q[:, a] += sgn * e
+                pts.append(q)
+        g = np.asarray(self.sdf(np.concatenate(pts)), dtype=float).reshape(7, len(c))
+        grad = np.stack([(g[1 + 2 * a] - g[2 + 2 * a]) / (2 * e) for a in range(3)], axis=1)
+        norm = np.linalg.norm(grad, axis=1)
+        grad /= np.where(norm > 0, norm, 1.0)[:, None]
+        rs = self.scale * self.r[c]
+        dep = g[0] + rs
+        hit = dep > 0
+        if not hit.any():
+            return
+        d = dep[hit]
+        self.ext_F[c[hit]] = -d[:, None] * grad[hit]
+        self.ext_stats[0] = 0.5 * float(np.sum(d * d))
+        self.ext_stats[1] = float(np.max(d / rs[hit]))
+        self.ext_stats[2] = float(np.sum(d * d))
+        self.ext_stats[3] = float(hit.sum())
+
+    # --- minimisation ---------------------------------------------------------------
+    def minimise(self, scale: float, tol: float, max_iter: int) -> Stage:
+        """FIRE at radii ``scale * r`` until the largest relative overlap is below ``tol``
+        (CONVERGED), the state is jammed (JAMMED) or ``max_iter`` iterations (MAX_ITER)."""
+        self.scale = float(scale)
+        self.v[:] = 0.0
+        self.fire[:] = (DT_START, K.FIRE_ALPHA0)
+        self.fire_n[0] = 0
+        done = 0
+        rs = self.rs
+        status = K.MAX_ITER
+        while done < max_iter or done == 0:
+            budget2 = self._budget2()
+            if self.list_scale < 0 or budget2 < 0:
+                self.rebuild()
+                rs = self.rs
+                budget2 = self._budget2()
+            if self.sdf is None:
+                status, it = K.relax(self.x, self.v, self.F, self.inv_m, rs, self.start,
+                                     self.nbr, self.L, self.per, self.wall, self.xref, budget2,
+                                     self.fire, self.fire_n, DT_MAX, max(1, max_iter - done),
+                                     tol, JAM_RATIO, self.ext_F, self.ext_stats, False,
+                                     self.stats)
+            else:
+                self.boundary()
+                status, it = K.relax(self.x, self.v, self.F, self.inv_m, rs, self.start,
+                                     self.nbr, self.L, self.per, self.wall, self.xref, budget2,
+                                     self.fire, self.fire_n, DT_MAX, 1, tol, JAM_RATIO,
+                                     self.ext_F, self.ext_stats, True, self.stats)
+                if status == K.MAX_ITER:
+                    status = K.REBUILD if K.max_disp2(self.x, self.xref, self.L,
+                                                      self.per) > budget2 else -1
+            done += it
+            if status == K.REBUILD:
+                self.rebuild()
+                rs = self.rs
+                continue
+            if status in (K.CONVERGED, K.JAMMED):
+                break
+            if status == -1:
+                status = K.MAX_ITER
+                continue
+            if done >= max_iter:
+                break
+        self.iterations += done
+        return Stage(self.scale, int(status), done, float(self.stats[0]), float(self.stats[1]))
+
+    def max_overlap(self, scale: float) -> float:
+        """Largest relative overlap at radii ``scale * r`` for the current centres."""
+        old = self.scale
+        self.scale = float(scale)
+        if self.list_scale < 0 or self._budget2() < 0 or \
+                K.max_disp2(self.x, self.xref, self.L, self.per) > self._budget2():
+            self.rebuild()
+        K.forces(self.x, self.rs, self.start, self.nbr, self.L, self.per, self.wall, self.F,
+                 self.stats)
+        worst = float(self.stats[1])
+        if self.sdf is not None:
+            self.boundary()
+            worst = max(worst, float(self.ext_stats[1]))
+        self.scale = old
+        return worst
+
+
+@dataclasses.dataclass
+class Protocol:
+    """Knobs of the growth protocol (volume-fraction steps are relative)."""
+
+    tol_stage: float = 1e-4       # overlap tolerance of intermediate states
+    tol_final: float = 2e-7       # of the final state (relative to the radii sum)
+    ds_start: float = 0.02        # first growth step of the volume fraction (relative)
+    ds_min: float = 2e-4          # jamming is resolved to this relative step
+    max_stage_iter: int = 20_000  # a stage not done by then counts as jammed
+    phi_start: float = 0.5        # quench from random centres at most at this fraction
+
+
+@dataclasses.dataclass
+class GrowResult:
+    scale: float            # largest scale reached overlap-free (>= target when ok)
+    ok: bool                # reached the target scale
+    stages: list
+
+
+def grow(eng: Engine, s_from: float, s_to: float, prm: Protocol,
+         stages: list, progress: Callable[[float], None] | None = None) -> GrowResult:
+    """Grow the scale from ``s_from`` towards ``s_to`` through relaxed states.
+
+    Returns the last scale at which the centres relax free of overlaps (tolerance
+    ``prm.tol_stage``, then ``prm.tol_final`` at ``s_to``) with ``ok`` when that is
+    ``s_to``; otherwise the state jammed below ``s_to`` and the engine holds the centres
+    of that last overlap-free state.
+    """
+    s = s_from
+    s_ok = None
+    snap = None
+    ds = prm.ds_start
+    while True:
+        final = s >= s_to
+        st = eng.minimise(s, prm.tol_final if final else prm.tol_stage, prm.max_stage_iter)
+        stages.append(st)
+        if st.status == K.CONVERGED:
+            s_ok, snap = s, eng.snapshot()
+            if progress is not None:
+                progress(s)
+            if final:
+                return GrowResult(s, True, stages)
+            s = min(s_to, s * (1.0 + ds) ** (1.0 / 3.0))
+            continue
+        ds *= 0.5
+        if s_ok is None:            # overlapped from the start: decompress
+            s = s * (1.0 - 4.0 * ds) ** (1.0 / 3.0)
+            if ds < prm.ds_min * 1e-3:
+                raise RuntimeError("the soft spheres do not relax at any scale")
+            continue
+        if ds < prm.ds_min:
+            eng.restore(snap)       # back to the last overlap-free state
+            return GrowResult(s_ok, False, stages)
+        s = s_ok * (1.0 + ds) ** (1.0 / 3.0)
+        if final is False and s > s_to:
+            s = s_to

@@ -1,0 +1,357 @@
+"""Numba kernels of the dense packer: cell lists, Verlet lists, soft-sphere forces, FIRE.
+
+Plain arrays in, preallocated arrays out; lengths in units of the mean diameter (the
+driver scales). Positions live in the box ``[0, L)`` (periodic axes are wrapped at every
+list build; on other axes a sphere may stray a little outside before the walls push it
+back). Pair displacements use the minimum image on periodic axes.
+
+Energy (harmonic soft spheres, O'Hern et al. 2003, Phys. Rev. E 68, 011306, eq. 1 with
+alpha = 2 and a uniform contact stiffness)::
+
+    U = 1/2 sum_{i<j} max(0, s_i + s_j - d_ij)^2 + 1/2 sum_i sum_walls max(0, s_i - h_iw)^2
+
+with ``s_i`` the (scaled) radii, ``d_ij`` the centre distance and ``h_iw`` the distance of
+centre ``i`` to a wall plane. Forces are ``-dU/dx``. Minimisation is FIRE (Bitzek et al.
+2006, Phys. Rev. Lett. 97, 170201) in the semi-implicit Euler form of FIRE 2.0 (Guénolé
+et al. 2020, Comput. Mater. Sci. 175, 109584, Algorithm 2).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+# status codes of _relax
+CONVERGED = 0   # every relative overlap below the tolerance
+JAMMED = 1      # forces balanced while overlaps remain (a jammed, mechanically stable state)
+REBUILD = 2     # some sphere moved by half the skin: rebuild the Verlet list
+MAX_ITER = 3    # iteration budget of the call used up
+
+# FIRE parameters (Bitzek et al. 2006; Guénolé et al. 2020, Table 1)
+FIRE_NDELAY = 5
+FIRE_FINC = 1.1
+FIRE_FDEC = 0.5
+FIRE_ALPHA0 = 0.1
+FIRE_FALPHA = 0.99
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def _cell_of(x, n, h):
+    c = int(math.floor(x / h))
+    if c < 0:
+        return 0
+    if c >= n:
+        return n - 1
+    return c
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def cell_sort(x, ncell, h):
+    """Counting sort of the centres ``x`` (N, 3) into a grid of ``ncell`` (3,) cells of
+    sides ``h`` (3,): returns ``start`` (cells + 1,) and ``order`` (N,), the spheres of
+    cell ``c`` being ``order[start[c]:start[c + 1]]`` (cells numbered x fastest)."""
+    n = x.shape[0]
+    nc = ncell[0] * ncell[1] * ncell[2]
+    cell = np.empty(n, np.int64)
+    start = np.zeros(nc + 1, np.int64)
+    for i in range(n):
+        cx = _cell_of(x[i, 0], ncell[0], h[0])
+        cy = _cell_of(x[i, 1], ncell[1], h[1])
+        cz = _cell_of(x[i, 2], ncell[2], h[2])
+        c = cx + ncell[0] * (cy + ncell[1] * cz)
+        cell[i] = c
+        start[c + 1] += 1
+    for c in range(nc):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):
+        c = cell[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return start, order
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def _axis_cells(c, n, periodic, out):
+    """The distinct neighbour cells of cell ``c`` along one axis (into ``out``); count."""
+    if periodic and n < 3:
+        for k in range(n):
+            out[k] = k
+        return n
+    m = 0
+    for d in range(-1, 2):
+        k = c + d
+        if periodic:
+            if k < 0:
+                k += n
+            elif k >= n:
+                k -= n
+        elif k < 0 or k >= n:
+            continue
+        out[m] = k
+        m += 1
+    return m
+
+
+@nb.njit(cache=True, inline="always")
+def _delta(xi, xj, L, per, a):
+    """Minimum image of ``xj - xi`` along axis ``a``; centres lie within half a skin of
+    ``[0, L)``, so one fold is enough (cheaper than rounding)."""
+    d = xj - xi
+    if per[a]:
+        h = 0.5 * L[a]
+        if d > h:
+            d -= L[a]
+        elif d < -h:
+            d += L[a]
+    return d
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
+    """Half Verlet list: for each ``i`` the ``j > i`` with ``d_ij < rs_i + rs_j + skin``.
+
+    ``nbr`` is a preallocated int64 array of some capacity; returns ``(start, m)`` with
+    ``start`` (N + 1,) the CSR offsets, or ``m = -1`` when ``nbr`` is too small (the
+    caller grows it and calls again). Cells must be at least ``2 max(rs) + skin`` wide.
+    """
+    n = x.shape[0]
+    cstart, order = cell_sort(x, ncell, h)
+    start = np.zeros(n + 1, np.int64)
+    ax = np.empty(3, np.int64)
+    ay = np.empty(3, np.int64)
+    az = np.empty(3, np.int64)
+    cap = nbr.shape[0]
+    m = 0
+    for i in range(n):
+        start[i] = m
+        cx = _cell_of(x[i, 0], ncell[0], h[0])
+        cy = _cell_of(x[i, 1], ncell[1], h[1])
+        cz = _cell_of(x[i, 2], ncell[2], h[2])
+        nx = _axis_cells(cx, ncell[0], per[0], ax)
+        ny = _axis_cells(cy, ncell[1], per[1], ay)
+        nz = _axis_cells(cz, ncell[2], per[2], az)
+        for kz in range(nz):
+            for ky in range(ny):
+                for kx in range(nx):
+                    c = ax[kx] + ncell[0] * (ay[ky] + ncell[1] * az[kz])
+                    for q in range(cstart[c], cstart[c + 1]):
+                        j = order[q]
+                        if j <= i:
+                            continue
+                        dx = _delta(x[i, 0], x[j, 0], L, per, 0)
+                        dy = _delta(x[i, 1], x[j, 1], L, per, 1)
+                        dz = _delta(x[i, 2], x[j, 2], L, per, 2)
+                        cut = rs[i] + rs[j] + skin
+                        if dx * dx + dy * dy + dz * dz < cut * cut:
+                            if m >= cap:
+                                start[n] = m
+                                return start, -1
+                            nbr[m] = j
+                            m += 1
+    start[n] = m
+    return start, m
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def forces(x, rs, start, nbr, L, per, wall, F, stats):
+    """Harmonic soft-sphere forces into ``F`` (N, 3) (overwritten).
+
+    ``wall[a]`` puts plane walls at 0 and ``L[a]`` on axis ``a``. ``stats`` (5,) gets
+    ``U`` (energy), the largest relative overlap (pair depth / (rs_i + rs_j), wall depth /
+    rs_i), the sum of squared contact forces, the number of contacts and the sum of
+    squared net forces.
+    """
+    n = x.shape[0]
+    U = 0.0
+    worst = 0.0
+    fc2 = 0.0
+    nc = 0
+    Lx, Ly, Lz = L[0], L[1], L[2]
+    hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
+    px, py, pz = per[0], per[1], per[2]
+    F[:, :] = 0.0
+    for i in range(n):
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        ri = rs[i]
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        for q in range(start[i], start[i + 1]):
+            j = nbr[q]
+            dx = x[j, 0] - xi0
+            dy = x[j, 1] - xi1
+            dz = x[j, 2] - xi2
+            if px:
+                if dx > hx:
+                    dx -= Lx
+                elif dx < -hx:
+                    dx += Lx
+            if py:
+                if dy > hy:
+                    dy -= Ly
+                elif dy < -hy:
+                    dy += Ly
+            if pz:
+                if dz > hz:
+                    dz -= Lz
+                elif dz < -hz:
+                    dz += Lz
+            sig = ri + rs[j]
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 < sig * sig:
+                d = math.sqrt(d2)
+                dep = sig - d
+                U += 0.5 * dep * dep
+                nc += 1
+                if dep > worst * sig:
+                    worst = dep / sig
+                if d > 0.0:
+                    f = dep / d
+                    ex = f * dx
+                    ey = f * dy
+                    ez = f * dz
+                else:   # coincident centres: push apart along x, deterministically
+                    ex = dep
+                    ey = 0.0
+                    ez = 0.0
+                fx -= ex
+                fy -= ey
+                fz -= ez
+                F[j, 0] += ex
+                F[j, 1] += ey
+                F[j, 2] += ez
+        F[i, 0] += fx
+        F[i, 1] += fy
+        F[i, 2] += fz
+    fc2 = 2.0 * U
+    if wall[0] or wall[1] or wall[2]:
+        for i in range(n):
+            ri = rs[i]
+            for a in range(3):
+                if wall[a]:
+                    dep = ri - x[i, a]
+                    if dep > 0.0:
+                        U += 0.5 * dep * dep
+                        F[i, a] += dep
+                        fc2 += dep * dep
+                        nc += 1
+                        if dep > worst * ri:
+                            worst = dep / ri
+                    dep = ri - (L[a] - x[i, a])
+                    if dep > 0.0:
+                        U += 0.5 * dep * dep
+                        F[i, a] -= dep
+                        fc2 += dep * dep
+                        nc += 1
+                        if dep > worst * ri:
+                            worst = dep / ri
+    stats[0] = U
+    stats[1] = worst
+    stats[2] = fc2
+    stats[3] = nc
+    f2 = 0.0
+    for i in range(n):
+        f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
+    stats[4] = f2
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def fire_step(x, v, F, inv_m, fire, fire_n, dt_max):
+    """One FIRE 2.0 step (Guénolé et al. 2020, Algorithm 2) with forces ``F`` at ``x``.
+
+    ``fire`` (2,) holds ``dt, alpha`` and ``fire_n`` (1,) the count of steps since the
+    power ``P = F . v`` was last negative; all three are updated in place.
+    """
+    n = x.shape[0]
+    dt = fire[0]
+    alpha = fire[1]
+    P = 0.0
+    for i in range(n):
+        P += F[i, 0] * v[i, 0] + F[i, 1] * v[i, 1] + F[i, 2] * v[i, 2]
+    if P > 0.0:
+        fire_n[0] += 1
+        if fire_n[0] > FIRE_NDELAY:
+            dt = min(dt * FIRE_FINC, dt_max)
+            alpha *= FIRE_FALPHA
+    else:
+        fire_n[0] = 0
+        dt *= FIRE_FDEC
+        alpha = FIRE_ALPHA0
+        for i in range(n):      # correction of the overshoot: half a step back
+            for a in range(3):
+                x[i, a] -= 0.5 * dt * v[i, a]
+                v[i, a] = 0.0
+    v2 = 0.0
+    f2 = 0.0
+    for i in range(n):
+        for a in range(3):
+            v[i, a] += dt * F[i, a] * inv_m[i]
+            v2 += v[i, a] * v[i, a]
+            f2 += F[i, a] * F[i, a]
+    mix = alpha * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
+    for i in range(n):
+        for a in range(3):
+            v[i, a] = (1.0 - alpha) * v[i, a] + mix * F[i, a]
+            x[i, a] += dt * v[i, a]
+    fire[0] = dt
+    fire[1] = alpha
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def max_disp2(x, xref, L, per):
+    """Largest squared displacement (minimum image) since ``xref``."""
+    worst = 0.0
+    for i in range(x.shape[0]):
+        s = 0.0
+        for a in range(3):
+            d = _delta(xref[i, a], x[i, a], L, per, a)
+            s += d * d
+        if s > worst:
+            worst = s
+    return worst
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def relax(x, v, F, inv_m, rs, start, nbr, L, per, wall, xref, budget2, fire, fire_n,
+          dt_max, max_iter, tol, jam_ratio, ext_F, ext_stats, use_ext, stats):
+    """FIRE iterations until converged, jammed, the list needs rebuilding or ``max_iter``.
+
+    ``tol`` bounds the largest relative overlap of a converged state. Jammed: the rms net
+    force is below ``jam_ratio`` times the rms contact force (a mechanically balanced
+    state with overlaps). ``budget2`` is the squared displacement allowed since ``xref``
+    before the Verlet list is stale. With ``use_ext`` the forces ``ext_F`` and stats
+    ``ext_stats`` (energy, worst overlap, contact force sum, contacts) of the generic
+    boundary are added (computed by the caller at this ``x``; then ``max_iter`` is 1).
+    Returns ``(status, iterations)``; ``stats`` as in :func:`forces`, at the last ``x``.
+    """
+    n = x.shape[0]
+    for it in range(max_iter):
+        forces(x, rs, start, nbr, L, per, wall, F, stats)
+        if use_ext:
+            for i in range(n):
+                F[i, 0] += ext_F[i, 0]
+                F[i, 1] += ext_F[i, 1]
+                F[i, 2] += ext_F[i, 2]
+            stats[0] += ext_stats[0]
+            if ext_stats[1] > stats[1]:
+                stats[1] = ext_stats[1]
+            stats[2] += ext_stats[2]
+            stats[3] += ext_stats[3]
+            f2 = 0.0
+            for i in range(n):
+                f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
+            stats[4] = f2
+        if stats[1] < tol:
+            return CONVERGED, it
+        if stats[3] > 0 and stats[4] / n < jam_ratio * jam_ratio * stats[2] / stats[3]:
+            return JAMMED, it
+        fire_step(x, v, F, inv_m, fire, fire_n, dt_max)
+        if max_disp2(x, xref, L, per) > budget2:
+            return REBUILD, it + 1
+    return MAX_ITER, max_iter

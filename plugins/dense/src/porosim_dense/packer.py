@@ -1,0 +1,347 @@
+"""The ``dense`` packer: random close packing of non-equal spheres, lengths in metres."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+import porosim
+from porosim.errors import PackingError, ParameterError
+from porosim.validate import check_bool, check_fraction, check_int, check_positive
+
+from . import _driver as D
+from . import _kernels as K
+from ._fit import draw_radii, inradius, jamming_estimate
+
+#: Relative overlap tolerance of the returned bed (pairs: of the radii sum; walls: of r).
+OVERLAP_LIMIT = 1e-6
+#: Target fractions are met to this absolute tolerance.
+FRACTION_TOLERANCE = 0.002
+
+
+class DensePacker(porosim.Packer):
+    """Dense random packings up to jamming: soft spheres grown and relaxed by FIRE.
+
+    Radii are draws from the law, never rescaled: the number of spheres is what adapts.
+    For a target ``volume_fraction`` the packer draws radii until their volume is nearest
+    ``volume_fraction`` times the domain's volume, places the centres uniformly at random
+    in the domain and removes the overlaps by minimising the harmonic soft-sphere energy
+    (O'Hern et al. 2003, Phys. Rev. E 68, 011306, eq. 1)
+
+        U = 1/2 sum_ij max(0, r_i + r_j - |x_i - x_j|)^2 + 1/2 sum_i max(0, g(x_i) + r_i)^2
+
+    (``g`` the domain's signed distance, planes for a domain that fills its bounds) with
+    FIRE (Bitzek et al. 2006, Phys. Rev. Lett. 97, 170201; FIRE 2.0, Guénolé et al. 2020,
+    Comput. Mater. Sci. 175, 109584). Dense targets are reached by growth: every radius is
+    scaled by a common factor ``s``, relaxed at ``s`` from a random start at a fraction of
+    at most 0.5, and ``s`` grows by steps of ``growth_step`` in volume fraction; a step
+    after which the overlaps do not relax (the forces balance with overlaps left: jammed)
+    is undone and halved (the jamming protocol of O'Hern et al. 2003, Sec. II). Reaching
+    ``s = 1`` relaxed is success. Spheres are never moved out of the domain.
+
+    With ``volume_fraction=None`` the bed is as dense as it jams: the packer draws radii
+    for a little more than the jamming fraction (Desmond & Weeks 2014, Phys. Rev. E 90,
+    022204, eq. 5, from the radii's polydispersity and skewness), grows until jammed at
+    some ``s_J``, and while ``s_J < 1`` removes spheres picked at random (so the radii
+    that stay are still draws from the law) until their volume fits, and grows again.
+
+    Parameters
+    ----------
+    volume_fraction : float in (0, 1) or None
+        Target solid volume / domain volume; ``None``: as dense as it jams.
+    growth_step : float in (0, 0.2]
+        First step of the growth, relative, in volume fraction (the compression rate).
+    jamming_resolution : float in (0, 0.01]
+        The jamming fraction is resolved to this relative step (a smaller one is denser
+        and costs more).
+    max_stage_iterations : int >= 100
+        FIRE iterations at one scale after which the state counts as jammed.
+    contact_tolerance : float >= 0, optional
+        Gap (m) below which two spheres touch in ``Packing.contacts()``; by default the
+        gap that the bed's contacts have at the drawn radii (see Notes).
+    allow_partial : bool
+        For a target above what the packer reaches, return the densest bed it reached
+        (``info["target_reached"] = False``) instead of raising
+        :class:`~porosim.errors.PackingError`.
+
+    Notes
+    -----
+    No pair overlaps by more than 1e-6 of its radii sum (checked exactly at the end,
+    with a k-d tree); every sphere lies inside the domain (``domain.contains``).
+    ``info``: ``volume_fraction_target``, ``volume_fraction_reached``, ``target_reached``,
+    ``jamming_fraction`` (jammed beds: the fraction at the jamming scale ``s_J``),
+    ``jamming_scale``, ``removed`` (spheres taken out at random to un-jam), ``stages``,
+    ``iterations``, ``list_builds``, ``fraction_history`` and ``energy_history`` (per
+    minimisation, energy in units of the mean diameter squared), ``max_overlap``
+    (largest pair overlap / radii sum), ``contact_tolerance`` (m), ``coordination``
+    (mean contacts of the non-rattlers, walls included), ``rattlers`` (spheres with fewer
+    than 4 contacts, removed recursively), ``dense_time`` (s).
+
+    A bed relaxed at scale ``s >= 1`` and shown at ``s = 1`` has gaps of up to about
+    ``(s - 1)(r_i + r_j)`` between the spheres that touch at ``s``: the default contact
+    tolerance is that gap for the largest pair, so the contact graph of a jammed bed is
+    its force network (mean coordination about 6, isostatic, for the non-rattlers).
+
+    Examples
+    --------
+    >>> import porosim
+    >>> from porosim import units
+    >>> box = porosim.domain("box", lengths=(0.3 * units.mm,) * 3)
+    >>> radii = porosim.distribution("uniform", low=20 * units.um, high=40 * units.um)
+    >>> p = porosim.packer("dense", volume_fraction=0.5).pack(box, radii, seed=1)
+    >>> abs(p.volume_fraction - 0.5) <= 0.002 + 4.2 * 40e-6**3 / 0.3e-3**3
+    True
+    """
+
+    name = "dense"
+
+    def __init__(self, *, volume_fraction: float | None = None, growth_step: float = 0.02,
+                 jamming_resolution: float = 2e-4, max_stage_iterations: int = 20_000,
+                 contact_tolerance: float | None = None, allow_partial: bool = False) -> None:
+        self.volume_fraction = (None if volume_fraction is None else
+                                check_fraction("volume_fraction", volume_fraction))
+        self.growth_step = _check_step("growth_step", growth_step, 0.2)
+        self.jamming_resolution = _check_step("jamming_resolution", jamming_resolution, 0.01)
+        self.max_stage_iterations = check_int("max_stage_iterations", max_stage_iterations,
+                                              minimum=100)
+        self.contact_tolerance = (None if contact_tolerance is None else
+                                  check_positive("contact_tolerance", contact_tolerance,
+                                                 allow_zero=True))
+        self.allow_partial = check_bool("allow_partial", allow_partial)
+
+    # --- the packing ----------------------------------------------------------------
+    def _pack(self, domain, radii, rng, progress):
+        t_start = time.perf_counter()
+        lo, hi = (np.asarray(b, dtype=float) for b in domain.bounds)
+        L = hi - lo
+        if not np.all(np.isfinite(L)) or not np.all(L > 0):
+            raise ParameterError(f"domain={domain!r} is invalid: its bounds must be finite "
+                                 "with positive side lengths")
+        per = tuple(bool(p) for p in domain.periodic)
+        planes = bool(domain.fills_bounds)
+        V = float(domain.volume)
+        r_in = inradius(domain, lo, L, per, planes)
+        r_low = float(radii.support[0])
+        if r_low >= r_in:
+            raise ParameterError(
+                f"domain={domain!r} is smaller than one sphere: the largest sphere it holds "
+                f"has radius {r_in:.4g} m, and the law {radii!r} draws radii >= {r_low:.4g} m")
+        target = self.volume_fraction
+        phi_draw = target if target is not None else jamming_estimate(radii, rng) + 0.01
+        r = draw_radii(radii, rng, phi_draw * V)
+        big = r > r_in
+        if big.any():
+            raise PackingError(
+                f"a drawn radius {float(r[big].max()):.4g} m exceeds the largest sphere the "
+                f"domain holds (radius {r_in:.4g} m): no dense bed of this law fits in "
+                f"{domain!r}")
+        phi_drawn = float(np.sum(4.0 / 3.0 * math.pi * r**3)) / V
+        if target is not None and abs(phi_drawn - target) > FRACTION_TOLERANCE:
+            msg = (f"dense cannot meet volume_fraction={target:g} within "
+                   f"{FRACTION_TOLERANCE}: the spheres are large for the domain, and the "
+                   f"nearest count of drawn spheres ({len(r)}) fills {phi_drawn:.4f}")
+            if not self.allow_partial:
+                raise PackingError(msg + "; pass allow_partial=True to get that bed")
+        unit = 2.0 * float(r.mean())
+        Lu = L / unit
+        skin = D.SKIN
+        for a in range(3):
+            if per[a] and Lu[a] < 2.0 * (4.0 * float(r.max()) / unit + skin):
+                raise ParameterError(
+                    f"domain={domain!r} is invalid for dense: its periodic side "
+                    f"{'xyz'[a]} ({L[a]:.4g} m) must be at least about four of the largest "
+                    f"drawn radii ({float(r.max()):.4g} m) long")
+        sdf = None
+        if not planes:
+            def sdf(p):
+                return np.asarray(domain.signed_distance(lo + p * unit), dtype=float) / unit
+        x = self._centres(domain, lo, L, per, planes, len(r), rng) - lo
+        eng = D.Engine(x / unit, r / unit, Lu, per, tuple(not p for p in per) if planes
+                       else (False,) * 3, sdf=sdf, skin=skin)
+        prm = D.Protocol(ds_start=self.growth_step, ds_min=self.jamming_resolution,
+                         max_stage_iter=self.max_stage_iterations)
+        bar = None
+        goal = target if target is not None else phi_drawn
+        if progress:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=goal, unit="", desc="dense volume fraction",
+                       bar_format="{l_bar}{bar}| {n:.4f}/{total:.4f} [{elapsed}]")
+
+        def report(s: float) -> None:
+            if bar is not None:
+                bar.n = min(eng.volume(s) / (V / unit**3), goal)
+                bar.refresh()
+
+        stages: list = []
+        removed = 0
+        eps = 5.0 * prm.tol_final
+        try:
+            res = self._grow(eng, prm, target, phi_drawn, stages, report, eps)
+            s_jam = res.scale
+            ok = res.ok if target is not None else res.scale >= 1.0 + eps
+            while not ok:
+                if target is not None and not self.allow_partial:
+                    reached = eng.volume(res.scale) / (V / unit**3)
+                    raise PackingError(
+                        f"dense could not reach volume_fraction={target:g}: the bed jammed "
+                        f"at {reached:.4f} ({len(r)} spheres at {res.scale:.6f} of their "
+                        "radii). Lower volume_fraction, use volume_fraction=None for the "
+                        "densest bed, or pass allow_partial=True to get it.")
+                removed += self._unjam(eng, res.scale / (1.0 + eps), rng)
+                again = dataclasses.replace(
+                    prm, ds_start=max(4.0 * prm.ds_min, min(prm.ds_start,
+                                                           0.5 * (res.scale**-3 - 1.0))))
+                res = self._grow(eng, again, None if target is None else 1.0, phi_drawn,
+                                 stages, report, eps, s_from=res.scale)
+                s_jam = res.scale
+                ok = res.ok if target is not None else res.scale >= 1.0 + eps
+        finally:
+            if bar is not None:
+                bar.close()
+        s_rel = self._settle(eng, prm, res.scale, eps, stages)
+        positions = lo + eng.x * unit
+        positions = domain.wrap(positions) if any(per) else positions
+        out_r = eng.r * unit
+        order = np.argsort(eng.ids, kind="stable")
+        positions, out_r = positions[order], out_r[order]
+        packing = porosim.Packing(positions=positions, radii=out_r, domain=domain)
+        worst = self._check(packing)
+        reached = float(np.sum(4.0 / 3.0 * math.pi * out_r**3)) / V
+        tol = ((s_rel * (1.0 + prm.tol_stage) - 1.0) * 2.0 * float(out_r.max())
+               if self.contact_tolerance is None else self.contact_tolerance)
+        tol = max(tol, 1e-9 * unit)
+        coord, rattlers = _coordination(packing, tol, planes)
+        target_reached = (target is None) or abs(reached - target) <= FRACTION_TOLERANCE
+        packing.info.update({
+            "volume_fraction_target": target,
+            "volume_fraction_reached": reached,
+            "target_reached": bool(target_reached and (target is None or removed == 0)),
+            "jamming_fraction": (reached * s_jam**3 if target is None or removed else None),
+            "jamming_scale": s_jam if target is None or removed else None,
+            "removed": removed,
+            "stages": len(stages),
+            "iterations": eng.iterations,
+            "list_builds": eng.builds,
+            "fraction_history": [eng_phi(st.scale, eng, V / unit**3) for st in stages],
+            "energy_history": [st.energy for st in stages],
+            "max_overlap": worst,
+            "contact_tolerance": tol,
+            "coordination": coord,
+            "rattlers": rattlers,
+            "dense_time": time.perf_counter() - t_start,
+        })
+        return packing
+
+    # --- steps ----------------------------------------------------------------------
+    @staticmethod
+    def _centres(domain, lo, L, per, planes, n, rng):
+        """``n`` centres uniform in the domain (rejection from its bounds)."""
+        if planes:
+            return lo + rng.random((n, 3)) * L
+        out = np.empty((0, 3))
+        for _ in range(1000):
+            x = lo + rng.random((max(2 * (n - len(out)), 64), 3)) * L
+            x = x[np.asarray(domain.signed_distance(x)) < 0]
+            out = np.concatenate([out, x])[:n]
+            if len(out) == n:
+                return out
+        raise PackingError(f"could not draw {n} centres inside {domain!r}: its signed "
+                           "distance is negative almost nowhere in its bounds")
+
+    @staticmethod
+    def _grow(eng, prm, target, phi_drawn, stages, report, eps, s_from=None):
+        """Grow to the drawn radii (target) or until jammed (``target=None``)."""
+        if s_from is None:
+            s_from = min(1.0 + eps, (prm.phi_start / phi_drawn) ** (1.0 / 3.0))
+        s_to = 1.0 + eps if target is not None else math.inf
+        return D.grow(eng, s_from, s_to, prm, stages, report)
+
+    @staticmethod
+    def _unjam(eng, scale, rng) -> int:
+        """Remove random spheres until the rest at full size fill the volume that all
+        fill at ``scale`` (< 1); returns how many."""
+        goal = eng.volume(scale)
+        vol = 4.0 / 3.0 * math.pi * eng.r**3
+        order = rng.permutation(eng.n)
+        left = vol.sum() - np.cumsum(vol[order])
+        k = int(np.searchsorted(-left, -goal)) + 1       # first k with left <= goal
+        k = min(max(k, 1), eng.n - 1)
+        keep = np.ones(eng.n, bool)
+        keep[order[:k]] = False
+        eng.remove(keep)
+        return k
+
+    @staticmethod
+    def _settle(eng, prm, scale, eps, stages) -> float:
+        """Make the bed overlap-free at the drawn radii; returns the scale it was relaxed
+        at (>= 1)."""
+        if scale >= 1.0 + eps and eng.max_overlap(1.0) <= 0.0:
+            return scale
+        st = eng.minimise(1.0 + eps, prm.tol_final, 20 * prm.max_stage_iter)
+        stages.append(st)
+        if st.status != K.CONVERGED:
+            raise PackingError(f"dense could not relax the bed free of overlaps (largest "
+                               f"relative overlap {st.max_overlap:.3g})")
+        return 1.0 + eps
+
+    @staticmethod
+    def _check(packing) -> float:
+        """Exact final check: inside the domain, pair overlaps <= OVERLAP_LIMIT."""
+        inside = packing.domain.contains(packing.positions, packing.radii)
+        if not np.all(inside):
+            raise PackingError(f"dense left {int((~inside).sum())} spheres outside the domain "
+                               "(a bug: please report it)")
+        i, j, gap = packing.contact_pairs(0.0)
+        if len(gap) == 0:
+            return 0.0
+        rel = -gap / (packing.radii[i] + packing.radii[j])
+        worst = max(0.0, float(rel.max()))
+        if worst > OVERLAP_LIMIT:
+            raise PackingError(f"dense left an overlap of {worst:.3g} of a radii sum "
+                               "(a bug: please report it)")
+        return worst
+
+
+def _check_step(name: str, value, high: float) -> float:
+    x = check_positive(name, value)
+    if x > high:
+        raise ParameterError(f"{name}={value!r} is invalid: must be in (0, {high}]")
+    return x
+
+
+def eng_phi(scale: float, eng, volume_units: float) -> float:
+    return eng.volume(scale) / volume_units
+
+
+def _coordination(packing, tol: float, planes: bool) -> tuple[float, int]:
+    """Mean contacts (spheres and walls within ``tol``) of the non-rattlers, and the
+    number of rattlers (fewer than 4 contacts, removed recursively)."""
+    n = len(packing)
+    if n == 0:
+        return 0.0, 0
+    i, j, _ = packing.contact_pairs(tol)
+    dom = packing.domain
+    pos, rad = packing.positions, packing.radii
+    walls = np.zeros(n, np.int64)
+    if planes:
+        lo, hi = dom.bounds
+        for a, p in enumerate(dom.periodic):
+            if not p:
+                walls += (pos[:, a] - rad - lo[a] <= tol).astype(np.int64)
+                walls += (hi[a] - pos[:, a] - rad <= tol).astype(np.int64)
+    else:
+        walls += (np.asarray(dom.signed_distance(pos)) + rad >= -tol).astype(np.int64)
+    alive = np.ones(n, bool)
+    while True:
+        keep = alive[i] & alive[j]
+        z = np.bincount(i[keep], minlength=n) + np.bincount(j[keep], minlength=n) + walls
+        drop = alive & (z < 4)
+        if not drop.any():
+            break
+        alive &= ~drop
+    rattlers = int((~alive).sum())
+    coord = float(z[alive].mean()) if alive.any() else 0.0
+    return coord, rattlers
