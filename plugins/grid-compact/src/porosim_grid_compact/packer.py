@@ -72,6 +72,18 @@ class GridCompactPacker(porosim.Packer):
     max_iterations : int >= 1
         Cap on the compaction moves of one sphere (the paper's 1000); exceeding it raises
         :class:`PackingError` instead of the paper's silent quit.
+    base : None, str, dict or porosim.Packer
+        The bed that Algorithm 3 filters.  ``None`` (default): the paper's own
+        compaction (steps 2-3 above).  Otherwise any registered packer, found through
+        :func:`porosim.packer` (no plugin imports another): a name (``base="dense"``), a
+        table of its name and options (``base={"name": "dense", "volume_fraction":
+        0.62}``, a TOML inline table ``base = {name = "dense"}``), or a
+        :class:`porosim.Packer` instance.  The base packs the whole domain with the same
+        radius law and the packer's random stream; ``rho``, ``n_neighbor``, ``overfill``,
+        ``init_noise`` and ``max_iterations`` then play no part.  The largest fraction a
+        density reaches is the base bed's fraction over the density's peak-to-mean ratio
+        ``f_max v`` (about 0.64 / 3.6 for the paper's normal density on a jammed
+        ``dense`` bed).
     debias_radii : bool
         Correct the size bias that pruning at the far walls causes (too few large spheres;
         see :func:`porosim_grid_compact._filter.radius_weights`), when a likelihood-ratio
@@ -80,7 +92,9 @@ class GridCompactPacker(porosim.Packer):
     Notes
     -----
     ``info`` of the result holds ``compact_fraction`` (volume fraction of the compact bed
-    before filtering), ``max_volume_fraction`` (the largest target the filter can reach
+    before filtering, or of the base bed), ``base`` (``None`` or the base packer's name,
+    parameters and wall time), ``density_peak_to_mean`` (``f_max v`` over the bed's
+    centres), ``max_volume_fraction`` (the largest target the filter can reach
     with this density), the sphere counts of every stage, ``stage_times`` (s) and
     ``contact_tolerance`` (= rho in metres).
 
@@ -98,7 +112,8 @@ class GridCompactPacker(porosim.Packer):
     name = "grid-compact"
 
     def __init__(self, *, volume_fraction=None, density=None, rho=0.05, n_neighbor=0,
-                 overfill=None, init_noise=0.1, max_iterations=1000, debias_radii=True):
+                 overfill=None, init_noise=0.1, max_iterations=1000, base=None,
+                 debias_radii=True):
         if volume_fraction is not None:
             volume_fraction = check_fraction("volume_fraction", volume_fraction)
         if density is not None:
@@ -122,6 +137,8 @@ class GridCompactPacker(porosim.Packer):
         self.init_noise = check_positive("init_noise", init_noise, allow_zero=True)
         self.max_iterations = check_int("max_iterations", max_iterations, minimum=1)
         self.debias_radii = check_bool("debias_radii", debias_radii)
+        self.base = base
+        self._base_packer = _base_packer(base)
 
     # ------------------------------------------------------------------------------
     def _bed(self, domain, radii, rng):
@@ -174,6 +191,8 @@ class GridCompactPacker(porosim.Packer):
                 bar.close()
 
     def _stages(self, domain, radii, rng, bar):
+        if self._base_packer is not None:
+            return self._stages_on_base(domain, radii, rng, bar)
         bed, f_ov = self._bed(domain, radii, rng)
         if bar is not None:
             bar.update()
@@ -204,13 +223,46 @@ class GridCompactPacker(porosim.Packer):
             "compaction_moves": int(bed.moves),
             "rho_m": float(self.rho * radii.mean),
             "contact_tolerance": float(self.rho * radii.mean),
+            "base": None,
         }
         times = {"generate": bed.times["generate"], "place": bed.times["place"],
                  "compact": bed.times["compact"], "prune": t2 - t1}
+        return self._finish(domain, radii, pos, rad, vols, v_g, volume, rng, info, times, bar)
+
+    def _stages_on_base(self, domain, radii, rng, bar):
+        """Algorithm 3 on the bed of the ``base`` packer instead of the own compaction."""
+        base = self._base_packer
+        if bar is not None:
+            bar.set_postfix_str(f"base bed ({base.name})")
+        t0 = time.perf_counter()
+        bed = base.pack(domain, radii, seed=rng)
+        t1 = time.perf_counter()
+        if bar is not None:
+            bar.update(2)
+            bar.set_postfix_str(f"filter ({len(bed):,} in the {base.name} bed)")
+        pos = np.asarray(bed.positions, float)
+        rad = np.asarray(bed.radii, float)
+        volume = float(domain.volume)
+        vols = 4.0 / 3.0 * np.pi * rad ** 3
+        v_g = float(vols.sum())
+        info = {
+            "compact_fraction": v_g / volume,
+            "compact_count": int(len(rad)),
+            "base": {"packer": base.name, "parameters": base.describe_params(),
+                     "wall_time": t1 - t0},
+        }
+        tol = bed.info.get("contact_tolerance")
+        if tol is not None:
+            info["contact_tolerance"] = float(tol)
+        times = {"base": t1 - t0}
+        return self._finish(domain, radii, pos, rad, vols, v_g, volume, rng, info, times, bar)
+
+    def _finish(self, domain, radii, pos, rad, vols, v_g, volume, rng, info, times, bar):
+        t2 = time.perf_counter()
         if self.volume_fraction is None:
             mask = np.ones(len(rad), bool)
-            info.update(max_volume_fraction=compact_fraction, radius_bias_beta=[0.0, 0.0],
-                        filter_scale=1.0, saturated_count=0)
+            info.update(max_volume_fraction=info["compact_fraction"],
+                        radius_bias_beta=[0.0, 0.0], filter_scale=1.0, saturated_count=0)
         else:
             mask = self._filter(domain, radii, pos, rad, vols, v_g, volume, rng, info)
         times["filter"] = time.perf_counter() - t2
@@ -230,6 +282,13 @@ class GridCompactPacker(porosim.Packer):
         pdf = density.normalized(domain)
         f = np.asarray(pdf(pos), float)
         s = alpha * volume ** 2 * f / v_g
+        peak = float(f.max()) * volume if len(f) else 0.0
+        info["density_peak_to_mean"] = peak
+        bed_name = ("compact bed" if self._base_packer is None
+                    else f"{self._base_packer.name} base bed")
+        limit = (f"the {bed_name}'s fraction {info['compact_fraction']:.4f} over the "
+                 f"density's peak-to-mean ratio f_max v = {peak:.3g} at the bed's centres "
+                 f"gives {info['compact_fraction'] / peak if peak > 0 else 0.0:.4g}")
         if self.debias_radii:
             u = np.clip(np.asarray(radii.cdf(rad), float), 0.0, 1.0)
             w, beta = radius_weights(u, weights=f)
@@ -252,22 +311,44 @@ class GridCompactPacker(porosim.Packer):
                         f"False, the largest achievable is "
                         f"{info['max_volume_fraction_without_debias']:.4g}, with too few "
                         "large radii)")
+            remedy = ("a smaller rho or n_neighbor gives a denser compact bed"
+                      if self._base_packer is None else
+                      "a denser base bed or a flatter density reaches more")
             raise PackingError(
                 f"volume_fraction={alpha} with density {density!r} is not achievable: the "
                 f"keep probability s = alpha v^2 f / v_g reaches {p_max:.3g} > 1 near "
                 f"{np.array2string(where, precision=4)} m (the density asks for more than the "
-                f"compact bed holds there; compact bed fraction {info['compact_fraction']:.4f}); "
-                f"largest achievable volume_fraction = {alpha_max:.4g}{hint}; "
-                "a smaller rho or n_neighbor gives a denser compact bed")
+                f"{bed_name} holds there: {limit}); "
+                f"largest achievable volume_fraction = {alpha_max:.4g}{hint}; {remedy}")
         mask, c = select(prob, vols, alpha * volume, rng)
         if not np.isfinite(c):
             reach = float(vols[prob > 0].sum()) / volume
             raise PackingError(
                 f"volume_fraction={alpha} is not achievable with density {density!r}: keeping "
-                f"every sphere the filter may keep gives {reach:.4g}; largest achievable "
+                f"every sphere of the {bed_name} the filter may keep gives {reach:.4g}; "
+                f"largest achievable "
                 f"volume_fraction = {min(reach, alpha_max):.4g}")
         info["filter_scale"] = c
         # spheres whose scaled keep probability c * s reached 1 (kept for sure): there the
         # density is met only as far as the bed allows; zero unless alpha is near the maximum
         info["saturated_count"] = int(np.count_nonzero(c * prob >= 1.0))
         return mask
+
+
+def _base_packer(base):
+    """The packer named by ``base`` (see :class:`GridCompactPacker`), or ``None``."""
+    if base is None or isinstance(base, porosim.Packer):
+        return base
+    if isinstance(base, str):
+        return porosim.packer(base)
+    if isinstance(base, dict):
+        options = dict(base)
+        name = options.pop("name", None)
+        if not isinstance(name, str):
+            raise ParameterError(f"base={base!r} is invalid: a table of a base packer needs "
+                                 "its registered name under 'name', e.g. {'name': 'dense', "
+                                 "'volume_fraction': 0.62}")
+        return porosim.packer(name, **options)
+    raise ParameterError(f"base={base!r} is invalid: must be None (the own compaction), a "
+                         "registered packer name, a table {'name': ..., options} or a "
+                         "porosim.Packer")

@@ -1,0 +1,287 @@
+"""The titanium filter of Zhang, He, Wang & Zhang (2022), Materials 15:4733, Section 5.
+
+A 4.5 mm cube of spheres with radii uniform on 0.15-0.25 mm (the paper's Table 2 range; its
+Section 5 gives no radii), water (nu = 1e-6 m2/s), pressure inlet and outlet along z, walls
+on the four other faces, D3Q19 LBM (plugin ``lbm``: TRT with interpolated bounce-back,
+porosim's default; the paper's BGK tau = 1 differs by the wall placement only).
+
+* Figure 9: k against solid fraction 0.55, 0.57, 0.61, 0.63 at 128^3, uniform centres,
+  ``dense`` beds (jammed random packings grown to the target), with Kozeny-Carman
+  k = d^2 e^3 / (180 (1 - e)^2) beside it (d the Sauter mean diameter 2 <r^3> / <r^2> of
+  the bed, e its porosity);
+* Figure 10: 0.60 at 64^3, 128^3 and 256^3 (wall time per point measured);
+* Table 5: the paper's uniform, normal (along x, mean 3 mm, sd 0.5 mm) and exponential
+  (rate 2 /mm along x) centre densities, realised by grid-compact's Algorithm 3 on a
+  jammed ``dense`` base bed, at the highest mean fraction all three reach (the base
+  bed's fraction over the largest density's peak-to-mean ratio).
+
+Each point is stored in docs/benchmarks/filter_paper.json as soon as it is done, so parts
+can run one after another in the background (one LBM at a time on a shared machine):
+
+    .venv/bin/python benchmarks/filter_paper.py fig9
+    .venv/bin/python benchmarks/filter_paper.py fig10 --grids 64,128,256
+    .venv/bin/python benchmarks/filter_paper.py table5
+    .venv/bin/python benchmarks/filter_paper.py report    # filter_paper.md and the figures
+
+``--max-steps`` caps a run (e.g. a 256^3 point that cannot finish): the point is then
+stored with ``converged = 0``, its measured rate (MLUPS) and the projected time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import porosim
+from porosim import units
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "docs" / "benchmarks"
+STORE = OUT / "filter_paper.json"
+SIDE = 4.5 * units.mm
+LOW, HIGH = 0.15 * units.mm, 0.25 * units.mm
+FIG9 = (0.55, 0.57, 0.61, 0.63)
+FIG10 = 0.60
+#: Zhang et al. (2022) Table 5: mean velocity (m/s), permeability (m2)
+PAPER_TABLE5 = {"uniform": (0.586e-3, 5.204e-10), "normal": (0.533e-3, 5.335e-10),
+                "exponential": (0.681e-3, 6.757e-10)}
+LBM = dict(axis="z", tolerance=1e-4, viscosity=0.9982e-3, fluid_density=998.2)
+
+
+def box():
+    return porosim.domain("box", lengths=(SIDE,) * 3)
+
+
+def radii():
+    return porosim.distribution("uniform", low=LOW, high=HIGH)
+
+
+def densities():
+    return {
+        "uniform": porosim.density("uniform"),
+        "normal": porosim.density("normal", axis="x", mean=3 * units.mm, std=0.5 * units.mm),
+        "exponential": porosim.density("exponential", axis="x", scale=0.5 * units.mm),
+    }
+
+
+def cells_per_diameter(n):
+    return n / SIDE * (LOW + HIGH)
+
+
+def sauter_diameter(p):
+    return 2.0 * float(np.sum(p.radii ** 3) / np.sum(p.radii ** 2))
+
+
+def kozeny_carman(p):
+    from porosim_lbm.reference import kozeny_carman as kc   # the lbm plugin's reference
+    return kc(1.0 - p.volume_fraction, sauter_diameter(p))
+
+
+def load():
+    return json.loads(STORE.read_text()) if STORE.exists() else {}
+
+
+def save(key, row):
+    store = load()
+    store[key] = row
+    STORE.write_text(json.dumps(store, indent=1, sort_keys=True) + "\n")
+
+
+def flow(p, n, max_steps):
+    t = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ds = porosim.solver("lbm", resolution=n, max_steps=max_steps, **LBM).run(p)
+    wall = time.perf_counter() - t
+    row = {"resolution": n, "cells_per_diameter": cells_per_diameter(n),
+           "permeability": float(ds["permeability"]), "porosity_voxels": float(ds["porosity"]),
+           "mean_pore_velocity": float(ds["mean_pore_velocity"]),
+           "darcy_velocity": float(ds["darcy_velocity"]),
+           "steps": int(ds.attrs["steps"]), "converged": int(ds.attrs["converged"]),
+           "mlups": float(ds.attrs["mlups"]), "lbm_wall_time": float(ds.attrs["lbm_wall_time"]),
+           "wall_time": wall, "warnings": [str(w.message) for w in caught]}
+    return row
+
+
+def bed_row(p, pack_time):
+    return {"spheres": len(p), "volume_fraction": p.volume_fraction,
+            "sauter_diameter": sauter_diameter(p), "kozeny_carman": kozeny_carman(p),
+            "pack_time": pack_time, "max_overlap": p.info.get("max_overlap")}
+
+
+def dense_bed(fraction, seed=0):
+    t = time.perf_counter()
+    p = porosim.packer("dense", volume_fraction=fraction).pack(box(), radii(), seed=seed)
+    return p, time.perf_counter() - t
+
+
+def point(key, p, pack_time, n, max_steps, **extra):
+    row = {**bed_row(p, pack_time), **flow(p, n, max_steps), **extra}
+    save(key, row)
+    print(f"{key}: {row['spheres']} spheres, fraction {row['volume_fraction']:.4f}, "
+          f"k = {row['permeability']:.4e} m2 (KC {row['kozeny_carman']:.4e}), "
+          f"{row['steps']} steps, {row['mlups']:.1f} MLUPS, {row['wall_time']:.1f} s, "
+          f"converged {row['converged']}", flush=True)
+
+
+def run_fig9(args):
+    for f in FIG9:
+        p, tp = dense_bed(f)
+        point(f"fig9/{f}/{args.n}", p, tp, args.n, args.max_steps)
+
+
+def run_fig10(args):
+    p, tp = dense_bed(FIG10)
+    for n in (int(g) for g in args.grids.split(",")):
+        point(f"fig10/{FIG10}/{n}", p, tp, n, args.max_steps)
+
+
+def table5_fraction(seed=0):
+    """The highest mean fraction all three densities reach on the jammed dense base."""
+    limits = {}
+    for name, d in densities().items():
+        p = porosim.packer("grid-compact", volume_fraction=0.01, density=d,
+                           base="dense").pack(box(), radii(), seed=seed)
+        limits[name] = float(p.info["max_volume_fraction"])
+        base_fraction = p.info["compact_fraction"]
+        print(f"table 5: {name}: largest fraction {limits[name]:.4f} (base bed "
+              f"{base_fraction:.4f}, peak-to-mean {p.info['density_peak_to_mean']:.3f})",
+              flush=True)
+    return limits, base_fraction
+
+
+def run_table5(args):
+    limits, base_fraction = table5_fraction()
+    fraction = float(np.floor(min(limits.values()) * 0.99 * 1000) / 1000)
+    for name, d in densities().items():
+        t = time.perf_counter()
+        p = porosim.packer("grid-compact", volume_fraction=fraction, density=d,
+                           base="dense").pack(box(), radii(), seed=0)
+        tp = time.perf_counter() - t
+        v, k = PAPER_TABLE5[name]
+        point(f"table5/{name}/{args.n}", p, tp, args.n, args.max_steps,
+              target_fraction=fraction, limits=limits, base_fraction=base_fraction,
+              paper_velocity=v, paper_permeability=k)
+
+
+def _f(x, spec):
+    return "—" if x is None else format(x, spec)
+
+
+def report(args):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    store = load()
+    rows9 = sorted((v for k, v in store.items() if k.startswith("fig9/")),
+                   key=lambda r: r["volume_fraction"])
+    rows10 = sorted((v for k, v in store.items() if k.startswith("fig10/")),
+                    key=lambda r: r["resolution"])
+    rows5 = [store[k] for k in (f"table5/{n}/{args.n}" for n in PAPER_TABLE5) if k in store]
+    md = ["# The paper's filter: Zhang et al. (2022) Section 5 on dense beds", "",
+          "Generated by `benchmarks/filter_paper.py` (parts `fig9`, `fig10`, `table5`, then "
+          "`report`) from the points in `filter_paper.json`. 4.5 mm cube, radii uniform "
+          "0.15-0.25 mm, water (nu = 1e-6 m2/s), pressure inlet/outlet along z, walls on the "
+          "side faces, lbm TRT with interpolated (CLI) bounce-back, tolerance 1e-4. Beds: "
+          "`dense` packer, seed 0. Kozeny-Carman: k = d^2 e^3 / (180 (1 - e)^2), d the "
+          "bed's Sauter mean diameter, e its porosity. Cells per diameter: grid / 4.5 mm x "
+          "0.4 mm (the mean diameter).", ""]
+    if rows9:
+        n9 = rows9[0]["resolution"]
+        md += [f"## Figure 9: k against solid fraction ({n9}^3, "
+               f"{cells_per_diameter(n9):.1f} cells per mean diameter)", "",
+               "| solid fraction | spheres | k LBM (m2) | k Kozeny-Carman (m2) | LBM / KC "
+               "| steps | MLUPS | pack (s) | LBM (s) |",
+               "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        md += [f"| {r['volume_fraction']:.4f} | {r['spheres']} | {r['permeability']:.3e} | "
+               f"{r['kozeny_carman']:.3e} | {r['permeability'] / r['kozeny_carman']:.2f} | "
+               f"{r['steps']} | {r['mlups']:.1f} | {r['pack_time']:.1f} | "
+               f"{r['wall_time']:.1f} |" for r in rows9]
+        fig, ax = plt.subplots(figsize=(5, 3.6))
+        x = [r["volume_fraction"] for r in rows9]
+        ax.plot(x, [r["permeability"] for r in rows9], "o-", label="LBM (porosim)")
+        ax.plot(x, [r["kozeny_carman"] for r in rows9], "s--", label="Kozeny-Carman")
+        ax.set_yscale("log")
+        ax.set_xlabel("solid volume fraction")
+        ax.set_ylabel("permeability k (m$^2$)")
+        ax.set_title(f"Figure 9: {n9}$^3$, {cells_per_diameter(n9):.1f} cells / diameter")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(OUT / "filter_fig9.png", dpi=120)
+        plt.close(fig)
+        md += ["", "![Figure 9](filter_fig9.png)", ""]
+    if rows10:
+        md += [f"## Figure 10: k against grid (solid fraction {FIG10})", "",
+               "| grid | cells per diameter | k (m2) | converged | steps | MLUPS | LBM wall (s) |",
+               "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        md += [f"| {r['resolution']}^3 | {r['cells_per_diameter']:.1f} | "
+               f"{r['permeability']:.3e} | {r['converged']} | {r['steps']} | "
+               f"{r['mlups']:.1f} | {r['wall_time']:.1f} |" for r in rows10]
+        done = [r for r in rows10 if r["converged"]]
+        for r in rows10:
+            if not r["converged"] and len(done) >= 2:
+                a, b = done[-2], done[-1]
+                growth = b["steps"] / a["steps"] * (r["resolution"] / b["resolution"])
+                steps = b["steps"] * growth
+                hours = steps * r["resolution"] ** 3 / (r["mlups"] * 1e6) / 3600
+                md += ["", f"The {r['resolution']}^3 run was stopped at {r['steps']} steps "
+                       f"(not converged; k above is its value there). At its measured "
+                       f"{r['mlups']:.1f} MLUPS, and with the steps growing as from "
+                       f"{a['resolution']}^3 to {b['resolution']}^3 ({a['steps']} -> "
+                       f"{b['steps']}), it would need about {steps:.0f} steps, "
+                       f"{hours:.1f} h on this shared machine (projection, not a "
+                       "measurement)."]
+        fig, ax = plt.subplots(figsize=(5, 3.6))
+        ax.plot([r["resolution"] for r in rows10], [r["permeability"] for r in rows10], "o-")
+        for r in rows10:
+            if not r["converged"]:
+                ax.annotate("not converged", (r["resolution"], r["permeability"]))
+        ax.set_xscale("log", base=2)
+        ax.set_xlabel("grid cells per side")
+        ax.set_ylabel("permeability k (m$^2$)")
+        ax.set_title(f"Figure 10: solid fraction {FIG10}")
+        fig.tight_layout()
+        fig.savefig(OUT / "filter_fig10.png", dpi=120)
+        plt.close(fig)
+        md += ["", "![Figure 10](filter_fig10.png)", ""]
+    if rows5:
+        r0 = rows5[0]
+        lim = ", ".join(f"{k} {v:.4f}" for k, v in r0["limits"].items())
+        md += [f"## Table 5: centre densities on a dense base ({r0['resolution']}^3)", "",
+               f"grid-compact `base=\"dense\"`: the jammed dense bed holds "
+               f"{r0['base_fraction']:.4f}; each density reaches at most that over its "
+               f"peak-to-mean ratio ({lim}), so the three compare at "
+               f"{r0['target_fraction']}. The paper does not state the fraction of its "
+               "Table 5; its k values match Kozeny-Carman near a solid fraction of 0.5, which "
+               "its own filter cannot reach with the normal and exponential densities.", "",
+               "| density | spheres | solid fraction | k LBM (m2) | k Kozeny-Carman (m2) | "
+               "paper k (m2) | mean pore velocity (m/s) | paper velocity (m/s) |",
+               "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+        for name, r in zip([n for n in PAPER_TABLE5 if f"table5/{n}/{args.n}" in store], rows5):
+            md.append(f"| {name} | {r['spheres']} | {r['volume_fraction']:.4f} | "
+                      f"{r['permeability']:.3e} | {r['kozeny_carman']:.3e} | "
+                      f"{r['paper_permeability']:.3e} | {r['mean_pore_velocity']:.3e} | "
+                      f"{r['paper_velocity']:.3e} |")
+        md += ["", "The velocities are not comparable: ours are for a pressure gradient of "
+               "1 kPa/m, the paper does not give its drive.", ""]
+    (OUT / "filter_paper.md").write_text("\n".join(md))
+    print("\n".join(md))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("part", choices=("fig9", "fig10", "table5", "report"))
+    ap.add_argument("--n", type=int, default=128, help="grid of Figure 9 and Table 5")
+    ap.add_argument("--grids", default="64,128,256", help="grids of Figure 10")
+    ap.add_argument("--max-steps", type=int, default=200_000, help="cap of one LBM run")
+    args = ap.parse_args(argv)
+    {"fig9": run_fig9, "fig10": run_fig10, "table5": run_table5, "report": report}[args.part](args)
+
+
+if __name__ == "__main__":
+    main()
