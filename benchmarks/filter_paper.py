@@ -12,7 +12,7 @@ porosim's default; the paper's BGK tau = 1 differs by the wall placement only).
 * Figure 10: 0.60 at 64^3, 128^3 and 256^3 (wall time per point measured);
 * Table 5: the paper's uniform, normal (along x, mean 3 mm, sd 0.5 mm) and exponential
   (rate 2 /mm along x) centre densities, realised by grid-compact's Algorithm 3 on a
-  jammed ``dense`` base bed, at the highest mean fraction all three reach (the base
+  ``dense`` base bed of 0.63, at the highest mean fraction all three reach (the base
   bed's fraction over the largest density's peak-to-mean ratio).
 
 Each point is stored in docs/benchmarks/filter_paper.json as soon as it is done, so parts
@@ -50,11 +50,15 @@ FIG10 = 0.60
 #: Zhang et al. (2022) Table 5: mean velocity (m/s), permeability (m2)
 PAPER_TABLE5 = {"uniform": (0.586e-3, 5.204e-10), "normal": (0.533e-3, 5.335e-10),
                 "exponential": (0.681e-3, 6.757e-10)}
-LBM = dict(axis="z", tolerance=1e-4, viscosity=0.9982e-3, fluid_density=998.2)
+BASE = {"name": "dense", "volume_fraction": 0.63}
+LBM = dict(axis="z", drive="pressure", tolerance=1e-4, viscosity=0.9982e-3, fluid_density=998.2)
 
 
 def box():
-    return porosim.domain("box", lengths=(SIDE,) * 3)
+    """The cube, periodic for the packer: the beds are cut from an endless random packing
+    (a bed confined by the cube's walls jams near 0.597, below the paper's 0.61 and 0.63);
+    the LBM's pressure drive puts walls on the side faces whatever the domain says."""
+    return porosim.domain("box", lengths=(SIDE,) * 3, periodic=(True, True, True))
 
 
 def radii():
@@ -146,7 +150,7 @@ def table5_fraction(seed=0):
     limits = {}
     for name, d in densities().items():
         p = porosim.packer("grid-compact", volume_fraction=0.01, density=d,
-                           base="dense").pack(box(), radii(), seed=seed)
+                           base=BASE).pack(box(), radii(), seed=seed)
         limits[name] = float(p.info["max_volume_fraction"])
         base_fraction = p.info["compact_fraction"]
         print(f"table 5: {name}: largest fraction {limits[name]:.4f} (base bed "
@@ -161,7 +165,7 @@ def run_table5(args):
     for name, d in densities().items():
         t = time.perf_counter()
         p = porosim.packer("grid-compact", volume_fraction=fraction, density=d,
-                           base="dense").pack(box(), radii(), seed=0)
+                           base=BASE).pack(box(), radii(), seed=0)
         tp = time.perf_counter() - t
         v, k = PAPER_TABLE5[name]
         point(f"table5/{name}/{args.n}", p, tp, args.n, args.max_steps,
@@ -188,7 +192,8 @@ def report(args):
           "`report`) from the points in `filter_paper.json`. 4.5 mm cube, radii uniform "
           "0.15-0.25 mm, water (nu = 1e-6 m2/s), pressure inlet/outlet along z, walls on the "
           "side faces, lbm TRT with interpolated (CLI) bounce-back, tolerance 1e-4. Beds: "
-          "`dense` packer, seed 0. Kozeny-Carman: k = d^2 e^3 / (180 (1 - e)^2), d the "
+          "`dense` packer, seed 0, cut from a periodic packing (a bed confined by the cube's "
+          "walls jams near 0.597 in this cube, 11 mean diameters wide). Kozeny-Carman: k = d^2 e^3 / (180 (1 - e)^2), d the "
           "bed's Sauter mean diameter, e its porosity. Cells per diameter: grid / 4.5 mm x "
           "0.4 mm (the mean diameter).", ""]
     if rows9:
@@ -253,7 +258,7 @@ def report(args):
         r0 = rows5[0]
         lim = ", ".join(f"{k} {v:.4f}" for k, v in r0["limits"].items())
         md += [f"## Table 5: centre densities on a dense base ({r0['resolution']}^3)", "",
-               f"grid-compact `base=\"dense\"`: the jammed dense bed holds "
+               f"grid-compact `base={BASE}`: the dense base bed holds "
                f"{r0['base_fraction']:.4f}; each density reaches at most that over its "
                f"peak-to-mean ratio ({lim}), so the three compare at "
                f"{r0['target_fraction']}. The paper does not state the fraction of its "

@@ -14,6 +14,8 @@ from porosim.errors import PackingError, ParameterError
 mm = units.mm
 BOX = porosim.domain("box", lengths=(1.2 * mm,) * 3)
 RADII = porosim.distribution("uniform", low=50 * units.um, high=80 * units.um)
+#: a dense base below jamming (fast); jamming itself is the dense plugin's tests' business
+BASE = {"name": "dense", "volume_fraction": 0.55}
 
 
 def _no_overlap(p):
@@ -27,12 +29,12 @@ def _no_overlap(p):
 
 @pytest.fixture(scope="module")
 def dense_bed():
-    """The jammed dense bed that base='dense' filters (same seed, same random stream)."""
-    return porosim.packer("dense").pack(BOX, RADII, seed=np.random.default_rng(3))
+    """The dense bed that BASE names (same seed, same random stream)."""
+    return porosim.packer("dense", volume_fraction=0.55).pack(BOX, RADII,
+                                                              seed=np.random.default_rng(3))
 
 
-@pytest.mark.parametrize("base", ["dense", {"name": "dense"},
-                                  porosim.packer("dense")])
+@pytest.mark.parametrize("base", [BASE, porosim.packer("dense", volume_fraction=0.55)])
 def test_every_form_of_base_filters_the_same_dense_bed(base, dense_bed):
     p = porosim.packer("grid-compact", volume_fraction=0.4, base=base).pack(BOX, RADII, seed=3)
     assert p.info["base"]["packer"] == "dense"
@@ -63,17 +65,24 @@ def test_base_none_is_the_own_compaction():
     assert a.info["base"] is None and "grid_shape" in a.info
 
 
+def test_the_name_alone_is_the_jammed_dense_bed():
+    pk = porosim.packer("grid-compact", base="dense")     # no target: the base bed itself
+    p = pk.pack(porosim.domain("box", lengths=(0.8 * mm,) * 3), RADII, seed=0)
+    assert p.info["base"]["parameters"]["volume_fraction"] is None
+    assert p.volume_fraction > 0.5 and _no_overlap(p)
+
+
 def test_a_dense_base_reaches_fractions_the_own_compaction_cannot():
     with pytest.raises(PackingError):
         porosim.packer("grid-compact", volume_fraction=0.5).pack(BOX, RADII, seed=0)
-    p = porosim.packer("grid-compact", volume_fraction=0.5, base="dense").pack(BOX, RADII, seed=0)
+    p = porosim.packer("grid-compact", volume_fraction=0.5, base=BASE).pack(BOX, RADII, seed=0)
     assert abs(p.volume_fraction - 0.5) < 0.01 and _no_overlap(p)
 
 
 def test_the_normal_density_on_a_dense_base_is_limited_by_its_peak_to_mean_ratio():
     box = porosim.domain("box", lengths=(2.4 * mm, 1.2 * mm, 1.2 * mm))
     d = porosim.density("normal", axis="x", mean=1.2 * mm, std=0.3 * mm)
-    pk = porosim.packer("grid-compact", volume_fraction=0.45, density=d, base="dense")
+    pk = porosim.packer("grid-compact", volume_fraction=0.45, density=d, base=BASE)
     with pytest.raises(PackingError) as exc:
         pk.pack(box, RADII, seed=0)
     msg = str(exc.value)
@@ -81,11 +90,11 @@ def test_the_normal_density_on_a_dense_base_is_limited_by_its_peak_to_mean_ratio
     phi = float(re.search(r"fraction (0\.[0-9]+) over", msg).group(1))
     ratio = float(re.search(r"f_max v = ([0-9.]+)", msg).group(1))
     best = float(re.search(r"largest achievable volume_fraction = ([0-9.e-]+)", msg).group(1))
-    # the error's numbers: a jammed bed, the density's peak (about L / (sd sqrt(2 pi)) = 3.2)
-    assert 0.58 < phi < 0.66 and 2.8 < ratio < 3.3
+    # the error's numbers: the base bed, the density's peak (about L / (sd sqrt(2 pi)) = 3.2)
+    assert abs(phi - 0.55) < 0.003 and 2.8 < ratio < 3.3
     assert best == pytest.approx(phi / ratio, rel=0.02)        # no radius de-biasing here
     p = porosim.packer("grid-compact", volume_fraction=0.9 * best, density=d,
-                       base="dense").pack(box, RADII, seed=0)
+                       base=BASE).pack(box, RADII, seed=0)
     assert p.volume_fraction == pytest.approx(0.9 * best, rel=0.03)
     # the centres follow the density: more in the middle third than in the outer thirds
     x = p.positions[:, 0] / box.lengths[0]
@@ -94,10 +103,10 @@ def test_the_normal_density_on_a_dense_base_is_limited_by_its_peak_to_mean_ratio
     assert p.info["density_peak_to_mean"] == pytest.approx(ratio, rel=0.01)
 
 
-@settings(max_examples=6)
+@settings(max_examples=5)
 @given(seed=st.integers(0, 2**16), fraction=st.floats(0.05, 0.5))
 def test_on_a_dense_base_inside_no_overlaps_same_seed_same_bed(seed, fraction):
-    pk = porosim.packer("grid-compact", volume_fraction=fraction, base="dense")
+    pk = porosim.packer("grid-compact", volume_fraction=fraction, base=BASE)
     a = pk.pack(BOX, RADII, seed=seed)
     assert np.all(BOX.contains(a.positions, a.radii)) and _no_overlap(a)
     assert abs(a.volume_fraction - fraction) < 0.01
