@@ -69,8 +69,80 @@ def _run_case(label: str, config: dict, out: Path, progress: bool, tag: str) -> 
         row.update({name: float(v.values) for name, v in ds.data_vars.items()
                     if v.ndim == 0 and v.dtype.kind in "fiu"})
         row["_units"] = {name: v.attrs.get("units", "") for name, v in ds.data_vars.items()}
+        if "permeability" in row and len(scene.packing):
+            row["kozeny_carman"] = _kozeny_carman(scene.packing)
+            row["_units"]["kozeny_carman"] = "m2"
+    row["_packing"] = scene.packing
     row["wall_time"] = time.perf_counter() - start
     return row
+
+
+def _kozeny_carman(p) -> float:
+    """Kozeny-Carman k = d^2 e^3 / (180 (1 - e)^2) (m2), d the Sauter mean diameter
+    2 <r^3> / <r^2> of the packing, e its porosity (Carman 1937, Trans. Inst. Chem. Eng.)."""
+    import numpy as np
+    d = 2.0 * float(np.sum(p.radii ** 3) / np.sum(p.radii ** 2))
+    e = 1.0 - float(p.volume_fraction)
+    return d * d * e ** 3 / (180.0 * (1.0 - e) ** 2) if e < 1 else float("inf")
+
+
+def _write_plots(rows: dict[str, dict], out: Path) -> None:
+    """permeability.png (k against solid fraction, Kozeny-Carman beside it) and bed.png (a
+    slab of the densest bed: the spheres cut by the mid-plane y = L/2)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    flows = {l: r for l, r in rows.items() if "permeability" in r}
+    if len(flows) >= 2:
+        fig, ax = plt.subplots(figsize=(5.5, 3.8))
+        by_packer: dict[str, list] = {}
+        for label, r in flows.items():
+            by_packer.setdefault(r["_packing"].info.get("packer", "?"), []).append(r)
+        for packer, rs in by_packer.items():
+            rs = sorted(rs, key=lambda r: r["volume_fraction"])
+            x = [r["volume_fraction"] for r in rs]
+            ax.plot(x, [r["permeability"] for r in rs], "o-" if len(rs) > 1 else "o",
+                    label=f"LBM, {packer} beds")
+        rs = sorted(flows.values(), key=lambda r: r["volume_fraction"])
+        ax.plot([r["volume_fraction"] for r in rs], [r["kozeny_carman"] for r in rs], "k--",
+                lw=1, label="Kozeny-Carman")
+        ax.set_yscale("log")
+        ax.set_xlabel("solid volume fraction")
+        ax.set_ylabel("permeability k (m$^2$)")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "permeability.png", dpi=120)
+        plt.close(fig)
+        print(f"wrote {out / 'permeability.png'}")
+    beds = [r["_packing"] for r in rows.values() if len(r["_packing"])]
+    if beds:
+        from matplotlib.collections import PatchCollection
+        from matplotlib.patches import Circle
+        p = max(beds, key=lambda q: q.volume_fraction)
+        lo, hi = (np.asarray(b, float) for b in p.domain.bounds)
+        y0 = 0.5 * (lo[1] + hi[1])
+        h = np.abs(p.positions[:, 1] - y0)
+        cut = h < p.radii
+        rc = np.sqrt(p.radii[cut] ** 2 - h[cut] ** 2)
+        fig, ax = plt.subplots(figsize=(4.6, 4.2))
+        xz, L = p.positions[cut][:, [0, 2]], hi - lo
+        shifts = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)
+                  if (a == 0 or p.domain.periodic[0]) and (b == 0 or p.domain.periodic[2])]
+        circles = [Circle(((x + a * L[0]) * 1e3, (z + b * L[2]) * 1e3), r * 1e3)
+                   for a, b in shifts for (x, z), r in zip(xz, rc)]   # periodic images
+        ax.add_collection(PatchCollection(circles, facecolor="0.55", edgecolor="0.2", lw=0.4))
+        ax.set_xlim(lo[0] * 1e3, hi[0] * 1e3)
+        ax.set_ylim(lo[2] * 1e3, hi[2] * 1e3)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("z (mm)")
+        ax.set_title(f"bed at y = {y0 * 1e3:.2f} mm: {len(p)} spheres, solid fraction "
+                     f"{p.volume_fraction:.3f}", fontsize=9)
+        fig.tight_layout()
+        fig.savefig(out / "bed.png", dpi=120)
+        plt.close(fig)
+        print(f"wrote {out / 'bed.png'}")
 
 
 def _write_summary(rows: dict[str, dict], references: dict[str, dict], out: Path) -> None:
@@ -152,6 +224,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         rows[label]["_note"] = note
     if len(cases) > 1:
         print()
+        _write_plots(rows, out)
         _write_summary(rows, references, out)
     print(f"done in {time.perf_counter() - start:.1f} s")
     return 0
