@@ -31,7 +31,7 @@ SKIN = 0.25
 DT_START = 0.1
 DT_MAX = 0.6
 #: Jammed when the rms net force is below this fraction of the rms contact force.
-JAM_RATIO = 1e-3
+JAM_RATIO = 1e-2
 #: Step (central differences) of the signed-distance gradient (mean diameters).
 SDF_STEP = 1e-5
 #: Spheres are re-sorted by cell every this many list builds (memory locality).
@@ -190,7 +190,8 @@ class Engine:
         self.ext_stats[3] = float(hit.sum())
 
     # --- minimisation ---------------------------------------------------------------
-    def minimise(self, scale: float, tol: float, max_iter: int) -> Stage:
+    def minimise(self, scale: float, tol: float, max_iter: int,
+                 jam_ratio: float = JAM_RATIO) -> Stage:
         """FIRE at radii ``scale * r`` until the largest relative overlap is below ``tol``
         (CONVERGED), the state is jammed (JAMMED) or ``max_iter`` iterations (MAX_ITER)."""
         self.scale = float(scale)
@@ -210,13 +211,13 @@ class Engine:
                 status, it = K.relax(self.x, self.v, self.F, self.inv_m, rs, self.start,
                                      self.nbr, self.L, self.per, self.wall, self.xref, budget2,
                                      self.fire, self.fire_n, DT_MAX, max(1, max_iter - done),
-                                     tol, JAM_RATIO, self.ext_F, self.ext_stats, False,
+                                     tol, jam_ratio, self.ext_F, self.ext_stats, False,
                                      self.stats)
             else:
                 self.boundary()
                 status, it = K.relax(self.x, self.v, self.F, self.inv_m, rs, self.start,
                                      self.nbr, self.L, self.per, self.wall, self.xref, budget2,
-                                     self.fire, self.fire_n, DT_MAX, 1, tol, JAM_RATIO,
+                                     self.fire, self.fire_n, DT_MAX, 1, tol, jam_ratio,
                                      self.ext_F, self.ext_stats, True, self.stats)
                 if status == K.MAX_ITER:
                     status = K.REBUILD if K.max_disp2(self.x, self.xref, self.L,
@@ -257,12 +258,17 @@ class Engine:
 class Protocol:
     """Knobs of the growth protocol (volume-fraction steps are relative)."""
 
-    tol_stage: float = 1e-4       # overlap tolerance of intermediate states
+    tol_stage: float = 1e-3       # overlap tolerance of intermediate states
     tol_final: float = 2e-7       # of the final state (relative to the radii sum)
     ds_start: float = 0.02        # first growth step of the volume fraction (relative)
     ds_min: float = 2e-4          # jamming is resolved to this relative step
-    max_stage_iter: int = 20_000  # a stage not done by then counts as jammed
+    max_stage_iter: int = 5_000   # a stage not done by then counts as jammed
     phi_start: float = 0.5        # quench from random centres at most at this fraction
+    jam_ratio: float = JAM_RATIO  # balanced: rms net force / rms contact force below this
+    jam_goal: float = 1e-4        # jammed once the balanced overlaps are below this
+    jam_relax: float = 0.8        # decompress by this times the mean relative overlap
+    jam_stage_iter: int = 3_000   # FIRE iterations per decompression step at most
+    over_compression: float = 0.01  # relative, in volume fraction, to jam from above
 
 
 @dataclasses.dataclass
@@ -309,3 +315,52 @@ def grow(eng: Engine, s_from: float, s_to: float, prm: Protocol,
         s = s_ok * (1.0 + ds) ** (1.0 / 3.0)
         if final is False and s > s_to:
             s = s_to
+
+
+@dataclasses.dataclass
+class JamResult:
+    scale: float            # largest overlap-free scale of the jammed centres
+    pressure_scale: float   # scale of the last (overlapped, balanced) minimisation
+    stages: list
+
+
+def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
+        progress: Callable[[float], None] | None = None) -> JamResult:
+    """Jam the spheres from above: minimise at a scale where they overlap (forces
+    balance at a finite pressure), then lower the scale by ``relax_factor`` times the
+    mean relative overlap and minimise again, until the largest relative overlap of the
+    balanced state is below ``prm.jam_goal``. A step that does not balance within
+    ``prm.jam_stage_iter`` iterations is taken as it is (the overlap-free scale below is
+    exact for any centres). The engine then holds the centres at the largest
+    overlap-free scale ``s (1 - max overlap)`` of the last balanced state (O'Hern et al.
+    2003, Sec. II: the jamming point is where the energy of the minimum vanishes).
+    """
+    s = s_from
+    best = None
+    while True:
+        st = eng.minimise(s, prm.tol_final, prm.jam_stage_iter, prm.jam_ratio)
+        stages.append(st)
+        if st.status == K.CONVERGED:            # unjammed: not dense enough yet
+            if best is not None and best[0] >= s * (1.0 - prm.tol_final):
+                break
+            if best is not None:
+                # went below the jamming point: the overlap-free state is here
+                eng.scale = s
+                return JamResult(s, s, stages)
+            s *= (1.0 + prm.over_compression) ** (1.0 / 3.0)
+            continue
+        worst = float(eng.stats[1])
+        mean = math.sqrt(float(eng.stats[2]) / max(float(eng.stats[3]), 1.0))
+        s_in = s * (1.0 - worst)
+        if best is None or s_in > best[0]:
+            best = (s_in, eng.snapshot())
+        if progress is not None:
+            progress(s_in)
+        if worst < prm.jam_goal:
+            break
+        mean_rel = mean / (2.0 * float(np.mean(eng.rs)))
+        s *= 1.0 - prm.jam_relax * mean_rel
+    s_in, snap = best
+    eng.restore(snap)
+    eng.scale = s_in
+    return JamResult(s_in, s, stages)

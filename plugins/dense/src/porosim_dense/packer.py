@@ -20,6 +20,10 @@ from ._fit import draw_radii, inradius, jamming_estimate
 OVERLAP_LIMIT = 1e-6
 #: Target fractions are met to this absolute tolerance.
 FRACTION_TOLERANCE = 0.002
+#: Rounds of random removal and jamming at most (volume_fraction=None).
+MAX_ROUNDS = 8
+#: Extra volume (relative) removed when un-jamming, so that the next jam is at s >= 1.
+UNJAM_MARGIN = 1e-3
 
 
 class DensePacker(porosim.Packer):
@@ -99,7 +103,7 @@ class DensePacker(porosim.Packer):
     name = "dense"
 
     def __init__(self, *, volume_fraction: float | None = None, growth_step: float = 0.02,
-                 jamming_resolution: float = 2e-4, max_stage_iterations: int = 20_000,
+                 jamming_resolution: float = 2e-4, max_stage_iterations: int = 5_000,
                  contact_tolerance: float | None = None, allow_partial: bool = False) -> None:
         self.volume_fraction = (None if volume_fraction is None else
                                 check_fraction("volume_fraction", volume_fraction))
@@ -179,29 +183,15 @@ class DensePacker(porosim.Packer):
         removed = 0
         eps = 5.0 * prm.tol_final
         try:
-            res = self._grow(eng, prm, target, phi_drawn, stages, report, eps)
-            s_jam = res.scale
-            ok = res.ok if target is not None else res.scale >= 1.0 + eps
-            while not ok:
-                if target is not None and not self.allow_partial:
-                    reached = eng.volume(res.scale) / (V / unit**3)
-                    raise PackingError(
-                        f"dense could not reach volume_fraction={target:g}: the bed jammed "
-                        f"at {reached:.4f} ({len(r)} spheres at {res.scale:.6f} of their "
-                        "radii). Lower volume_fraction, use volume_fraction=None for the "
-                        "densest bed, or pass allow_partial=True to get it.")
-                removed += self._unjam(eng, res.scale / (1.0 + eps), rng)
-                again = dataclasses.replace(
-                    prm, ds_start=max(4.0 * prm.ds_min, min(prm.ds_start,
-                                                           0.5 * (res.scale**-3 - 1.0))))
-                res = self._grow(eng, again, None if target is None else 1.0, phi_drawn,
-                                 stages, report, eps, s_from=res.scale)
-                s_jam = res.scale
-                ok = res.ok if target is not None else res.scale >= 1.0 + eps
+            if target is None:
+                s_jam, s_press, removed = self._jam(eng, prm, stages, report, eps, rng)
+            else:
+                s_jam, s_press, removed = self._target(eng, prm, stages, report, eps, rng,
+                                                       target, phi_drawn, V / unit**3)
         finally:
             if bar is not None:
                 bar.close()
-        s_rel = self._settle(eng, prm, res.scale, eps, stages)
+        s_rel = self._settle(eng, prm, s_jam, s_press, eps, stages)
         positions = lo + eng.x * unit
         positions = domain.wrap(positions) if any(per) else positions
         out_r = eng.r * unit
@@ -210,7 +200,7 @@ class DensePacker(porosim.Packer):
         packing = porosim.Packing(positions=positions, radii=out_r, domain=domain)
         worst = self._check(packing)
         reached = float(np.sum(4.0 / 3.0 * math.pi * out_r**3)) / V
-        tol = ((s_rel * (1.0 + prm.tol_stage) - 1.0) * 2.0 * float(out_r.max())
+        tol = ((s_rel * (1.0 + 2.0 * prm.tol_final) - 1.0) * 2.0 * float(out_r.max())
                if self.contact_tolerance is None else self.contact_tolerance)
         tol = max(tol, 1e-9 * unit)
         coord, rattlers = _coordination(packing, tol, planes)
@@ -218,9 +208,9 @@ class DensePacker(porosim.Packer):
         packing.info.update({
             "volume_fraction_target": target,
             "volume_fraction_reached": reached,
-            "target_reached": bool(target_reached and (target is None or removed == 0)),
-            "jamming_fraction": (reached * s_jam**3 if target is None or removed else None),
-            "jamming_scale": s_jam if target is None or removed else None,
+            "target_reached": bool(target_reached and (target is None or s_jam is None)),
+            "jamming_fraction": None if s_jam is None else reached * s_jam**3,
+            "jamming_scale": s_jam,
             "removed": removed,
             "stages": len(stages),
             "iterations": eng.iterations,
@@ -251,13 +241,42 @@ class DensePacker(porosim.Packer):
         raise PackingError(f"could not draw {n} centres inside {domain!r}: its signed "
                            "distance is negative almost nowhere in its bounds")
 
-    @staticmethod
-    def _grow(eng, prm, target, phi_drawn, stages, report, eps, s_from=None):
-        """Grow to the drawn radii (target) or until jammed (``target=None``)."""
-        if s_from is None:
-            s_from = min(1.0 + eps, (prm.phi_start / phi_drawn) ** (1.0 / 3.0))
-        s_to = 1.0 + eps if target is not None else math.inf
-        return D.grow(eng, s_from, s_to, prm, stages, report)
+    def _target(self, eng, prm, stages, report, eps, rng, target, phi_drawn, volume):
+        """Grow from a random start to the drawn radii; returns (jamming scale or None,
+        scale relaxed at, removed)."""
+        s_from = min(1.0 + eps, (prm.phi_start / phi_drawn) ** (1.0 / 3.0))
+        res = D.grow(eng, s_from, 1.0 + eps, prm, stages, report)
+        if res.ok:
+            return None, 1.0 + eps, 0
+        # jammed on the way up: jam from above, as volume_fraction=None does
+        jr = D.jam(eng, (1.0 + eps) * (1.0 + prm.over_compression) ** (1 / 3), prm, stages,
+                   report)
+        if jr.scale >= 1.0 + eps:
+            return None, jr.pressure_scale, 0
+        reached = eng.volume(jr.scale) / volume
+        if not self.allow_partial:
+            raise PackingError(
+                f"dense could not reach volume_fraction={target:g}: the bed jammed at "
+                f"{reached:.4f} ({eng.n} spheres at {jr.scale:.6f} of their radii). Lower "
+                "volume_fraction, use volume_fraction=None for the densest bed, or pass "
+                "allow_partial=True to get it.")
+        return self._jam(eng, prm, stages, report, eps, rng, s_from=jr.scale)
+
+    def _jam(self, eng, prm, stages, report, eps, rng, s_from=1.0):
+        """Jam (from above), and while the jamming scale is below 1 remove random spheres
+        and jam again; returns (jamming scale, scale of the balanced state, removed)."""
+        removed = 0
+        res = D.jam(eng, s_from, prm, stages, report)
+        for _ in range(MAX_ROUNDS):
+            if res.scale >= 1.0 + eps:
+                break
+            removed += self._unjam(eng, res.scale / (1.0 + eps) * (1.0 - UNJAM_MARGIN), rng)
+            res = D.jam(eng, (1.0 + eps) * (1.0 + prm.over_compression) ** (1 / 3), prm,
+                        stages, report)
+        else:
+            raise PackingError(f"dense did not settle the number of spheres in "
+                               f"{MAX_ROUNDS} rounds (jamming scale {res.scale:.6f})")
+        return res.scale, res.pressure_scale, removed
 
     @staticmethod
     def _unjam(eng, scale, rng) -> int:
@@ -275,11 +294,11 @@ class DensePacker(porosim.Packer):
         return k
 
     @staticmethod
-    def _settle(eng, prm, scale, eps, stages) -> float:
-        """Make the bed overlap-free at the drawn radii; returns the scale it was relaxed
-        at (>= 1)."""
-        if scale >= 1.0 + eps and eng.max_overlap(1.0) <= 0.0:
-            return scale
+    def _settle(eng, prm, s_jam, s_press, eps, stages) -> float:
+        """Make the bed overlap-free at the drawn radii; returns the scale at which its
+        contacts touch (>= 1)."""
+        if eng.max_overlap(1.0) <= 0.0:
+            return max(s_press, 1.0 + eps)
         st = eng.minimise(1.0 + eps, prm.tol_final, 20 * prm.max_stage_iter)
         stages.append(st)
         if st.status != K.CONVERGED:
