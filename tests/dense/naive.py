@@ -54,6 +54,20 @@ def forces(x, rs, L, per, wall):
     return F, U, worst, nc
 
 
+def plane_forces(x, rs, bidx, bg0, bn, bx0):
+    """Forces of linearised boundary planes (no periodic fold: displacements are small)."""
+    F = np.zeros_like(x)
+    U, worst, nc = 0.0, 0.0, 0
+    for k, i in enumerate(bidx):
+        dep = bg0[k] + bn[k] @ (x[i] - bx0[k]) + rs[i]
+        if dep > 0:
+            U += 0.5 * dep**2
+            nc += 1
+            worst = max(worst, dep / rs[i])
+            F[i] -= dep * bn[k]
+    return F, U, worst, nc
+
+
 def fire_step(x, v, F, inv_m, dt, alpha, n_pos, dt_max, ndelay=5, finc=1.1, fdec=0.5,
               alpha0=0.1, falpha=0.99):
     """FIRE 2.0 (Guénolé et al. 2020, Algorithm 2), semi-implicit Euler, in plain numpy:

@@ -13,6 +13,9 @@ from porosim_dense import _kernels as K
 from . import naive
 
 
+NO_PLANES = (np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
+
+
 def random_state(seed, n, per, phi=0.5, spread=0.3):
     rng = np.random.default_rng(seed)
     r = 0.5 * (1 + spread * (rng.random(n) - 0.5))
@@ -53,13 +56,34 @@ def test_forces_match_all_pairs(seed, n, per, phi):
     start, nbr = build(x, r, L, per, 0.1)
     F = np.zeros((n, 3))
     stats = np.zeros(5)
-    K.forces(x, r, start, nbr, L, per, wall, F, stats)
+    K.forces(x, r, start, nbr, L, per, wall, *NO_PLANES, F, stats)
     F2, U2, worst2, nc2 = naive.forces(x, r, L, per, wall)
     np.testing.assert_allclose(F, F2, rtol=1e-10, atol=1e-12)
     assert stats[0] == pytest.approx(U2, rel=1e-10, abs=1e-14)
     assert stats[1] == pytest.approx(worst2, rel=1e-10, abs=1e-14)
     assert stats[3] == nc2
     assert stats[4] == pytest.approx(np.sum(F2 * F2), rel=1e-9, abs=1e-14)
+
+
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 30))
+def test_plane_boundary_matches_twin(seed, n):
+    """Tangent planes of a generic boundary: linear signed distance, harmonic overlap."""
+    x, r, L, per = random_state(seed, n, (False, True, False), phi=0.05)
+    rng = np.random.default_rng(seed)
+    k = rng.integers(0, n + 1)
+    bidx = np.sort(rng.choice(n, size=k, replace=False)).astype(np.int64)
+    bn = rng.normal(size=(k, 3))
+    bn /= np.linalg.norm(bn, axis=1)[:, None]
+    bx0 = x[bidx] + 0.05 * rng.normal(size=(k, 3))
+    bg0 = -r[bidx] + 0.2 * rng.normal(size=k)
+    start, nbr = np.zeros(n + 1, np.int64), np.zeros(0, np.int64)      # no pairs
+    F = np.zeros((n, 3))
+    stats = np.zeros(5)
+    K.forces(x, r, start, nbr, L, per, np.zeros(3, bool), bidx, bg0, bn, bx0, F, stats)
+    F2, U2, worst2, nc2 = naive.plane_forces(x, r, bidx, bg0, bn, bx0)
+    np.testing.assert_allclose(F, F2, rtol=1e-12, atol=1e-14)
+    assert stats[0] == pytest.approx(U2, abs=1e-14) and stats[3] == nc2
+    assert stats[1] == pytest.approx(worst2, abs=1e-14)
 
 
 def test_forces_are_minus_the_energy_gradient():

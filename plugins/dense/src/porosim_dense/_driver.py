@@ -34,6 +34,8 @@ DT_MAX = 0.6
 JAM_RATIO = 1e-2
 #: Step (central differences) of the signed-distance gradient (mean diameters).
 SDF_STEP = 1e-5
+#: Tangent planes of a generic boundary are refreshed every this many iterations.
+PLANE_REFRESH = 10
 #: Spheres are re-sorted by cell every this many list builds (memory locality).
 SORT_EVERY = 8
 
@@ -71,8 +73,7 @@ class Engine:
         n = len(self.r)
         self.v = np.zeros((n, 3))
         self.F = np.zeros((n, 3))
-        self.ext_F = np.zeros((n, 3))
-        self.ext_stats = np.zeros(4)
+        self._no_planes()
         self.stats = np.zeros(5)
         self.fire = np.array([DT_START, K.FIRE_ALPHA0])
         self.fire_n = np.zeros(1, np.int64)
@@ -82,10 +83,15 @@ class Engine:
         self.list_scale = -1.0
         self.builds = 0
         self.iterations = 0
-        self.cand = np.zeros(0, np.int64)
         self._set_mass()
 
     # --- bookkeeping ---------------------------------------------------------------
+    def _no_planes(self) -> None:
+        self.cand = np.zeros(0, np.int64)
+        self.bg0 = np.zeros(0)
+        self.bn = np.zeros((0, 3))
+        self.bx0 = np.zeros((0, 3))
+
     @property
     def n(self) -> int:
         return len(self.r)
@@ -106,10 +112,11 @@ class Engine:
 
     def remove(self, keep: np.ndarray) -> None:
         """Keep only the spheres ``keep`` (bool mask); the list is rebuilt."""
-        for name in ("x", "r", "ids", "v", "F", "ext_F", "xref"):
+        for name in ("x", "r", "ids", "v", "F", "xref"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
         self.start = np.zeros(self.n + 1, np.int64)
         self._set_mass()
+        self._no_planes()
         self.list_scale = -1.0
 
     def snapshot(self) -> tuple:
@@ -118,8 +125,9 @@ class Engine:
     def restore(self, snap: tuple) -> None:
         x, r, ids, scale = snap
         self.x, self.r, self.ids, self.scale = x.copy(), r.copy(), ids.copy(), scale
-        self.v[:] = 0.0
+        self.v = np.zeros_like(self.x)
         self._set_mass()
+        self._no_planes()
         self.list_scale = -1.0
 
     # --- neighbour lists ------------------------------------------------------------
@@ -134,7 +142,7 @@ class Engine:
         hc = self.L / ncell
         if self.builds % SORT_EVERY == 0 and self.n > 1:
             _, order = K.cell_sort(self.x, ncell, hc)
-            for name in ("x", "r", "ids", "v", "ext_F"):
+            for name in ("x", "r", "ids", "v"):
                 setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
             self._set_mass()
             rs = self.rs
@@ -151,6 +159,7 @@ class Engine:
         if self.sdf is not None:
             g = self.sdf(self.wrap(self.x))
             self.cand = np.flatnonzero(g + rs > -self.skin)
+            self.refresh()
 
     def _budget2(self) -> float:
         grow = max(0.0, self.scale - self.list_scale) * float(self.r.max())
@@ -158,14 +167,15 @@ class Engine:
         return b * b if b > 0 else -1.0
 
     # --- the generic boundary -------------------------------------------------------
-    def boundary(self) -> None:
-        """Forces and stats of the signed-distance boundary on the candidates, at ``x``."""
-        self.ext_F[:] = 0.0
-        self.ext_stats[:] = 0.0
+    def refresh(self) -> None:
+        """Tangent planes of the signed-distance boundary at the candidates' centres:
+        value and unit gradient (central differences, step SDF_STEP)."""
         c = self.cand
         if len(c) == 0:
+            self.bg0, self.bn, self.bx0 = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
             return
-        p = self.wrap(self.x[c])
+        x0 = self.x[c].copy()
+        p = self.wrap(x0)
         e = SDF_STEP
         pts = [p]
         for a in range(3):
@@ -177,60 +187,47 @@ class Engine:
         grad = np.stack([(g[1 + 2 * a] - g[2 + 2 * a]) / (2 * e) for a in range(3)], axis=1)
         norm = np.linalg.norm(grad, axis=1)
         grad /= np.where(norm > 0, norm, 1.0)[:, None]
-        rs = self.scale * self.r[c]
-        dep = g[0] + rs
-        hit = dep > 0
-        if not hit.any():
-            return
-        d = dep[hit]
-        self.ext_F[c[hit]] = -d[:, None] * grad[hit]
-        self.ext_stats[0] = 0.5 * float(np.sum(d * d))
-        self.ext_stats[1] = float(np.max(d / rs[hit]))
-        self.ext_stats[2] = float(np.sum(d * d))
-        self.ext_stats[3] = float(hit.sum())
+        self.bg0, self.bn, self.bx0 = np.ascontiguousarray(g[0]), np.ascontiguousarray(grad), x0
+
+    def _relax(self, max_iter: int, tol: float, jam_ratio: float, budget2: float):
+        return K.relax(self.x, self.v, self.F, self.inv_m, self.rs, self.start, self.nbr,
+                       self.L, self.per, self.wall, self.cand, self.bg0, self.bn, self.bx0,
+                       self.xref, budget2, self.fire, self.fire_n, DT_MAX, max_iter, tol,
+                       jam_ratio, self.stats)
 
     # --- minimisation ---------------------------------------------------------------
     def minimise(self, scale: float, tol: float, max_iter: int,
                  jam_ratio: float = JAM_RATIO) -> Stage:
         """FIRE at radii ``scale * r`` until the largest relative overlap is below ``tol``
-        (CONVERGED), the state is jammed (JAMMED) or ``max_iter`` iterations (MAX_ITER)."""
+        (CONVERGED), the state is jammed (JAMMED) or ``max_iter`` iterations (MAX_ITER).
+
+        A generic boundary enters by tangent planes refreshed every PLANE_REFRESH
+        iterations; a state counts as converged or jammed only when checked with planes
+        taken at that very state (exact signed distances at the centres).
+        """
         self.scale = float(scale)
         self.v[:] = 0.0
         self.fire[:] = (DT_START, K.FIRE_ALPHA0)
         self.fire_n[0] = 0
         done = 0
-        rs = self.rs
         status = K.MAX_ITER
-        while done < max_iter or done == 0:
+        while True:
             budget2 = self._budget2()
             if self.list_scale < 0 or budget2 < 0:
                 self.rebuild()
-                rs = self.rs
                 budget2 = self._budget2()
-            if self.sdf is None:
-                status, it = K.relax(self.x, self.v, self.F, self.inv_m, rs, self.start,
-                                     self.nbr, self.L, self.per, self.wall, self.xref, budget2,
-                                     self.fire, self.fire_n, DT_MAX, max(1, max_iter - done),
-                                     tol, jam_ratio, self.ext_F, self.ext_stats, False,
-                                     self.stats)
-            else:
-                self.boundary()
-                status, it = K.relax(self.x, self.v, self.F, self.inv_m, rs, self.start,
-                                     self.nbr, self.L, self.per, self.wall, self.xref, budget2,
-                                     self.fire, self.fire_n, DT_MAX, 1, tol, jam_ratio,
-                                     self.ext_F, self.ext_stats, True, self.stats)
-                if status == K.MAX_ITER:
-                    status = K.REBUILD if K.max_disp2(self.x, self.xref, self.L,
-                                                      self.per) > budget2 else -1
+            elif self.sdf is not None:
+                self.refresh()
+            left = max(0, max_iter - done)
+            chunk = left if self.sdf is None else min(PLANE_REFRESH, left)
+            status, it = self._relax(chunk, tol, jam_ratio, budget2)
             done += it
             if status == K.REBUILD:
                 self.rebuild()
-                rs = self.rs
                 continue
             if status in (K.CONVERGED, K.JAMMED):
-                break
-            if status == -1:
-                status = K.MAX_ITER
+                if self.sdf is None or it == 0:
+                    break
                 continue
             if done >= max_iter:
                 break
@@ -238,20 +235,14 @@ class Engine:
         return Stage(self.scale, int(status), done, float(self.stats[0]), float(self.stats[1]))
 
     def max_overlap(self, scale: float) -> float:
-        """Largest relative overlap at radii ``scale * r`` for the current centres."""
+        """Largest relative overlap at radii ``scale * r`` for the current centres
+        (exact: fresh list and planes)."""
         old = self.scale
         self.scale = float(scale)
-        if self.list_scale < 0 or self._budget2() < 0 or \
-                K.max_disp2(self.x, self.xref, self.L, self.per) > self._budget2():
-            self.rebuild()
-        K.forces(self.x, self.rs, self.start, self.nbr, self.L, self.per, self.wall, self.F,
-                 self.stats)
-        worst = float(self.stats[1])
-        if self.sdf is not None:
-            self.boundary()
-            worst = max(worst, float(self.ext_stats[1]))
+        self.rebuild()
+        self._relax(0, 0.0, 0.0, np.inf)
         self.scale = old
-        return worst
+        return float(self.stats[1])
 
 
 @dataclasses.dataclass
@@ -349,8 +340,8 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
                 return JamResult(s, s, stages)
             s *= (1.0 + prm.over_compression) ** (1.0 / 3.0)
             continue
-        worst = float(eng.stats[1])
         mean = math.sqrt(float(eng.stats[2]) / max(float(eng.stats[3]), 1.0))
+        worst = float(eng.stats[1]) if eng.sdf is None else eng.max_overlap(s)
         s_in = s * (1.0 - worst)
         if best is None or s_in > best[0]:
             best = (s_in, eng.snapshot())

@@ -157,10 +157,13 @@ def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def forces(x, rs, start, nbr, L, per, wall, F, stats):
+def forces(x, rs, start, nbr, L, per, wall, bidx, bg0, bn, bx0, F, stats):
     """Harmonic soft-sphere forces into ``F`` (N, 3) (overwritten).
 
-    ``wall[a]`` puts plane walls at 0 and ``L[a]`` on axis ``a``. ``stats`` (5,) gets
+    ``wall[a]`` puts plane walls at 0 and ``L[a]`` on axis ``a``. A generic boundary is
+    given by its tangent planes near the spheres ``bidx``: the signed distance of sphere
+    ``bidx[k]`` is taken as ``bg0[k] + bn[k] . (x - bx0[k])`` (its value and unit
+    gradient at ``bx0[k]``; the driver refreshes them). ``stats`` (5,) gets
     ``U`` (energy), the largest relative overlap (pair depth / (rs_i + rs_j), wall depth /
     rs_i), the sum of squared contact forces, the number of contacts and the sum of
     squared net forces.
@@ -251,6 +254,20 @@ def forces(x, rs, start, nbr, L, per, wall, F, stats):
                         nc += 1
                         if dep > worst * ri:
                             worst = dep / ri
+    for k in range(bidx.shape[0]):
+        i = bidx[k]
+        g = bg0[k]
+        for a in range(3):
+            g += bn[k, a] * _delta(bx0[k, a], x[i, a], L, per, a)
+        dep = g + rs[i]
+        if dep > 0.0:
+            U += 0.5 * dep * dep
+            fc2 += dep * dep
+            nc += 1
+            for a in range(3):
+                F[i, a] -= dep * bn[k, a]
+            if dep > worst * rs[i]:
+                worst = dep / rs[i]
     stats[0] = U
     stats[1] = worst
     stats[2] = fc2
@@ -318,39 +335,25 @@ def max_disp2(x, xref, L, per):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def relax(x, v, F, inv_m, rs, start, nbr, L, per, wall, xref, budget2, fire, fire_n,
-          dt_max, max_iter, tol, jam_ratio, ext_F, ext_stats, use_ext, stats):
+def relax(x, v, F, inv_m, rs, start, nbr, L, per, wall, bidx, bg0, bn, bx0, xref, budget2,
+          fire, fire_n, dt_max, max_iter, tol, jam_ratio, stats):
     """FIRE iterations until converged, jammed, the list needs rebuilding or ``max_iter``.
 
     ``tol`` bounds the largest relative overlap of a converged state. Jammed: the rms net
     force is below ``jam_ratio`` times the rms contact force (a mechanically balanced
     state with overlaps). ``budget2`` is the squared displacement allowed since ``xref``
-    before the Verlet list is stale. With ``use_ext`` the forces ``ext_F`` and stats
-    ``ext_stats`` (energy, worst overlap, contact force sum, contacts) of the generic
-    boundary are added (computed by the caller at this ``x``; then ``max_iter`` is 1).
-    Returns ``(status, iterations)``; ``stats`` as in :func:`forces`, at the last ``x``.
+    before the Verlet list is stale. Returns ``(status, iterations)``; ``stats`` as in
+    :func:`forces`, at the last ``x`` checked.
     """
     n = x.shape[0]
-    for it in range(max_iter):
-        forces(x, rs, start, nbr, L, per, wall, F, stats)
-        if use_ext:
-            for i in range(n):
-                F[i, 0] += ext_F[i, 0]
-                F[i, 1] += ext_F[i, 1]
-                F[i, 2] += ext_F[i, 2]
-            stats[0] += ext_stats[0]
-            if ext_stats[1] > stats[1]:
-                stats[1] = ext_stats[1]
-            stats[2] += ext_stats[2]
-            stats[3] += ext_stats[3]
-            f2 = 0.0
-            for i in range(n):
-                f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
-            stats[4] = f2
+    for it in range(max_iter + 1):
+        forces(x, rs, start, nbr, L, per, wall, bidx, bg0, bn, bx0, F, stats)
         if stats[1] < tol:
             return CONVERGED, it
         if stats[3] > 0 and stats[4] / n < jam_ratio * jam_ratio * stats[2] / stats[3]:
             return JAMMED, it
+        if it == max_iter:
+            break
         fire_step(x, v, F, inv_m, fire, fire_n, dt_max)
         if max_disp2(x, xref, L, per) > budget2:
             return REBUILD, it + 1
