@@ -251,12 +251,14 @@ class Protocol:
 
     tol_stage: float = 1e-3       # overlap tolerance of intermediate states
     tol_final: float = 2e-7       # of the final state (relative to the radii sum)
+    tol_end: float = 2e-4         # of the last growth stage (at 1 + 2.5 tol_end)
     ds_start: float = 0.02        # first growth step of the volume fraction (relative)
     ds_min: float = 2e-4          # jamming is resolved to this relative step
     max_stage_iter: int = 5_000   # a stage not done by then counts as jammed
     phi_start: float = 0.5        # quench from random centres at most at this fraction
     jam_ratio: float = JAM_RATIO  # balanced: rms net force / rms contact force below this
-    jam_goal: float = 1e-4        # jammed once the balanced overlaps are below this
+    jam_ratio_first: float = JAM_RATIO  # the same, for the first quench (random start)
+    jam_goal: float = 3e-4        # jammed once the balanced overlaps are below this
     jam_relax: float = 0.8        # decompress by this times the mean relative overlap
     jam_stage_iter: int = 3_000   # FIRE iterations per decompression step at most
     over_compression: float = 0.01  # relative, in volume fraction, to jam from above
@@ -273,18 +275,22 @@ def grow(eng: Engine, s_from: float, s_to: float, prm: Protocol,
          stages: list, progress: Callable[[float], None] | None = None) -> GrowResult:
     """Grow the scale from ``s_from`` towards ``s_to`` through relaxed states.
 
-    Returns the last scale at which the centres relax free of overlaps (tolerance
-    ``prm.tol_stage``, then ``prm.tol_final`` at ``s_to``) with ``ok`` when that is
-    ``s_to``; otherwise the state jammed below ``s_to`` and the engine holds the centres
-    of that last overlap-free state.
+    Returns the last scale at which the centres relax free of overlaps (to a relative
+    tolerance ``prm.tol_end`` at the last stage, so that they are exactly free of them at
+    that scale over ``1 + 2.5 tol_end``) with ``ok`` when that is ``s_to``; otherwise the state
+    jammed below ``s_to`` and the engine holds the centres of that last state.
     """
+    # relaxing to overlaps below tol at s_to (1 + 2.5 tol) leaves none at s_to: no slow
+    # tail of the minimisation towards zero overlap is needed
+    s_to = s_to * (1.0 + 2.5 * prm.tol_end)
+    s_from = min(s_from, s_to)
     s = s_from
     s_ok = None
     snap = None
     ds = prm.ds_start
     while True:
         final = s >= s_to
-        st = eng.minimise(s, prm.tol_final if final else prm.tol_stage, prm.max_stage_iter)
+        st = eng.minimise(s, prm.tol_end if final else prm.tol_stage, prm.max_stage_iter)
         stages.append(st)
         if st.status == K.CONVERGED:
             s_ok, snap = s, eng.snapshot()
@@ -328,8 +334,11 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
     """
     s = s_from
     best = None
+    first = True
     while True:
-        st = eng.minimise(s, prm.tol_final, prm.jam_stage_iter, prm.jam_ratio)
+        ratio = prm.jam_ratio_first if first else prm.jam_ratio
+        first = False
+        st = eng.minimise(s, prm.tol_final, prm.jam_stage_iter, ratio)
         stages.append(st)
         if st.status == K.CONVERGED:            # unjammed: not dense enough yet
             if best is not None and best[0] >= s * (1.0 - prm.tol_final):

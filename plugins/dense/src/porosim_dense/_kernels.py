@@ -126,8 +126,15 @@ def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
     az = np.empty(3, np.int64)
     cap = nbr.shape[0]
     m = 0
+    Lx, Ly, Lz = L[0], L[1], L[2]
+    hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
+    px, py, pz = per[0], per[1], per[2]
     for i in range(n):
         start[i] = m
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2]
+        ri = rs[i]
         cx = _cell_of(x[i, 0], ncell[0], h[0])
         cy = _cell_of(x[i, 1], ncell[1], h[1])
         cz = _cell_of(x[i, 2], ncell[2], h[2])
@@ -142,10 +149,25 @@ def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
                         j = order[q]
                         if j <= i:
                             continue
-                        dx = _delta(x[i, 0], x[j, 0], L, per, 0)
-                        dy = _delta(x[i, 1], x[j, 1], L, per, 1)
-                        dz = _delta(x[i, 2], x[j, 2], L, per, 2)
-                        cut = rs[i] + rs[j] + skin
+                        dx = x[j, 0] - xi0
+                        dy = x[j, 1] - xi1
+                        dz = x[j, 2] - xi2
+                        if px:
+                            if dx > hx:
+                                dx -= Lx
+                            elif dx < -hx:
+                                dx += Lx
+                        if py:
+                            if dy > hy:
+                                dy -= Ly
+                            elif dy < -hy:
+                                dy += Ly
+                        if pz:
+                            if dz > hz:
+                                dz -= Lz
+                            elif dz < -hz:
+                                dz += Lz
+                        cut = ri + rs[j] + skin
                         if dx * dx + dy * dy + dz * dz < cut * cut:
                             if m >= cap:
                                 start[n] = m
@@ -324,11 +346,29 @@ def fire_step(x, v, F, inv_m, fire, fire_n, dt_max):
 def max_disp2(x, xref, L, per):
     """Largest squared displacement (minimum image) since ``xref``."""
     worst = 0.0
+    Lx, Ly, Lz = L[0], L[1], L[2]
+    hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
+    px, py, pz = per[0], per[1], per[2]
     for i in range(x.shape[0]):
-        s = 0.0
-        for a in range(3):
-            d = _delta(xref[i, a], x[i, a], L, per, a)
-            s += d * d
+        dx = x[i, 0] - xref[i, 0]
+        dy = x[i, 1] - xref[i, 1]
+        dz = x[i, 2] - xref[i, 2]
+        if px:
+            if dx > hx:
+                dx -= Lx
+            elif dx < -hx:
+                dx += Lx
+        if py:
+            if dy > hy:
+                dy -= Ly
+            elif dy < -hy:
+                dy += Ly
+        if pz:
+            if dz > hz:
+                dz -= Lz
+            elif dz < -hz:
+                dz += Lz
+        s = dx * dx + dy * dy + dz * dz
         if s > worst:
             worst = s
     return worst
