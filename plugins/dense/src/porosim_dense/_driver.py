@@ -49,6 +49,8 @@ class Stage:
     iterations: int
     energy: float
     max_overlap: float
+    volume: float           # solid volume at this scale (box units cubed)
+    spheres: int
 
 
 class Engine:
@@ -232,7 +234,8 @@ class Engine:
             if done >= max_iter:
                 break
         self.iterations += done
-        return Stage(self.scale, int(status), done, float(self.stats[0]), float(self.stats[1]))
+        return Stage(self.scale, int(status), done, float(self.stats[0]), float(self.stats[1]),
+                     self.volume(self.scale), self.n)
 
     def max_overlap(self, scale: float) -> float:
         """Largest relative overlap at radii ``scale * r`` for the current centres
@@ -364,3 +367,4 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
     eng.restore(snap)
     eng.scale = s_in
     return JamResult(s_in, s, stages)
+

@@ -22,6 +22,8 @@ OVERLAP_LIMIT = 1e-6
 FRACTION_TOLERANCE = 0.002
 #: Rounds of random removal and jamming at most (volume_fraction=None).
 MAX_ROUNDS = 8
+#: Compression (relative, in volume fraction) that re-jams a bed after a removal.
+REJAM_COMPRESSION = 0.01
 #: Extra volume (relative) removed when un-jamming, so that the next jam is at s >= 1.
 UNJAM_MARGIN = 1e-3
 
@@ -215,7 +217,7 @@ class DensePacker(porosim.Packer):
             "stages": len(stages),
             "iterations": eng.iterations,
             "list_builds": eng.builds,
-            "fraction_history": [eng_phi(st.scale, eng, V / unit**3) for st in stages],
+            "fraction_history": [st.volume / (V / unit**3) for st in stages],
             "energy_history": [st.energy for st in stages],
             "max_overlap": worst,
             "contact_tolerance": tol,
@@ -271,7 +273,7 @@ class DensePacker(porosim.Packer):
             if res.scale >= 1.0 + eps:
                 break
             removed += self._unjam(eng, res.scale / (1.0 + eps) * (1.0 - UNJAM_MARGIN), rng)
-            res = D.jam(eng, (1.0 + eps) * (1.0 + prm.over_compression) ** (1 / 3), prm,
+            res = D.jam(eng, (1.0 + eps) * (1.0 + REJAM_COMPRESSION) ** (1 / 3), prm,
                         stages, report)
         else:
             raise PackingError(f"dense did not settle the number of spheres in "
@@ -329,10 +331,6 @@ def _check_step(name: str, value, high: float) -> float:
     if x > high:
         raise ParameterError(f"{name}={value!r} is invalid: must be in (0, {high}]")
     return x
-
-
-def eng_phi(scale: float, eng, volume_units: float) -> float:
-    return eng.volume(scale) / volume_units
 
 
 def _coordination(packing, tol: float, planes: bool) -> tuple[float, int]:
