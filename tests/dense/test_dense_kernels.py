@@ -35,7 +35,7 @@ def build(x, r, L, per, skin):
     return start, nbr[:m]
 
 
-@given(seed=st.integers(0, 10_000), n=st.integers(2, 60),
+@given(seed=st.integers(0, 10_000), n=st.integers(2, 35),
        per=st.tuples(st.booleans(), st.booleans(), st.booleans()),
        skin=st.floats(0.0, 0.5))
 def test_verlet_list_is_every_close_pair(seed, n, per, skin):

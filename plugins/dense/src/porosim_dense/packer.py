@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 
@@ -160,10 +159,7 @@ class DensePacker(porosim.Packer):
                     f"domain={domain!r} is invalid for dense: its periodic side "
                     f"{'xyz'[a]} ({L[a]:.4g} m) must be at least about four of the largest "
                     f"drawn radii ({float(r.max()):.4g} m) long")
-        sdf = None
-        if not planes:
-            def sdf(p):
-                return np.asarray(domain.signed_distance(lo + p * unit), dtype=float) / unit
+        sdf = None if planes else _scaled_distance(domain, lo, unit)
         x = self._centres(domain, lo, L, per, planes, len(r), rng) - lo
         eng = D.Engine(x / unit, r / unit, Lu, per, tuple(not p for p in per) if planes
                        else (False,) * 3, sdf=sdf, skin=skin)
@@ -324,6 +320,13 @@ class DensePacker(porosim.Packer):
             raise PackingError(f"dense left an overlap of {worst:.3g} of a radii sum "
                                "(a bug: please report it)")
         return worst
+
+
+def _scaled_distance(domain, lo, unit):
+    """The domain's signed distance in the engine's units (box from 0, mean diameters)."""
+    def sdf(p):
+        return np.asarray(domain.signed_distance(lo + p * unit), dtype=float) / unit
+    return sdf
 
 
 def _check_step(name: str, value, high: float) -> float:
