@@ -1,7 +1,8 @@
 """Time of porosim's ``dense`` packer against the number of spheres (target 0.60, walls).
 
 A box with walls sized for N spheres of radii uniform in [9, 11] um at a volume fraction
-of 0.60, one core. Writes ``docs/benchmarks/dense_scaling.md``, ``.json`` and ``.png``.
+of 0.60, one core. (Below about 4000 spheres such a box is under 14 diameters wide and its
+walls make it jam below 0.60: 1000 spheres jam near 0.59.) Writes ``docs/benchmarks/dense_scaling.md``, ``.json`` and ``.png``.
 
 Usage::
 
@@ -29,7 +30,7 @@ OUT = Path(__file__).resolve().parents[1] / "docs" / "benchmarks"
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[4000, 10_000, 30_000, 100_000])
     ap.add_argument("--fraction", type=float, default=0.60)
     ap.add_argument("--out", default=str(OUT / "dense_scaling.md"))
     args = ap.parse_args(argv)

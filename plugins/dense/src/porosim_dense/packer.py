@@ -154,7 +154,8 @@ class DensePacker(porosim.Packer):
         Lu = L / unit
         skin = D.SKIN
         for a in range(3):
-            if per[a] and Lu[a] < 2.0 * (4.0 * float(r.max()) / unit + skin):
+            # minimum image: half a periodic side must exceed the largest pair's reach
+            if per[a] and Lu[a] < 2.0 * (2.1 * float(r.max()) / unit + skin):
                 raise ParameterError(
                     f"domain={domain!r} is invalid for dense: its periodic side "
                     f"{'xyz'[a]} ({L[a]:.4g} m) must be at least about four of the largest "
