@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Callable
 
 import numpy as np
@@ -31,9 +30,11 @@ SKIN = 0.25
 DT_START = 0.1
 DT_MAX = 0.6
 #: Jammed when the rms net force is below this fraction of the rms contact force.
-JAM_RATIO = 1e-3
+JAM_RATIO = 1e-2
 #: Step (central differences) of the signed-distance gradient (mean diameters).
 SDF_STEP = 1e-5
+#: Tangent planes of a generic boundary are refreshed every this many iterations.
+PLANE_REFRESH = 10
 #: Spheres are re-sorted by cell every this many list builds (memory locality).
 SORT_EVERY = 8
 
@@ -47,6 +48,8 @@ class Stage:
     iterations: int
     energy: float
     max_overlap: float
+    volume: float           # solid volume at this scale (box units cubed)
+    spheres: int
 
 
 class Engine:
@@ -71,8 +74,7 @@ class Engine:
         n = len(self.r)
         self.v = np.zeros((n, 3))
         self.F = np.zeros((n, 3))
-        self.ext_F = np.zeros((n, 3))
-        self.ext_stats = np.zeros(4)
+        self._no_planes()
         self.stats = np.zeros(5)
         self.fire = np.array([DT_START, K.FIRE_ALPHA0])
         self.fire_n = np.zeros(1, np.int64)
@@ -82,10 +84,15 @@ class Engine:
         self.list_scale = -1.0
         self.builds = 0
         self.iterations = 0
-        self.cand = np.zeros(0, np.int64)
         self._set_mass()
 
     # --- bookkeeping ---------------------------------------------------------------
+    def _no_planes(self) -> None:
+        self.cand = np.zeros(0, np.int64)
+        self.bg0 = np.zeros(0)
+        self.bn = np.zeros((0, 3))
+        self.bx0 = np.zeros((0, 3))
+
     @property
     def n(self) -> int:
         return len(self.r)
@@ -106,10 +113,11 @@ class Engine:
 
     def remove(self, keep: np.ndarray) -> None:
         """Keep only the spheres ``keep`` (bool mask); the list is rebuilt."""
-        for name in ("x", "r", "ids", "v", "F", "ext_F", "xref"):
+        for name in ("x", "r", "ids", "v", "F", "xref"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
         self.start = np.zeros(self.n + 1, np.int64)
         self._set_mass()
+        self._no_planes()
         self.list_scale = -1.0
 
     def snapshot(self) -> tuple:
@@ -118,8 +126,9 @@ class Engine:
     def restore(self, snap: tuple) -> None:
         x, r, ids, scale = snap
         self.x, self.r, self.ids, self.scale = x.copy(), r.copy(), ids.copy(), scale
-        self.v[:] = 0.0
+        self.v = np.zeros_like(self.x)
         self._set_mass()
+        self._no_planes()
         self.list_scale = -1.0
 
     # --- neighbour lists ------------------------------------------------------------
@@ -134,7 +143,7 @@ class Engine:
         hc = self.L / ncell
         if self.builds % SORT_EVERY == 0 and self.n > 1:
             _, order = K.cell_sort(self.x, ncell, hc)
-            for name in ("x", "r", "ids", "v", "ext_F"):
+            for name in ("x", "r", "ids", "v"):
                 setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
             self._set_mass()
             rs = self.rs
@@ -151,6 +160,7 @@ class Engine:
         if self.sdf is not None:
             g = self.sdf(self.wrap(self.x))
             self.cand = np.flatnonzero(g + rs > -self.skin)
+            self.refresh()
 
     def _budget2(self) -> float:
         grow = max(0.0, self.scale - self.list_scale) * float(self.r.max())
@@ -158,14 +168,15 @@ class Engine:
         return b * b if b > 0 else -1.0
 
     # --- the generic boundary -------------------------------------------------------
-    def boundary(self) -> None:
-        """Forces and stats of the signed-distance boundary on the candidates, at ``x``."""
-        self.ext_F[:] = 0.0
-        self.ext_stats[:] = 0.0
+    def refresh(self) -> None:
+        """Tangent planes of the signed-distance boundary at the candidates' centres:
+        value and unit gradient (central differences, step SDF_STEP)."""
         c = self.cand
         if len(c) == 0:
+            self.bg0, self.bn, self.bx0 = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3))
             return
-        p = self.wrap(self.x[c])
+        x0 = self.x[c].copy()
+        p = self.wrap(x0)
         e = SDF_STEP
         pts = [p]
         for a in range(3):
@@ -177,92 +188,82 @@ class Engine:
         grad = np.stack([(g[1 + 2 * a] - g[2 + 2 * a]) / (2 * e) for a in range(3)], axis=1)
         norm = np.linalg.norm(grad, axis=1)
         grad /= np.where(norm > 0, norm, 1.0)[:, None]
-        rs = self.scale * self.r[c]
-        dep = g[0] + rs
-        hit = dep > 0
-        if not hit.any():
-            return
-        d = dep[hit]
-        self.ext_F[c[hit]] = -d[:, None] * grad[hit]
-        self.ext_stats[0] = 0.5 * float(np.sum(d * d))
-        self.ext_stats[1] = float(np.max(d / rs[hit]))
-        self.ext_stats[2] = float(np.sum(d * d))
-        self.ext_stats[3] = float(hit.sum())
+        self.bg0, self.bn, self.bx0 = np.ascontiguousarray(g[0]), np.ascontiguousarray(grad), x0
+
+    def _relax(self, max_iter: int, tol: float, jam_ratio: float, budget2: float):
+        return K.relax(self.x, self.v, self.F, self.inv_m, self.rs, self.start, self.nbr,
+                       self.L, self.per, self.wall, self.cand, self.bg0, self.bn, self.bx0,
+                       self.xref, budget2, self.fire, self.fire_n, DT_MAX, max_iter, tol,
+                       jam_ratio, self.stats)
 
     # --- minimisation ---------------------------------------------------------------
-    def minimise(self, scale: float, tol: float, max_iter: int) -> Stage:
+    def minimise(self, scale: float, tol: float, max_iter: int,
+                 jam_ratio: float = JAM_RATIO) -> Stage:
         """FIRE at radii ``scale * r`` until the largest relative overlap is below ``tol``
-        (CONVERGED), the state is jammed (JAMMED) or ``max_iter`` iterations (MAX_ITER)."""
+        (CONVERGED), the state is jammed (JAMMED) or ``max_iter`` iterations (MAX_ITER).
+
+        A generic boundary enters by tangent planes refreshed every PLANE_REFRESH
+        iterations; a state counts as converged or jammed only when checked with planes
+        taken at that very state (exact signed distances at the centres).
+        """
         self.scale = float(scale)
         self.v[:] = 0.0
         self.fire[:] = (DT_START, K.FIRE_ALPHA0)
         self.fire_n[0] = 0
         done = 0
-        rs = self.rs
         status = K.MAX_ITER
-        while done < max_iter or done == 0:
+        while True:
             budget2 = self._budget2()
             if self.list_scale < 0 or budget2 < 0:
                 self.rebuild()
-                rs = self.rs
                 budget2 = self._budget2()
-            if self.sdf is None:
-                status, it = K.relax(self.x, self.v, self.F, self.inv_m, rs, self.start,
-                                     self.nbr, self.L, self.per, self.wall, self.xref, budget2,
-                                     self.fire, self.fire_n, DT_MAX, max(1, max_iter - done),
-                                     tol, JAM_RATIO, self.ext_F, self.ext_stats, False,
-                                     self.stats)
-            else:
-                self.boundary()
-                status, it = K.relax(self.x, self.v, self.F, self.inv_m, rs, self.start,
-                                     self.nbr, self.L, self.per, self.wall, self.xref, budget2,
-                                     self.fire, self.fire_n, DT_MAX, 1, tol, JAM_RATIO,
-                                     self.ext_F, self.ext_stats, True, self.stats)
-                if status == K.MAX_ITER:
-                    status = K.REBUILD if K.max_disp2(self.x, self.xref, self.L,
-                                                      self.per) > budget2 else -1
+            elif self.sdf is not None:
+                self.refresh()
+            left = max(0, max_iter - done)
+            chunk = left if self.sdf is None else min(PLANE_REFRESH, left)
+            status, it = self._relax(chunk, tol, jam_ratio, budget2)
             done += it
             if status == K.REBUILD:
                 self.rebuild()
-                rs = self.rs
                 continue
             if status in (K.CONVERGED, K.JAMMED):
-                break
-            if status == -1:
-                status = K.MAX_ITER
+                if self.sdf is None or it == 0:
+                    break
                 continue
             if done >= max_iter:
                 break
         self.iterations += done
-        return Stage(self.scale, int(status), done, float(self.stats[0]), float(self.stats[1]))
+        return Stage(self.scale, int(status), done, float(self.stats[0]), float(self.stats[1]),
+                     self.volume(self.scale), self.n)
 
     def max_overlap(self, scale: float) -> float:
-        """Largest relative overlap at radii ``scale * r`` for the current centres."""
+        """Largest relative overlap at radii ``scale * r`` for the current centres
+        (exact: fresh list and planes)."""
         old = self.scale
         self.scale = float(scale)
-        if self.list_scale < 0 or self._budget2() < 0 or \
-                K.max_disp2(self.x, self.xref, self.L, self.per) > self._budget2():
-            self.rebuild()
-        K.forces(self.x, self.rs, self.start, self.nbr, self.L, self.per, self.wall, self.F,
-                 self.stats)
-        worst = float(self.stats[1])
-        if self.sdf is not None:
-            self.boundary()
-            worst = max(worst, float(self.ext_stats[1]))
+        self.rebuild()
+        self._relax(0, 0.0, 0.0, np.inf)
         self.scale = old
-        return worst
+        return float(self.stats[1])
 
 
 @dataclasses.dataclass
 class Protocol:
     """Knobs of the growth protocol (volume-fraction steps are relative)."""
 
-    tol_stage: float = 1e-4       # overlap tolerance of intermediate states
+    tol_stage: float = 1e-3       # overlap tolerance of intermediate states
     tol_final: float = 2e-7       # of the final state (relative to the radii sum)
+    tol_end: float = 2e-4         # of the last growth stage (at 1 + 2.5 tol_end)
     ds_start: float = 0.02        # first growth step of the volume fraction (relative)
     ds_min: float = 2e-4          # jamming is resolved to this relative step
-    max_stage_iter: int = 20_000  # a stage not done by then counts as jammed
+    max_stage_iter: int = 5_000   # a stage not done by then counts as jammed
     phi_start: float = 0.5        # quench from random centres at most at this fraction
+    jam_ratio: float = JAM_RATIO  # balanced: rms net force / rms contact force below this
+    jam_ratio_first: float = JAM_RATIO  # the same, for the first quench (random start)
+    jam_goal: float = 3e-4        # jammed once the balanced overlaps are below this
+    jam_relax: float = 0.8        # decompress by this times the mean relative overlap
+    jam_stage_iter: int = 3_000   # FIRE iterations per decompression step at most
+    over_compression: float = 0.01  # relative, in volume fraction, to jam from above
 
 
 @dataclasses.dataclass
@@ -276,18 +277,22 @@ def grow(eng: Engine, s_from: float, s_to: float, prm: Protocol,
          stages: list, progress: Callable[[float], None] | None = None) -> GrowResult:
     """Grow the scale from ``s_from`` towards ``s_to`` through relaxed states.
 
-    Returns the last scale at which the centres relax free of overlaps (tolerance
-    ``prm.tol_stage``, then ``prm.tol_final`` at ``s_to``) with ``ok`` when that is
-    ``s_to``; otherwise the state jammed below ``s_to`` and the engine holds the centres
-    of that last overlap-free state.
+    Returns the last scale at which the centres relax free of overlaps (to a relative
+    tolerance ``prm.tol_end`` at the last stage, so that they are exactly free of them at
+    that scale over ``1 + 2.5 tol_end``) with ``ok`` when that is ``s_to``; otherwise the state
+    jammed below ``s_to`` and the engine holds the centres of that last state.
     """
+    # relaxing to overlaps below tol at s_to (1 + 2.5 tol) leaves none at s_to: no slow
+    # tail of the minimisation towards zero overlap is needed
+    s_to = s_to * (1.0 + 2.5 * prm.tol_end)
+    s_from = min(s_from, s_to)
     s = s_from
     s_ok = None
     snap = None
     ds = prm.ds_start
     while True:
         final = s >= s_to
-        st = eng.minimise(s, prm.tol_final if final else prm.tol_stage, prm.max_stage_iter)
+        st = eng.minimise(s, prm.tol_end if final else prm.tol_stage, prm.max_stage_iter)
         stages.append(st)
         if st.status == K.CONVERGED:
             s_ok, snap = s, eng.snapshot()
@@ -309,3 +314,56 @@ def grow(eng: Engine, s_from: float, s_to: float, prm: Protocol,
         s = s_ok * (1.0 + ds) ** (1.0 / 3.0)
         if final is False and s > s_to:
             s = s_to
+
+
+@dataclasses.dataclass
+class JamResult:
+    scale: float            # largest overlap-free scale of the jammed centres
+    pressure_scale: float   # scale of the last (overlapped, balanced) minimisation
+    stages: list
+
+
+def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
+        progress: Callable[[float], None] | None = None) -> JamResult:
+    """Jam the spheres from above: minimise at a scale where they overlap (forces
+    balance at a finite pressure), then lower the scale by ``relax_factor`` times the
+    mean relative overlap and minimise again, until the largest relative overlap of the
+    balanced state is below ``prm.jam_goal``. A step that does not balance within
+    ``prm.jam_stage_iter`` iterations is taken as it is (the overlap-free scale below is
+    exact for any centres). The engine then holds the centres at the largest
+    overlap-free scale ``s (1 - max overlap)`` of the last balanced state (O'Hern et al.
+    2003, Sec. II: the jamming point is where the energy of the minimum vanishes).
+    """
+    s = s_from
+    best = None
+    first = True
+    while True:
+        ratio = prm.jam_ratio_first if first else prm.jam_ratio
+        first = False
+        st = eng.minimise(s, prm.tol_final, prm.jam_stage_iter, ratio)
+        stages.append(st)
+        if st.status == K.CONVERGED:            # unjammed: not dense enough yet
+            if best is not None and best[0] >= s * (1.0 - prm.tol_final):
+                break
+            if best is not None:
+                # went below the jamming point: the overlap-free state is here
+                eng.scale = s
+                return JamResult(s, s, stages)
+            s *= (1.0 + prm.over_compression) ** (1.0 / 3.0)
+            continue
+        mean = math.sqrt(float(eng.stats[2]) / max(float(eng.stats[3]), 1.0))
+        worst = float(eng.stats[1]) if eng.sdf is None else eng.max_overlap(s)
+        s_in = s * (1.0 - worst)
+        if best is None or s_in > best[0]:
+            best = (s_in, eng.snapshot())
+        if progress is not None:
+            progress(s_in)
+        if worst < prm.jam_goal:
+            break
+        mean_rel = mean / (2.0 * float(np.mean(eng.rs)))
+        s *= 1.0 - prm.jam_relax * mean_rel
+    s_in, snap = best
+    eng.restore(snap)
+    eng.scale = s_in
+    return JamResult(s_in, s, stages)
+
