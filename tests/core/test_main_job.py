@@ -8,7 +8,7 @@ import pytest
 import porosim
 from porosim.cli import DEFAULT_SCENE, main
 from porosim.config import expand_variants
-from porosim.scene import load_toml
+from porosim.config import load_toml
 
 
 def _default():

@@ -13,7 +13,7 @@ from scipy.spatial import cKDTree
 
 import porosim
 from porosim import units
-from porosim.domain import as_points
+from porosim.validate import as_points
 from porosim.errors import PackingError, ParameterError
 
 UM = units.um
