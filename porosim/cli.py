@@ -74,6 +74,7 @@ def _run_case(label: str, config: dict, out: Path, progress: bool, tag: str) -> 
         if "permeability" in row and len(scene.packing):
             row["kozeny_carman"] = _kozeny_carman(scene.packing)
             row["_units"]["kozeny_carman"] = "m2"
+        row["_result"] = ds
     row["_packing"] = scene.packing
     row["wall_time"] = time.perf_counter() - start
     return row
@@ -89,8 +90,9 @@ def _kozeny_carman(p) -> float:
 
 
 def _write_plots(rows: dict[str, dict], out: Path) -> None:
-    """permeability.png (k against solid fraction, Kozeny-Carman beside it) and bed.png (a
-    slab of the densest bed: the spheres cut by the mid-plane y = L/2)."""
+    """permeability.png (k against solid fraction, Kozeny-Carman beside it), bed.png (a
+    slab of the densest bed: the spheres cut by the mid-plane y = L/2) and the flow through
+    the densest bed (densest_flow_slice.png, and densest_flow.png with PyVista)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -145,10 +147,16 @@ def _write_plots(rows: dict[str, dict], out: Path) -> None:
         fig.savefig(out / "bed.png", dpi=120)
         plt.close(fig)
         print(f"wrote {out / 'bed.png'}")
+    flowing = [r for r in rows.values() if "velocity" in getattr(r.get("_result"), "data_vars", {})]
+    if flowing:
+        from .plot import write_pictures
+        densest = max(flowing, key=lambda r: r["volume_fraction"])
+        for path in write_pictures(densest["_result"], out / "densest.nc"):
+            print(f"wrote {path}")
 
 
 def _write_summary(rows: dict[str, dict], references: dict[str, dict], out: Path) -> None:
-    """Table (markdown + netCDF) and a bar chart comparing the variants' scalar results."""
+    """Table (markdown + netCDF) of the variants' scalar results beside their references."""
     import numpy as np
     import xarray as xr
     from .io import write_result
@@ -177,25 +185,6 @@ def _write_summary(rows: dict[str, dict], references: dict[str, dict], out: Path
     lines += [""] + notes if notes else []
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
-    compared = [n for n in names if any(n in r for r in references.values())]
-    if compared:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        fig, axes = plt.subplots(1, len(compared), figsize=(5 * len(compared), 3.6), squeeze=False)
-        x = np.arange(len(labels))
-        for ax, n in zip(axes[0], compared):
-            ax.bar(x - 0.2, ds[n].values, 0.4, label="porosim")
-            ax.bar(x + 0.2, ds[f"{n}_reference"].values, 0.4, label="reference")
-            ax.set_xticks(x, labels, rotation=15)
-            if np.nanmax(ds[n].values) > 20 * np.nanmin(ds[n].values):
-                ax.set_yscale("log")
-            ax.set_ylabel(f"{n} ({units.get(n, '')})")
-            ax.legend()
-        fig.tight_layout()
-        fig.savefig(out / "summary.png", dpi=120)
-        plt.close(fig)
-        print(f"wrote {out / 'summary.png'}")
 
 
 def cmd_run(args: argparse.Namespace) -> int:

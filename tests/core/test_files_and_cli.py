@@ -131,7 +131,7 @@ def test_cli_variants_write_a_summary(tmp_path, capsys):
         summary = porosim.open_result(tmp_path / "o" / "summary.nc")
         assert summary["spheres"].values.tolist() == [2.0, 3.0]
         assert np.isnan(summary["spheres_reference"].values[0]) and summary["spheres_reference"].values[1] == 3
-        assert (tmp_path / "o" / "summary.png").exists()
+        assert (tmp_path / "o" / "summary.md").exists() and not (tmp_path / "o" / "summary.png").exists()
         assert len(Packing.read(tmp_path / "o" / "packing_three.nc")) == 3
     finally:
         porosim.registry.unregister("packers", "line")

@@ -57,7 +57,7 @@ def small_run(tmp_path_factory):
 
 
 def test_main_job_writes_the_plots_and_the_summary(small_run):
-    for name in ("permeability.png", "bed.png", "summary.png", "summary.md", "summary.nc"):
+    for name in ("permeability.png", "bed.png", "densest_flow_slice.png", "summary.md", "summary.nc"):
         assert (small_run / name).stat().st_size > 0
     s = porosim.open_result(small_run / "summary.nc")
     labels = list(s["variant"].values)
