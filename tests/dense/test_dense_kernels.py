@@ -56,7 +56,7 @@ def test_forces_match_all_pairs(seed, n, per, phi):
     start, nbr = build(x, r, L, per, 0.1)
     F = np.zeros((n, 3))
     stats = np.zeros(5)
-    K.forces(x, r, start, nbr, L, per, wall, *NO_PLANES, F, stats)
+    K.forces(x, r, start, nbr, K.Cell(L, per, wall), K.Planes(*NO_PLANES), F, stats)
     F2, U2, worst2, nc2 = naive.forces(x, r, L, per, wall)
     np.testing.assert_allclose(F, F2, rtol=1e-10, atol=1e-12)
     assert stats[0] == pytest.approx(U2, rel=1e-10, abs=1e-14)
@@ -79,7 +79,7 @@ def test_plane_boundary_matches_twin(seed, n):
     start, nbr = np.zeros(n + 1, np.int64), np.zeros(0, np.int64)      # no pairs
     F = np.zeros((n, 3))
     stats = np.zeros(5)
-    K.forces(x, r, start, nbr, L, per, np.zeros(3, bool), bidx, bg0, bn, bx0, F, stats)
+    K.forces(x, r, start, nbr, K.Cell(L, per, np.zeros(3, bool)), K.Planes(bidx, bg0, bn, bx0), F, stats)
     F2, U2, worst2, nc2 = naive.plane_forces(x, r, bidx, bg0, bn, bx0)
     np.testing.assert_allclose(F, F2, rtol=1e-12, atol=1e-14)
     assert stats[0] == pytest.approx(U2, abs=1e-14) and stats[3] == nc2

@@ -191,10 +191,11 @@ class Engine:
         self.bg0, self.bn, self.bx0 = np.ascontiguousarray(g[0]), np.ascontiguousarray(grad), x0
 
     def _relax(self, max_iter: int, tol: float, jam_ratio: float, budget2: float):
-        return K.relax(self.x, self.v, self.F, self.inv_m, self.rs, self.start, self.nbr,
-                       self.L, self.per, self.wall, self.cand, self.bg0, self.bn, self.bx0,
-                       self.xref, budget2, self.fire, self.fire_n, DT_MAX, max_iter, tol,
-                       jam_ratio, self.stats)
+        return K.relax(K.Motion(self.x, self.v, self.F, self.inv_m), self.rs,
+                       K.Verlet(self.start, self.nbr, self.xref, float(budget2)),
+                       K.Cell(self.L, self.per, self.wall),
+                       K.Planes(self.cand, self.bg0, self.bn, self.bx0),
+                       K.Fire(self.fire, self.fire_n, DT_MAX), max_iter, tol, jam_ratio, self.stats)
 
     # --- minimisation ---------------------------------------------------------------
     def minimise(self, scale: float, tol: float, max_iter: int,

@@ -19,9 +19,17 @@ et al. 2020, Comput. Mater. Sci. 175, 109584, Algorithm 2).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numba as nb
 import numpy as np
+
+# the records the kernels take (numba types a namedtuple of arrays and scalars statically)
+Cell = namedtuple("Cell", "L per wall")                  # box lengths, periodic and wall axes
+Planes = namedtuple("Planes", "idx g0 normal x0")        # tangent planes of a generic boundary
+Motion = namedtuple("Motion", "x v F inv_m")             # FIRE's positions, velocities, forces
+Verlet = namedtuple("Verlet", "start nbr xref budget2")  # half list, its reference positions
+Fire = namedtuple("Fire", "state counter dt_max")        # FIRE's adaptive state
 
 # status codes of _relax
 CONVERGED = 0   # every relative overlap below the tolerance
@@ -179,10 +187,11 @@ def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def forces(x, rs, start, nbr, L, per, wall, bidx, bg0, bn, bx0, F, stats):
+def forces(x, rs, start, nbr, cell, planes, F, stats):
     """Harmonic soft-sphere forces into ``F`` (N, 3) (overwritten).
 
-    ``wall[a]`` puts plane walls at 0 and ``L[a]`` on axis ``a``. A generic boundary is
+    ``cell`` is a :data:`Cell`, ``planes`` :data:`Planes` (``idx, g0, normal, x0``:
+    ``bidx, bg0, bn, bx0`` below). ``wall[a]`` puts plane walls at 0 and ``L[a]`` on axis ``a``. A generic boundary is
     given by its tangent planes near the spheres ``bidx``: the signed distance of sphere
     ``bidx[k]`` is taken as ``bg0[k] + bn[k] . (x - bx0[k])`` (its value and unit
     gradient at ``bx0[k]``; the driver refreshes them). ``stats`` (5,) gets
@@ -190,6 +199,8 @@ def forces(x, rs, start, nbr, L, per, wall, bidx, bg0, bn, bx0, F, stats):
     rs_i), the sum of squared contact forces, the number of contacts and the sum of
     squared net forces.
     """
+    L, per, wall = cell
+    bidx, bg0, bn, bx0 = planes
     n = x.shape[0]
     U = 0.0
     worst = 0.0
@@ -375,26 +386,30 @@ def max_disp2(x, xref, L, per):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def relax(x, v, F, inv_m, rs, start, nbr, L, per, wall, bidx, bg0, bn, bx0, xref, budget2,
-          fire, fire_n, dt_max, max_iter, tol, jam_ratio, stats):
+def relax(motion, rs, verlet, cell, planes, fire, max_iter, tol, jam_ratio, stats):
     """FIRE iterations until converged, jammed, the list needs rebuilding or ``max_iter``.
 
     ``tol`` bounds the largest relative overlap of a converged state. Jammed: the rms net
     force is below ``jam_ratio`` times the rms contact force (a mechanically balanced
     state with overlaps). ``budget2`` is the squared displacement allowed since ``xref``
     before the Verlet list is stale. Returns ``(status, iterations)``; ``stats`` as in
-    :func:`forces`, at the last ``x`` checked.
+    :func:`forces`, at the last ``x`` checked. The records: :data:`Motion`,
+    :data:`Verlet`, :data:`Cell`, :data:`Planes`, :data:`Fire`.
     """
+    x, v, F, inv_m = motion
+    start, nbr, xref, budget2 = verlet
+    L, per, _ = cell
+    fire_state, fire_n, dt_max = fire
     n = x.shape[0]
     for it in range(max_iter + 1):
-        forces(x, rs, start, nbr, L, per, wall, bidx, bg0, bn, bx0, F, stats)
+        forces(x, rs, start, nbr, cell, planes, F, stats)
         if stats[1] < tol:
             return CONVERGED, it
         if stats[3] > 0 and stats[4] / n < jam_ratio * jam_ratio * stats[2] / stats[3]:
             return JAMMED, it
         if it == max_iter:
             break
-        fire_step(x, v, F, inv_m, fire, fire_n, dt_max)
+        fire_step(x, v, F, inv_m, fire_state, fire_n, dt_max)
         if max_disp2(x, xref, L, per) > budget2:
             return REBUILD, it + 1
     return MAX_ITER, max_iter
