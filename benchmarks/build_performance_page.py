@@ -12,7 +12,7 @@ import platform
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-ORDER = ["rsa", "grid-compact", "3drsp", "lbm", "thermal"]
+ORDER = ["rsa", "dense", "grid-compact", "3drsp", "filter", "lbm", "thermal", "contacts", "analysis"]
 
 
 def main() -> None:
