@@ -305,6 +305,7 @@ def test_any_grid_gives_one_cell_per_case_with_its_own_key(knobs, seeds):
 
 def test_the_cost_plot_of_errors_that_are_all_zero_says_so(tmp_path):
     ds = study.sweep(lambda n, seed: {"x": 1.0}, {"n": [1, 2, 3]}, reference={"n": 3})  # every error is 0
+    ds["wall_time"][:] = [[1.0], [2.0], [3.0]]  # measured times of ~1e-5 s would decide by noise
     assert (ds["error"] == 0).all() and study.summary(ds).startswith("n=1 reaches 1 % fastest")
     ax = study.plot(ds).axes[0]
     assert ax.get_xscale() == "linear" and "no finished case with an error above 0" in [t.get_text() for t in ax.texts]
