@@ -37,7 +37,7 @@ AXES = ("x", "y", "z")
 
 
 @numba.njit(cache=True, inline="always")
-def _wrap(i, n, periodic):
+def wrap_index(i, n, periodic):
     """Index i on an axis of n cells: wrapped when periodic, else -1 when outside."""
     if periodic:
         return i % n
@@ -45,7 +45,7 @@ def _wrap(i, n, periodic):
 
 
 @numba.njit(cache=True, inline="always")
-def _span(c, r):
+def cell_span(c, r):
     """First and last cell index whose centre may lie within r of c."""
     return math.floor(c - r - 0.5), math.ceil(c + r - 0.5)
 
@@ -57,14 +57,14 @@ def _voxelise(centres, radii, shape, periodic, solid):
         cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
         r = radii[s]
         r2 = r * r
-        (x0, x1), (y0, y1), (z0, z1) = _span(cx, r), _span(cy, r), _span(cz, r)
+        (x0, x1), (y0, y1), (z0, z1) = cell_span(cx, r), cell_span(cy, r), cell_span(cz, r)
         for k in range(z0, z1 + 1):
-            kw = _wrap(k, nz, periodic[2])
+            kw = wrap_index(k, nz, periodic[2])
             if kw < 0:
                 continue
             dz = k + 0.5 - cz
             for j in range(y0, y1 + 1):
-                jw = _wrap(j, ny, periodic[1])
+                jw = wrap_index(j, ny, periodic[1])
                 if jw < 0:
                     continue
                 dy = j + 0.5 - cy
@@ -77,7 +77,7 @@ def _voxelise(centres, radii, shape, periodic, solid):
                 a0 = max(x0, math.floor(cx - h - 0.5) - 1)
                 a1 = min(x1, math.ceil(cx + h - 0.5) + 1)
                 for i in range(a0, a1 + 1):
-                    iw = _wrap(i, nx, periodic[0])
+                    iw = wrap_index(i, nx, periodic[0])
                     if iw < 0:
                         continue
                     dx = i + 0.5 - cx
@@ -100,14 +100,14 @@ def _fractions(centres, radii, shape, periodic, samples, frac):
         r2 = r * r
         rin2 = (r - hd) * (r - hd) if r > hd else -1.0
         rout2 = (r + hd) * (r + hd)
-        (x0, x1), (y0, y1), (z0, z1) = _span(cx, r + 0.5), _span(cy, r + 0.5), _span(cz, r + 0.5)
+        (x0, x1), (y0, y1), (z0, z1) = cell_span(cx, r + 0.5), cell_span(cy, r + 0.5), cell_span(cz, r + 0.5)
         for k in range(z0, z1 + 1):
-            kw = _wrap(k, nz, periodic[2])
+            kw = wrap_index(k, nz, periodic[2])
             if kw < 0:
                 continue
             dz = k + 0.5 - cz
             for j in range(y0, y1 + 1):
-                jw = _wrap(j, ny, periodic[1])
+                jw = wrap_index(j, ny, periodic[1])
                 if jw < 0:
                     continue
                 dy = j + 0.5 - cy
@@ -118,7 +118,7 @@ def _fractions(centres, radii, shape, periodic, samples, frac):
                 a0 = max(x0, math.floor(cx - h - 0.5) - 1)
                 a1 = min(x1, math.ceil(cx + h - 0.5) + 1)
                 for i in range(a0, a1 + 1):
-                    iw = _wrap(i, nx, periodic[0])
+                    iw = wrap_index(i, nx, periodic[0])
                     if iw < 0:
                         continue
                     dx = i + 0.5 - cx

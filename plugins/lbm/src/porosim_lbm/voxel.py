@@ -14,23 +14,9 @@ import math
 import numba
 import numpy as np
 
-from porosim.image import voxelise  # noqa: F401  (the core's public voxelisation)
+from porosim.image import cell_span, voxelise, wrap_index  # noqa: F401  (the core's voxel grid)
 
 from .lattice import C
-
-
-@numba.njit(cache=True, inline="always")
-def _wrap(i, n, periodic):
-    """Index i on an axis of n cells: wrapped when periodic, else -1 when outside."""
-    if periodic:
-        return i % n
-    return i if 0 <= i < n else -1
-
-
-@numba.njit(cache=True, inline="always")
-def _box(c, r):
-    """First and last cell index whose centre may lie within r of c."""
-    return math.floor(c - r - 0.5), math.ceil(c + r - 0.5)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -44,7 +30,7 @@ def _link_fractions(centres, radii, shape, periodic, fluid, keys, npad, sy, sz, 
         cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
         r = radii[s]
         r2 = r * r
-        (x0, x1), (y0, y1), (z0, z1) = _box(cx, r), _box(cy, r), _box(cz, r)
+        (x0, x1), (y0, y1), (z0, z1) = cell_span(cx, r), cell_span(cy, r), cell_span(cz, r)
         for k in range(z0, z1 + 1):
             for j in range(y0, y1 + 1):
                 for i in range(x0, x1 + 1):
@@ -58,9 +44,9 @@ def _link_fractions(centres, radii, shape, periodic, fluid, keys, npad, sy, sz, 
                         a = i + cvec[q, 0]
                         b = j + cvec[q, 1]
                         c = k + cvec[q, 2]
-                        aw = _wrap(a, nx, periodic[0])
-                        bw = _wrap(b, ny, periodic[1])
-                        cw = _wrap(c, nz, periodic[2])
+                        aw = wrap_index(a, nx, periodic[0])
+                        bw = wrap_index(b, ny, periodic[1])
+                        cw = wrap_index(c, nz, periodic[2])
                         if aw < 0 or bw < 0 or cw < 0:
                             continue
                         if not fluid[cw, bw, aw]:
