@@ -13,7 +13,8 @@ exceeds r. A failure lowers the cap to r; a sphere leaves the front once its cap
 ``r_low`` (the 0.1 % quantile of the law); radii below ``r_low`` are tried at 64 random
 front spheres and lower no cap. A radius that finds no place "fits nowhere" and is
 discarded (the paper's rule) or, with ``correct_bias``, deferred and retried first. The
-whole search for one radius is one numba call (``_kernels._place``). Caps are a
+search for one radius is ``_kernels._place``, and a whole stage one numba call
+(``_grow._grow``, resumed when it needs Python), so a radius costs no Python. Caps are a
 heuristic bound (spheres are only added, so pockets only shrink, but a smaller radius
 can fail where a larger one would fit, at another tangency).
 """
@@ -24,6 +25,7 @@ import math
 
 import numpy as np
 
+from . import _grow as G
 from . import _kernels as K
 
 TINY = 1e-10      # wall margin and allowed overlap, in units of the mean radius
@@ -168,125 +170,98 @@ class Engine:
         return True
 
     # --- one stage --------------------------------------------------------------------
-    def grow(self, front, draw, rng, *, req=None, goal=None, on_place=None,
-             r_low=0.0, max_failures=1000, correct_bias=False, max_deferred=20):
-        """Run one fill stage.
+    def grow(self, front, draw, rng, *, req=None, goal=None, covered=0.0, r_low=0.0,
+             max_failures=1000, correct_bias=False, max_deferred=20):
+        """Run one fill stage (one call of the kernel ``_grow._grow``, resumed whenever it
+        needs Python: radii, uniforms, room, the exact inside test).
 
         front : indices of the spheres new ones may be tangent to at first; every
             placed sphere joins it.
-        draw : callable () -> radius.
-        goal : callable () -> bool, True when the stage's goal is reached.
-        on_place : callable (index) -> None, told of every placed sphere.
+        draw : a :class:`~._stages.Draw` (the kernel reads its block of radii).
+        goal : None, ("area", A) or ("volume", V): the stage ends once the area of the
+            placed spheres' great circles plus ``covered`` reaches A (m2), or once the
+            engine's solid volume reaches V (m3).
 
-        Returns a dict: placed, discarded, deferred (left), stop reason.
+        Returns a dict: placed, discarded, deferred (left), stop reason, covered (m2).
         """
         nb = 121
         lo_r = max(r_low, 1e-6 * self.rbar)
         edges = lo_r * np.geomspace(1.0, max(20.0 * self.rbar / lo_r, 2.0), nb - 1)
         m = max(len(self.rad), 16)
-        st = {"cap": np.full(m, np.inf), "where_b": np.full(m, -1, np.int64),
-              "where_k": np.full(m, -1, np.int64), "members": np.zeros((nb, m), np.int32),
-              "counts": np.zeros(nb, np.int64)}
-        placed = discarded = failures = 0
-        deferred: list[float] = []
+        fr = K.Front(edges, np.full(m, np.inf), np.zeros((nb, m), np.int32),
+                     np.zeros(nb, np.int64), np.full(m, -1, np.int64), np.full(m, -1, np.int64),
+                     float(r_low))
         maxout = 8 if self.inside is not None else 1
-        us = rng.random(8192)
         ui = np.zeros(1, np.int64)
+        draws = K.Draws(rng.random(8192), ui, self.nat)
         reg = self.region(req)
-        draws = K.Draws(us, ui, self.nat)
-
-        def front_record():
-            return K.Front(edges, st["cap"], st["members"], st["counts"], st["where_b"],
-                           st["where_k"], float(r_low))
-
-        fr = front_record()
         for i in front:
             K._put(int(i), nb - 1, fr)
         if self.out.shape[0] != maxout:
             self.out = np.empty((maxout, 3))
-
-        def ensure(m_needed):
-            m = len(st["cap"])
-            if m_needed <= m:
-                return
-            grow = max(m, m_needed - m)
-            st["cap"] = np.concatenate([st["cap"], np.full(grow, np.inf)])
-            st["where_b"] = np.concatenate([st["where_b"], np.full(grow, -1, np.int64)])
-            st["where_k"] = np.concatenate([st["where_k"], np.full(grow, -1, np.int64)])
-            mem = np.zeros((nb, m + grow), np.int32)
-            mem[:, :m] = st["members"]
-            st["members"] = mem
-
-        fixed = (tuple(reg), tuple(self.tol))
-
-        def place(r):
-            nonlocal draws
-            while True:
-                fr = front_record()
-                status, i, k = K._place_call(float(r), tuple(fr), tuple(draws),
-                                             tuple(self.spheres()), *fixed, tuple(self.local),
-                                             self.out)
-                if status == -2:
-                    ui[0] = 0
-                    draws = K.Draws(rng.random(8192), ui, self.nat)
-                    continue
-                if status == -1:
-                    self._lbuf *= 2
-                    self._alloc_local()
-                    continue
-                if status == 0:
-                    return False
-                cands = self.out[:k]
-                if self.inside is not None:
-                    cands = cands[self.inside(cands, np.full(len(cands), r))]
-                    if len(cands) == 0:
-                        K._fail(i, float(r), fr)
-                        continue
-                j = self.add(cands[0], r)
-                ensure(j + 1)
-                st["cap"][j] = np.inf
-                K._put(j, nb - 1, front_record())
-                if on_place is not None:
-                    on_place(j)
-                return True
-
-        def front_size():
-            return int(st["counts"].sum())
-
-        reason = "goal"
+        kind, target = (G.NO_GOAL, 0.0) if goal is None else \
+            ({"area": G.AREA_GOAL, "volume": G.VOLUME_GOAL}[goal[0]], float(goal[1]))
+        rules = G.Rules(kind, target, int(max_failures), bool(correct_bias), int(max_deferred),
+                        self.inside is not None, 2.0, 3.0)
+        stage = G.Stage(np.zeros(11, np.int64), np.array([0.0, self.solid, covered, self.rmax]),
+                        np.empty(int(max_deferred) + 1))
+        ist, fst = stage.ist, stage.fst
         while True:
-            if goal is not None and goal():
-                reason = "goal"
+            ist[G.N] = self.n
+            status = G._grow(stage, rules, fr, draws, draw_record(draw), self.spheres(), reg,
+                             self.tol, self.local, self.out)
+            self.n = int(ist[G.N])
+            self.solid = float(fst[G.SOLID])
+            self.rmax = float(fst[G.RMAX])
+            if status == G.DONE:
                 break
-            if front_size() == 0:
-                reason = "front exhausted"
-                break
-            if correct_bias and deferred:
-                done = False
-                for q, rr in enumerate(deferred):
-                    if place(rr):
-                        deferred.pop(q)
-                        placed += 1
-                        failures = 0
-                        done = True
-                        break
-                if done:
-                    continue
-                if len(deferred) >= max_deferred:
-                    reason = "deferred radii do not fit"
-                    break
-            r = draw()
-            if place(r):
-                placed += 1
-                failures = 0
-            else:
-                failures += 1
-                if correct_bias:
-                    deferred.append(r)
+            if status == G.NEED_RADII:
+                draw.refill()
+            elif status == G.NEED_UNIFORMS:
+                ui[0] = 0
+                draws = K.Draws(rng.random(8192), ui, self.nat)
+            elif status == G.NEED_LOCAL:
+                self._lbuf *= 2
+                self._alloc_local()
+            elif status == G.NEED_ROOM:
+                fr = self._room(fr)
+            elif status == G.CHECK:
+                r = float(stage.deferred[ist[G.Q]] if ist[G.FROM] == G.DEFER else fst[G.R])
+                cands = self.out[:ist[G.NOUT]]
+                cands = cands[self.inside(cands, np.full(len(cands), r))]
+                if len(cands) == 0:
+                    K._fail(int(ist[G.FRONT_I]), r, fr)
+                    ist[G.PHASE] = ist[G.FROM]
                 else:
-                    discarded += 1
-                if failures >= max_failures:
-                    reason = "no further sphere fits"
-                    break
-        return {"placed": placed, "discarded": discarded, "deferred": len(deferred),
-                "stop": reason}
+                    self.out[0] = cands[0]
+                    ist[G.PHASE] = G.COMMIT
+        return {"placed": int(ist[G.PLACED]), "discarded": int(ist[G.DISCARDED]),
+                "deferred": int(ist[G.NDEF]), "stop": G.REASONS[ist[G.REASON]],
+                "covered": float(fst[G.COVERED])}
+
+    def _room(self, fr):
+        """Grow whatever is full for the next sphere: the sphere arrays (doubled), the
+        front's per-sphere arrays, the cell list (twice the members per cell)."""
+        if self.n == len(self.rad):
+            cap = 2 * len(self.rad)
+            self.pos = np.concatenate([self.pos, np.empty((cap - self.n, 3))])
+            self.rad = np.concatenate([self.rad, np.empty(cap - self.n)])
+        m = len(fr.cap)
+        if self.n >= m:
+            grow = max(m, self.n + 1 - m)
+            mem = np.zeros((fr.members.shape[0], m + grow), np.int32)
+            mem[:, :m] = fr.members
+            fr = fr._replace(cap=np.concatenate([fr.cap, np.full(grow, np.inf)]),
+                             where_b=np.concatenate([fr.where_b, np.full(grow, -1, np.int64)]),
+                             where_k=np.concatenate([fr.where_k, np.full(grow, -1, np.int64)]),
+                             members=mem)
+        if self.ccount.max() >= self.cells.shape[1]:
+            grown = np.full((len(self.cells), 2 * self.cells.shape[1]), -1, np.int64)
+            grown[:, :self.cells.shape[1]] = self.cells
+            self.cells = grown
+        return fr
+
+
+def draw_record(draw) -> G.Radii:
+    """The block of radii of a :class:`~._stages.Draw` as the stage kernel takes it."""
+    return G.Radii(draw.buf, draw.kd)

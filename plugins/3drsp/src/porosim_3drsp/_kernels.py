@@ -550,25 +550,17 @@ def _place(r, front, draws, sph, reg, tol, loc, out):
 
 
 @numba.njit(cache=True)
-def _place_call(r, front, draws, sph, reg, tol, loc, out):
-    """:func:`_place` called from Python, with each record passed as ``tuple(record)``.
-
-    numba types a plain tuple in C but a namedtuple in Python; this entry point is called
-    once per radius, where that would cost more than the search (measured: dispatch of
-    the six records took about twice that of 34 plain arguments). The records are
-    rebuilt by name here, at no cost.
-    """
-    return _place(r, Front(*front), Draws(*draws), Spheres(*sph), Region(*reg),
-                  Tolerances(*tol), Local(*loc), out)
-
-
-@numba.njit(cache=True)
 def _attempt_call(i, r, start, sph, reg, tol, loc, out):
-    """:func:`_attempt` called from Python, records passed as tuples (see :func:`_place_call`)."""
+    """:func:`_attempt` called from Python, with each record passed as ``tuple(record)``.
+
+    numba types a plain tuple in C but a namedtuple in Python (measured: dispatch of the
+    records took about twice that of 34 plain arguments); the records are rebuilt by
+    name here, at no cost. (A fill stage calls no kernel per radius: ``_grow._grow``.)
+    """
     return _attempt(i, r, start, Spheres(*sph), Region(*reg), Tolerances(*tol), Local(*loc), out)
 
 
 @numba.njit(cache=True)
 def _is_free_call(x, r, sph, reg, tol, loc):
-    """:func:`_is_free` called from Python, records passed as tuples (see :func:`_place_call`)."""
+    """:func:`_is_free` called from Python, records passed as tuples (see :func:`_attempt_call`)."""
     return _is_free(x, r, Spheres(*sph), Region(*reg), Tolerances(*tol), Local(*loc))

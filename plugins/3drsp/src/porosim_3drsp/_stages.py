@@ -29,21 +29,31 @@ def contact_tolerance(contact, rbar):
 
 
 class Draw:
-    """Radii from the law, drawn in blocks (the Generator is called once per block)."""
+    """Radii from the law, drawn in blocks (the Generator is called once per block).
+
+    ``kd`` holds the next radius of ``buf`` to use and the number drawn; the stage kernel
+    (``_grow._grow``) reads and advances them too, and asks for :meth:`refill`."""
 
     def __init__(self, law, rng, block=4096):
         self.law, self.rng, self.block = law, rng, block
         self.buf = np.empty(0)
-        self.k = 0
-        self.drawn = 0
+        self.kd = np.zeros(2, np.int64)
+
+    @property
+    def drawn(self) -> int:
+        return int(self.kd[1])
+
+    def refill(self):
+        self.buf = np.asarray(self.law.sample(self.block, self.rng), float)
+        self.kd[0] = 0
 
     def __call__(self) -> float:
-        if self.k >= len(self.buf):
-            self.buf = np.asarray(self.law.sample(self.block, self.rng), float)
-            self.k = 0
-        self.k += 1
-        self.drawn += 1
-        return float(self.buf[self.k - 1])
+        if self.kd[0] >= len(self.buf):
+            self.refill()
+        k = int(self.kd[0])
+        self.kd[0] = k + 1
+        self.kd[1] += 1
+        return float(self.buf[k])
 
 
 def _box_walls(lo, hi, periodic):
@@ -165,14 +175,10 @@ def fill_method1(lo, hi, law, rng, *, face_goal, body_goal, contact, parent, obs
             coverage[name] = covered[0] / area
             continue
 
-        def on_place(j, covered=covered):
-            covered[0] += math.pi * eng.rad[j] ** 2
-            stage.append(FACE)
-
-        res = eng.grow(near, draw, rng, req=[(kind, idx)],
-                       goal=lambda covered=covered, area=area: covered[0] >= face_goal * area,
-                       on_place=on_place, **grow_kw(FACE_PATIENCE))
-        coverage[name] = covered[0] / area
+        res = eng.grow(near, draw, rng, req=[(kind, idx)], goal=("area", face_goal * area),
+                       covered=covered[0], **grow_kw(FACE_PATIENCE))
+        stage.extend([FACE] * res["placed"])
+        coverage[name] = res.pop("covered") / area
         report["stages"][f"face {name}"] = res
     # curved faces of a domain known only by its signed distance (e.g. a cylinder's side)
     if domain is not None and inside is not None:
@@ -189,9 +195,9 @@ def fill_method1(lo, hi, law, rng, *, face_goal, body_goal, contact, parent, obs
             report["stages"][f"face {name}"] = res
     report["face_coverage"] = coverage
     # volume
-    res = eng.grow(np.arange(eng.n), draw, rng,
-                   goal=lambda: eng.solid >= body_goal * volume,
-                   on_place=lambda j: stage.append(VOLUME), **grow_kw())
+    res = eng.grow(np.arange(eng.n), draw, rng, goal=("volume", body_goal * volume), **grow_kw())
+    res.pop("covered")
+    stage.extend([VOLUME] * res["placed"])
     report["stages"]["volume"] = res
     report["radii_drawn"] = draw.drawn
     report["attempts"] = eng.attempts
@@ -275,23 +281,20 @@ def fill_method2(lengths, law, rng, *, face_goal, body_goal, contact, parent,
         area = float(np.prod(np.delete(L, a)))
         covered = [float(np.sum(math.pi * eng.rad[on] ** 2))]
 
-        def on_place(j, covered=covered):
-            covered[0] += math.pi * eng.rad[j] ** 2
-            stage.append(FACE)
-
-        res = eng.grow(on, draw, rng, req=[(3, a)],
-                       goal=lambda covered=covered, area=area: covered[0] >= face_goal * area,
-                       on_place=on_place, r_low=r_low,
+        res = eng.grow(on, draw, rng, req=[(3, a)], goal=("area", face_goal * area),
+                       covered=covered[0], r_low=r_low,
                        max_failures=FACE_PATIENCE * max_failures,
                        correct_bias=correct_bias, max_deferred=max_deferred)
-        coverage[f"{name}min"] = coverage[f"{name}max"] = covered[0] / area
+        stage.extend([FACE] * res["placed"])
+        coverage[f"{name}min"] = coverage[f"{name}max"] = res.pop("covered") / area
         report["stages"][f"face {name}"] = res
     report["face_coverage"] = coverage
     volume = float(np.prod(L))
-    res = eng.grow(np.arange(eng.n), draw, rng, goal=lambda: eng.solid >= body_goal * volume,
-                   on_place=lambda j: stage.append(VOLUME), r_low=r_low,
-                   max_failures=max_failures, correct_bias=correct_bias,
+    res = eng.grow(np.arange(eng.n), draw, rng, goal=("volume", body_goal * volume),
+                   r_low=r_low, max_failures=max_failures, correct_bias=correct_bias,
                    max_deferred=max_deferred)
+    res.pop("covered")
+    stage.extend([VOLUME] * res["placed"])
     report["stages"]["volume"] = res
     report["radii_drawn"] = draw.drawn
     report["attempts"] = eng.attempts
