@@ -240,10 +240,21 @@ class Packing:
         return contact_graph(self._radii, *self.contact_pairs(tolerance))
 
     def overlaps(self, tolerance: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Pairs ``(i, j, depth)`` that interpenetrate by more than ``tolerance`` (m)."""
+        """Pairs ``(i, j, depth)`` that interpenetrate by more than ``tolerance`` (m).
+
+        A sphere wider than the period of a periodic axis overlaps its own image there: it
+        is listed as the pair ``(i, i, 2 r - period)``.
+        """
         i, j, gap = self.contact_pairs(-float(tolerance))
         keep = gap < -float(tolerance)
-        return i[keep], j[keep], -gap[keep]
+        i, j, depth = i[keep], j[keep], -gap[keep]
+        per = np.asarray(self.domain.periodic, bool)
+        if per.any() and len(self):
+            lo, hi = self.domain.bounds
+            own = 2.0 * self._radii - float(np.min((np.asarray(hi) - np.asarray(lo))[per]))
+            s = np.flatnonzero(own > float(tolerance)).astype(i.dtype)
+            i, j, depth = np.concatenate([i, s]), np.concatenate([j, s]), np.concatenate([depth, own[s]])
+        return i, j, depth
 
     def coordination_numbers(self, tolerance: float | None = None) -> np.ndarray:
         """Number of contacts of each sphere (N,)."""

@@ -14,7 +14,7 @@ exceeds r. A failure lowers the cap to r; a sphere leaves the front once its cap
 front spheres and lower no cap. A radius that finds no place "fits nowhere" and is
 discarded (the paper's rule) or, with ``correct_bias``, deferred and retried first. The
 search for one radius is ``_kernels._place``, and a whole stage one numba call
-(``_grow._grow``, resumed when it needs Python), so a radius costs no Python. Caps are a
+(``_kernels._grow``, resumed when it needs Python), so a radius costs no Python. Caps are a
 heuristic bound (spheres are only added, so pockets only shrink, but a smaller radius
 can fail where a larger one would fit, at another tangency).
 """
@@ -25,7 +25,6 @@ import math
 
 import numpy as np
 
-from . import _grow as G
 from . import _kernels as K
 
 TINY = 1e-10      # wall margin and allowed overlap, in units of the mean radius
@@ -172,7 +171,7 @@ class Engine:
     # --- one stage --------------------------------------------------------------------
     def grow(self, front, draw, rng, *, req=None, goal=None, covered=0.0, r_low=0.0,
              max_failures=1000, correct_bias=False, max_deferred=20):
-        """Run one fill stage (one call of the kernel ``_grow._grow``, resumed whenever it
+        """Run one fill stage (one call of the kernel ``_kernels._grow``, resumed whenever it
         needs Python: radii, uniforms, room, the exact inside test).
 
         front : indices of the spheres new ones may be tangent to at first; every
@@ -199,45 +198,45 @@ class Engine:
             K._put(int(i), nb - 1, fr)
         if self.out.shape[0] != maxout:
             self.out = np.empty((maxout, 3))
-        kind, target = (G.NO_GOAL, 0.0) if goal is None else \
-            ({"area": G.AREA_GOAL, "volume": G.VOLUME_GOAL}[goal[0]], float(goal[1]))
-        rules = G.Rules(kind, target, int(max_failures), bool(correct_bias), int(max_deferred),
+        kind, target = (K.NO_GOAL, 0.0) if goal is None else \
+            ({"area": K.AREA_GOAL, "volume": K.VOLUME_GOAL}[goal[0]], float(goal[1]))
+        rules = K.Rules(kind, target, int(max_failures), bool(correct_bias), int(max_deferred),
                         self.inside is not None, 2.0, 3.0)
-        stage = G.Stage(np.zeros(11, np.int64), np.array([0.0, self.solid, covered, self.rmax]),
+        stage = K.Stage(np.zeros(11, np.int64), np.array([0.0, self.solid, covered, self.rmax]),
                         np.empty(int(max_deferred) + 1))
         ist, fst = stage.ist, stage.fst
         while True:
-            ist[G.N] = self.n
-            status = G._grow(stage, rules, fr, draws, draw_record(draw), self.spheres(), reg,
+            ist[K.N] = self.n
+            status = K._grow(stage, rules, fr, draws, draw_record(draw), self.spheres(), reg,
                              self.tol, self.local, self.out)
-            self.n = int(ist[G.N])
-            self.solid = float(fst[G.SOLID])
-            self.rmax = float(fst[G.RMAX])
-            if status == G.DONE:
+            self.n = int(ist[K.N])
+            self.solid = float(fst[K.SOLID])
+            self.rmax = float(fst[K.RMAX])
+            if status == K.DONE:
                 break
-            if status == G.NEED_RADII:
+            if status == K.NEED_RADII:
                 draw.refill()
-            elif status == G.NEED_UNIFORMS:
+            elif status == K.NEED_UNIFORMS:
                 ui[0] = 0
                 draws = K.Draws(rng.random(8192), ui, self.nat)
-            elif status == G.NEED_LOCAL:
+            elif status == K.NEED_LOCAL:
                 self._lbuf *= 2
                 self._alloc_local()
-            elif status == G.NEED_ROOM:
+            elif status == K.NEED_ROOM:
                 fr = self._room(fr)
-            elif status == G.CHECK:
-                r = float(stage.deferred[ist[G.Q]] if ist[G.FROM] == G.DEFER else fst[G.R])
-                cands = self.out[:ist[G.NOUT]]
+            elif status == K.CHECK:
+                r = float(stage.deferred[ist[K.Q]] if ist[K.FROM] == K.DEFER else fst[K.R])
+                cands = self.out[:ist[K.NOUT]]
                 cands = cands[self.inside(cands, np.full(len(cands), r))]
                 if len(cands) == 0:
-                    K._fail(int(ist[G.FRONT_I]), r, fr)
-                    ist[G.PHASE] = ist[G.FROM]
+                    K._fail(int(ist[K.FRONT_I]), r, fr)
+                    ist[K.PHASE] = ist[K.FROM]
                 else:
                     self.out[0] = cands[0]
-                    ist[G.PHASE] = G.COMMIT
-        return {"placed": int(ist[G.PLACED]), "discarded": int(ist[G.DISCARDED]),
-                "deferred": int(ist[G.NDEF]), "stop": G.REASONS[ist[G.REASON]],
-                "covered": float(fst[G.COVERED])}
+                    ist[K.PHASE] = K.COMMIT
+        return {"placed": int(ist[K.PLACED]), "discarded": int(ist[K.DISCARDED]),
+                "deferred": int(ist[K.NDEF]), "stop": K.REASONS[ist[K.REASON]],
+                "covered": float(fst[K.COVERED])}
 
     def _room(self, fr):
         """Grow whatever is full for the next sphere: the sphere arrays (doubled), the
@@ -262,6 +261,6 @@ class Engine:
         return fr
 
 
-def draw_record(draw) -> G.Radii:
+def draw_record(draw) -> K.Radii:
     """The block of radii of a :class:`~._stages.Draw` as the stage kernel takes it."""
-    return G.Radii(draw.buf, draw.kd)
+    return K.Radii(draw.buf, draw.kd)

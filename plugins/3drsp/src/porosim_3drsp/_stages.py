@@ -32,7 +32,7 @@ class Draw:
     """Radii from the law, drawn in blocks (the Generator is called once per block).
 
     ``kd`` holds the next radius of ``buf`` to use and the number drawn; the stage kernel
-    (``_grow._grow``) reads and advances them too, and asks for :meth:`refill`."""
+    (``_kernels._grow``) reads and advances them too, and asks for :meth:`refill`."""
 
     def __init__(self, law, rng, block=4096):
         self.law, self.rng, self.block = law, rng, block
