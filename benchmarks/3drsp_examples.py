@@ -202,7 +202,8 @@ def section_peer(quick):
             goal = min(max(fill, 0.05), 0.58)
         p = porosim.packer("3drsp-method1", face_goal=0.8, body_goal=goal, contact=0.1).pack(box, WEIBULL, seed=0)
         row.update(n=len(p), time=p.info["wall_time"], fill=p.info["unit_brick_fraction"], goal=goal)
-        s = porosim.packer("3drsp-method1", face_goal=1.0, body_goal=1.0, contact=0.1).pack(box, WEIBULL, seed=0)
+        s = porosim.packer("3drsp-method1", face_goal=1.0, body_goal=1.0, contact=0.1,
+                           allow_partial=True).pack(box, WEIBULL, seed=0)
         row.update(sat_n=len(s), sat_time=s.info["wall_time"], sat_fill=s.info["unit_brick_fraction"])
         rows.append(row)
         print("peer", row, flush=True)

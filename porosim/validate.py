@@ -125,5 +125,24 @@ def as_points(points: Any, name: str = "points") -> np.ndarray:
     return arr
 
 
+def check_inside(packing: Any, packer: str) -> Any:
+    """Return ``packing`` if every sphere lies wholly inside its domain
+    (``Domain.contains``), else raise :class:`~porosim.errors.PackingError` naming the
+    packer, how many spheres are out and the first of them: a packer's last check of its
+    result, so no packer returns impossible geometry."""
+    from .errors import PackingError
+    if len(packing) == 0:
+        return packing
+    inside = np.asarray(packing.domain.contains(packing.positions, packing.radii), bool)
+    if not inside.all():
+        bad = np.flatnonzero(~inside)
+        k = int(bad[0])
+        raise PackingError(
+            f"{packer} produced {len(bad)} of {len(packing)} spheres not inside "
+            f"{packing.domain!r} (first: sphere {k}, centre {packing.positions[k].tolist()} m, "
+            f"radius {float(packing.radii[k])!r} m); this is a bug of the packer")
+    return packing
+
+
 __all__ = ["as_points", "check_real", "check_positive", "check_fraction", "check_int", "check_bool",
-           "check_choice", "check_vector", "check_flags"]
+           "check_choice", "check_vector", "check_flags", "check_inside"]

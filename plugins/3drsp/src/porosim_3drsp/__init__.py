@@ -14,9 +14,9 @@ brick), ``p.info["contact_tolerance"]`` (so ``p.contacts()`` is the paper's cont
 ...), ``p.arrays["brick"]`` and ``p.arrays["stage"]``. See ``docs/plugins/3drsp.md``.
 """
 
-from .packer import Method1Packer, Method2Packer, face_lists, radius_ks
+from .packer import Method1Packer, Method2Packer, PartialPackingWarning, face_lists, radius_ks
 from .tangency import plane_row, solve, sphere_row
 
 __version__ = "0.1.0"
-__all__ = ["Method1Packer", "Method2Packer", "solve", "sphere_row", "plane_row",
+__all__ = ["Method1Packer", "Method2Packer", "PartialPackingWarning", "solve", "sphere_row", "plane_row",
            "face_lists", "radius_ks"]

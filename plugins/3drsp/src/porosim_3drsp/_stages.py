@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from porosim.errors import ParameterError
+
 from ._driver import Engine
 
 CORNER, EDGE, FACE, VOLUME, SEED = 0, 1, 2, 3, 4
@@ -129,7 +131,7 @@ def fill_method1(lo, hi, law, rng, *, face_goal, body_goal, contact, parent, obs
             corner_id[tuple(bits)] = eng.add(x, rbar)
             stage.append(CORNER)
     if not corner_id:
-        _seed_cluster(eng, rbar, rng, stage, inside)
+        _seed_cluster(eng, rbar, rng, stage, inside, domain)
     report["stages"]["corners"] = len(stage)
     # edges: from each corner sphere along the three edges leaving it in +direction
     nedge = 0
@@ -234,17 +236,33 @@ def _surface_gap(eng, kind, idx):
     return np.linalg.norm(x - o[:3], axis=1) - o[3] - r
 
 
-def _seed_cluster(eng, rbar, rng, stage, inside):
-    """Three touching mean-radius spheres at the deepest of some random inside points."""
+def _seed_cluster(eng, rbar, rng, stage, inside, domain=None):
+    """Three touching mean-radius spheres around the first of some random points lying at
+    least 3 r̄ inside the region (from its walls, its excluded balls and, for a domain known
+    by its signed distance, its boundary), so the cluster is inside whatever its turn.
+
+    Raises :class:`~porosim.errors.ParameterError` naming the domain and the size that
+    works when no point is deep enough."""
     span = eng.L
     pts = eng.lo + rng.random((4096, 3)) * span
+    need = 3 * rbar
+    depth = np.minimum(pts - eng.lo, eng.lo + span - pts).min(axis=1)
+    for c in eng.obst:
+        depth = np.minimum(depth, np.linalg.norm(pts - c[:3], axis=1) - c[3])
+    ok = depth > need
     if inside is not None:
-        ok = inside(pts, np.full(len(pts), 3 * rbar))
-    else:
-        ok = np.ones(len(pts), bool)
-    ok &= np.all((pts - eng.lo > 3 * rbar) & (eng.lo + span - pts > 3 * rbar), axis=1)
+        ok &= inside(pts, np.full(len(pts), need))
+        if domain is not None:
+            depth = np.minimum(depth, -domain.signed_distance(pts))
     if not ok.any():
-        raise ValueError("the domain is too small for a seed of three mean-radius spheres")
+        deepest = float(depth.max())
+        where = repr(domain) if domain is not None else f"the region {eng.L.tolist()} m"
+        grow = 1.05 * need / deepest if deepest > 0 else float("inf")
+        raise ParameterError(
+            f"domain={where} is too small for 3drsp-method1 with mean radius {rbar:.4g} m: no "
+            f"mean-radius sphere fits in a corner, and a seed of three needs a point {need:.4g} m "
+            f"(3 r̄) inside, the deepest found being {deepest:.4g} m; the same domain scaled by "
+            f"{grow:.3g} (bounding box {(eng.L * grow).tolist()} m) works, or use smaller radii")
     p = pts[np.flatnonzero(ok)[0]]
     e = rng.normal(size=3)
     e /= np.linalg.norm(e)

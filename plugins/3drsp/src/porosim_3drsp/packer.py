@@ -4,15 +4,21 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 
 import numpy as np
 from porosim import Box, Packer, Packing
-from porosim.validate import check_bool, check_fraction, check_int
+from porosim.validate import check_bool, check_fraction, check_inside, check_int
 from porosim.errors import PackingError, ParameterError
 
 from ._driver import TINY
 from ._stages import contact_tolerance, fill_method1, fill_method2
 from ._tiling import reflect, translate
+
+class PartialPackingWarning(UserWarning):
+    """Issued when a 3drsp packer returns a packing short of its ``body_goal``
+    (``allow_partial=None``); the message gives the fraction reached."""
+
 
 def _check_bricks(bricks):
     try:
@@ -82,10 +88,21 @@ class _Base(Packer):
         A stage ends when this many radii in a row fit nowhere ("no further sphere fits").
     max_deferred : int >= 1
         See ``correct_bias``.
+    allow_partial : bool or None
+        What happens when the volume stage ends before ``body_goal`` (no further sphere
+        fits; ``info["target_reached"]`` is then False): False raises
+        :class:`~porosim.errors.PackingError` with the fraction reached (as ``rsa``
+        does), True returns the packing reached, None (Method 1's default) returns it
+        with a :class:`PartialPackingWarning` that says the fraction reached. Method 1's
+        default goal (0.55) is at its saturation: bricks under about 20 r̄ stop short of
+        it by up to 0.03 half the time. Method 2's default is True, since its usual
+        ``body_goal`` (the paper's 0.9) is a cap above what a periodic brick jams at:
+        "fill until no further sphere fits".
     """
 
     def __init__(self, *, face_goal=0.8, body_goal=0.55, contact=0.2, parent=0.5,
-                 bricks=(1, 1, 1), correct_bias=False, max_failures=10, max_deferred=20):
+                 bricks=(1, 1, 1), correct_bias=False, max_failures=10, max_deferred=20,
+                 allow_partial=None):
         self.face_goal = check_fraction("face_goal", face_goal, low=0.0, high=1.0, inclusive=True)
         if self.face_goal == 0:
             raise ParameterError("face_goal=0 is invalid: must be in (0, 1]")
@@ -98,6 +115,8 @@ class _Base(Packer):
         self.correct_bias = check_bool("correct_bias", correct_bias)
         self.max_failures = check_int("max_failures", max_failures, minimum=1)
         self.max_deferred = check_int("max_deferred", max_deferred, minimum=1)
+        self.allow_partial = None if allow_partial is None else check_bool("allow_partial",
+                                                                           allow_partial)
 
     def _kw(self):
         return dict(face_goal=self.face_goal, body_goal=self.body_goal, contact=self.contact,
@@ -124,7 +143,25 @@ class _Base(Packer):
             "radius_ks": radius_ks(unit_radii, law),
             "attempts": int(report["attempts"]),
             "stage_times": {"fill": t_fill, "tile": t_tile},
+            "target_reached": stages["volume"]["stop"] == "goal",
         }
+
+    def _check_goal(self, report, unit_radii, unit_volume):
+        """PackingError with the fraction reached when the volume stage stopped short of
+        ``body_goal`` (unless ``allow_partial``)."""
+        vol = report["stages"]["volume"]
+        if vol["stop"] == "goal" or self.allow_partial:
+            return
+        reached = float(np.sum(4 / 3 * math.pi * unit_radii ** 3) / unit_volume)
+        msg = (f"{self.name} could not reach body_goal={self.body_goal:g}: the volume stage "
+               f"stopped ({vol['stop']}) at a solid fraction of {reached:.4f} with "
+               f"{len(unit_radii)} spheres in the unit brick after {report['attempts']} "
+               "attempts. Lower body_goal or raise max_failures; allow_partial=True returns the "
+               "partial packing silently, allow_partial=False raises")
+        if self.allow_partial is None:
+            warnings.warn(msg, PartialPackingWarning, stacklevel=4)
+            return
+        raise PackingError(msg)
 
 
 class Method1Packer(_Base):
@@ -186,6 +223,7 @@ class Method1Packer(_Base):
         t1 = time.perf_counter()
         if len(rad) == 0:
             raise PackingError("3drsp-method1 placed no sphere: the domain is too small for the radii")
+        self._check_goal(report, rad, volume)
         if tiled:
             allpos, brick = reflect(pos - lo, unit, self.bricks)
             allpos = allpos + lo
@@ -198,7 +236,7 @@ class Method1Packer(_Base):
         arrays.update(face_lists(allpos, allrad, domain, contact_tolerance(self.contact, rbar)))
         t2 = time.perf_counter()
         info = self._info(radii, len(rad), report, rad, volume, t1 - t0, t2 - t1)
-        return Packing(allpos, allrad, domain, info=info, arrays=arrays)
+        return check_inside(Packing(allpos, allrad, domain, info=info, arrays=arrays), self.name)
 
 
 class Method2Packer(_Base):
@@ -216,10 +254,12 @@ class Method2Packer(_Base):
     name = "3drsp-method2"
 
     def __init__(self, *, face_goal=1.0, body_goal=0.9, contact=0.1, parent=0.5,
-                 bricks=(1, 1, 1), correct_bias=False, max_failures=10, max_deferred=20):
+                 bricks=(1, 1, 1), correct_bias=False, max_failures=10, max_deferred=20,
+                 allow_partial=True):
         super().__init__(face_goal=face_goal, body_goal=body_goal, contact=contact,
                          parent=parent, bricks=bricks, correct_bias=correct_bias,
-                         max_failures=max_failures, max_deferred=max_deferred)
+                         max_failures=max_failures, max_deferred=max_deferred,
+                         allow_partial=allow_partial)
 
     def _pack(self, domain, radii, rng, progress):
         if not (domain.fills_bounds and not domain.cavities):
@@ -235,6 +275,7 @@ class Method2Packer(_Base):
         t0 = time.perf_counter()
         pos, rad, stage, report = fill_method2(unit, radii, rng, **self._kw())
         t1 = time.perf_counter()
+        self._check_goal(report, rad, float(np.prod(unit)))
         allpos, brick = translate(pos, unit, self.bricks)
         allpos = allpos + lo
         cell = Box(lengths=hi - lo, origin=lo, periodic=(True, True, True))
@@ -245,4 +286,4 @@ class Method2Packer(_Base):
         arrays.update(face_lists(allpos, allrad, cell, contact_tolerance(self.contact, rbar)))
         t2 = time.perf_counter()
         info = self._info(radii, len(rad), report, rad, float(np.prod(unit)), t1 - t0, t2 - t1)
-        return Packing(allpos, allrad, cell, info=info, arrays=arrays)
+        return check_inside(Packing(allpos, allrad, cell, info=info, arrays=arrays), self.name)

@@ -8,7 +8,8 @@ import numpy as np
 
 import porosim
 from porosim.errors import PackingError, ParameterError
-from porosim.validate import check_bool, check_fraction, check_int, check_positive, check_real
+from porosim.validate import (check_bool, check_fraction, check_inside, check_int, check_positive,
+                              check_real)
 
 from ._driver import IterationCapError, compact_bed
 from ._filter import radius_weights, select
@@ -260,6 +261,14 @@ class GridCompactPacker(porosim.Packer):
     def _finish(self, domain, radii, pos, rad, vols, v_g, volume, rng, info, times, bar):
         t2 = time.perf_counter()
         if self.volume_fraction is None:
+            if len(rad) == 0:
+                lo, hi = domain.bounds
+                raise PackingError(
+                    f"grid-compact (volume_fraction=None: as dense as compaction gives) reached "
+                    f"volume fraction 0 with 0 spheres: no sphere of the law (mean radius "
+                    f"{float(radii.mean):.4g} m) fits wholly inside {domain!r} (bounding box "
+                    f"{(np.asarray(hi) - np.asarray(lo)).tolist()} m); use a larger domain or "
+                    "smaller radii")
             mask = np.ones(len(rad), bool)
             info.update(max_volume_fraction=info["compact_fraction"],
                         radius_bias_beta=[0.0, 0.0], filter_scale=1.0, saturated_count=0)
@@ -270,7 +279,8 @@ class GridCompactPacker(porosim.Packer):
             bar.update()
         info["stage_times"] = times
         info["volume_fraction_target"] = self.volume_fraction
-        return porosim.Packing(positions=pos[mask], radii=rad[mask], domain=domain, info=info)
+        return check_inside(porosim.Packing(positions=pos[mask], radii=rad[mask], domain=domain,
+                                            info=info), self.name)
 
     def _filter(self, domain, radii, pos, rad, vols, v_g, volume, rng, info):
         alpha = self.volume_fraction
