@@ -265,7 +265,8 @@ class GridCompactPacker(porosim.Packer):
                 lo, hi = domain.bounds
                 raise PackingError(
                     f"grid-compact (volume_fraction=None: as dense as compaction gives) reached "
-                    f"volume fraction 0 with 0 spheres: no sphere of the law (mean radius "
+                    f"volume fraction 0 with 0 spheres (largest achievable volume_fraction = 0): "
+                    f"no sphere of the law (mean radius "
                     f"{float(radii.mean):.4g} m) fits wholly inside {domain!r} (bounding box "
                     f"{(np.asarray(hi) - np.asarray(lo)).tolist()} m); use a larger domain or "
                     "smaller radii")
