@@ -75,6 +75,7 @@ class Engine:
         self._alloc_local()
         self.out = np.empty((1, 3))
         self.nat = np.zeros(1, np.int64)
+        self._edges = {}          # cap bucket edges by r_low (the same in every stage)
 
     # --- storage --------------------------------------------------------------------
     def _alloc_local(self):
@@ -184,9 +185,11 @@ class Engine:
         Returns a dict: placed, discarded, deferred (left), stop reason, covered (m2).
         """
         nb = 121
-        lo_r = max(r_low, 1e-6 * self.rbar)
-        edges = lo_r * np.geomspace(1.0, max(20.0 * self.rbar / lo_r, 2.0), nb - 1)
-        m = max(len(self.rad), 16)
+        edges = self._edges.get(r_low)
+        if edges is None:
+            lo_r = max(r_low, 1e-6 * self.rbar)
+            edges = self._edges[r_low] = lo_r * np.geomspace(1.0, max(20.0 * self.rbar / lo_r, 2.0), nb - 1)
+        m = max(self.n + 64, 16)
         fr = K.Front(edges, np.full(m, np.inf), np.zeros((nb, m), np.int32),
                      np.zeros(nb, np.int64), np.full(m, -1, np.int64), np.full(m, -1, np.int64),
                      float(r_low))
@@ -194,8 +197,7 @@ class Engine:
         ui = np.zeros(1, np.int64)
         draws = K.Draws(rng.random(8192), ui, self.nat)
         reg = self.region(req)
-        for i in front:
-            K._put(int(i), nb - 1, fr)
+        K._put_all(np.asarray(front, np.int64), nb - 1, fr)
         if self.out.shape[0] != maxout:
             self.out = np.empty((maxout, 3))
         kind, target = (K.NO_GOAL, 0.0) if goal is None else \

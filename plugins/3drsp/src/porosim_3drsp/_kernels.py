@@ -456,6 +456,13 @@ def _put(i, b, front):
 
 
 @numba.njit(cache=True)
+def _put_all(idx, b, front):
+    """:func:`_put` of every sphere of ``idx`` in order (a stage's first front)."""
+    for i in idx:
+        _put(i, b, front)
+
+
+@numba.njit(cache=True)
 def _remove(i, front):
     members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     b = where_b[i]

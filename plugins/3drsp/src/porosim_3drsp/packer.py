@@ -52,11 +52,17 @@ def face_lists(positions, radii, domain, tolerance):
 
 
 def radius_ks(radii, law):
-    """Kolmogorov-Smirnov distance between placed radii and the law's cdf."""
-    from scipy import stats
+    """Kolmogorov-Smirnov distance between placed radii and the law's cdf: the statistic
+    of ``scipy.stats.kstest`` (two-sided), computed as scipy does, without its p-value
+    (which cost more than a small packing)."""
     if len(radii) == 0:
         return float("nan")
-    return float(stats.kstest(radii, law.cdf).statistic)
+    x = np.sort(np.asarray(radii, float))
+    u = np.asarray(law.cdf(x), float)
+    n = len(x)
+    d_plus = (np.arange(1.0, n + 1) / n - u).max()
+    d_minus = (u - np.arange(0.0, n) / n).max()
+    return float(max(d_plus, d_minus))
 
 
 class _Base(Packer):
