@@ -200,14 +200,46 @@ def section_peer(quick):
             n, t, fill = runs[-1]
             row.update(scow_n=n, scow_time=t, scow_fill=fill, scow_runs=[r[0] for r in runs])
             goal = min(max(fill, 0.05), 0.58)
-        p = porosim.packer("3drsp-method1", face_goal=0.8, body_goal=goal, contact=0.1).pack(box, WEIBULL, seed=0)
-        row.update(n=len(p), time=p.info["wall_time"], fill=p.info["unit_brick_fraction"], goal=goal)
+        pk = porosim.packer("3drsp-method1", face_goal=0.8, body_goal=goal, contact=0.1,
+                            allow_partial=True)
+        c0 = time.process_time()
+        p = pk.pack(box, WEIBULL, seed=0)
+        cpu = time.process_time() - c0
+        row.update(n=len(p), time=p.info["wall_time"], cpu=cpu, fill=p.info["unit_brick_fraction"],
+                   goal=goal)
         s = porosim.packer("3drsp-method1", face_goal=1.0, body_goal=1.0, contact=0.1,
                            allow_partial=True).pack(box, WEIBULL, seed=0)
         row.update(sat_n=len(s), sat_time=s.info["wall_time"], sat_fill=s.info["unit_brick_fraction"])
         rows.append(row)
         print("peer", row, flush=True)
-    return rows, exe is not None
+    return {"rows": rows, "fixed": fixed_cost()}, exe is not None
+
+
+def fixed_cost(repeats=7):
+    """The fixed per-call cost of ``3drsp-method1`` (CPU s): a pack of a cube of 2.2 r̄,
+    which holds only its corner spheres (set-up, allocation, Python, the stage kernels'
+    dispatch, the result's checks), the median of ``repeats`` after a warm call; and, in a
+    fresh process, the first such call (loading the kernels from numba's disk cache)
+    against the second."""
+    box = porosim.domain("box", lengths=(2.2 * WEIBULL.mean,) * 3)
+    pk = porosim.packer("3drsp-method1", face_goal=0.8, body_goal=0.4, contact=0.1, allow_partial=True)
+    pk.pack(box, WEIBULL, seed=0)
+    ts = []
+    for _ in range(repeats):
+        c0 = time.process_time()
+        n = len(pk.pack(box, WEIBULL, seed=0))
+        ts.append(time.process_time() - c0)
+    code = ("import time, scipy.stats, porosim\n"
+            "w = porosim.distribution(scipy.stats.weibull_min(3.55, scale=15.7e-6))\n"
+            "box = porosim.domain('box', lengths=(2.2 * w.mean,) * 3)\n"
+            "pk = porosim.packer('3drsp-method1', body_goal=0.4, allow_partial=True)\n"
+            "out = []\n"
+            "for _ in range(2):\n"
+            "    c0 = time.process_time(); pk.pack(box, w, seed=0); out.append(time.process_time() - c0)\n"
+            "print(*out)\n")
+    first, second = map(float, subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                              text=True, check=True).stdout.split())
+    return {"n": n, "cpu": float(np.median(ts)), "first_call": first, "second_call": second}
 
 
 def section_study(quick):
@@ -357,6 +389,7 @@ def write_page(res, quick, cmd):
              "one core used. Wall times on this shared machine move by 2-3x from run to run.",
              f"- Paper: {PAPER_HW}. Paper times are minutes, ours seconds.",
              f"- Date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}", ""]
+    header = list(lines)
     if "examples" in res:
         lines += ["## The paper's examples", "",
                   "N is spheres in one unit brick (the paper's UnitBrickNSpheres), total the whole "
@@ -391,8 +424,10 @@ def write_page(res, quick, cmd):
         lines += ["", f"Fitted growth (N > 1000): time ∝ N^{slope(rows, 1):.2f} (Method 1), "
                   f"N^{slope(rows, 2):.2f} (Method 2).", "",
                   "![time against N](3drsp_scaling.png)", ""]
+    start = len(lines)
     if "peer" in res:
-        rows, have = res["peer"]
+        peer, have = res["peer"]
+        rows, fixed = peer["rows"], peer["fixed"]
         lines += ["## Side by side with spherical-cow 0.1.4", "",
                   "spherical-cow (Rust, crates.io; advancing front, tangent to three, volume only) fills a "
                   "cube to saturation with the same Weibull law (in mean radii). It seeds its own random "
@@ -404,18 +439,33 @@ def write_page(res, quick, cmd):
                   "benchmark only, never a porosim dependency."]
         if not have:
             lines += ["", "cargo or the crate was not available on this run: only our side is shown."]
-        lines += ["", "| cube side (r̄) | spherical-cow N (3 runs) | fill | time (s) | method1 N, same fill | time (s) | speed-up | method1 to saturation: N | fill | time (s) |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += ["", "Rates are spheres per second: spherical-cow's from its own timer around "
+                  "`pack_spheres` (no process start), ours from the CPU time of `pack()` "
+                  "(everything: set-up, the stages, tiling, face lists, checks, the Packing). "
+                  "Rate ratio = our rate / spherical-cow's (target: ≥ 2 at every size). spherical-cow's "
+                  "timer is wall time, one thread, on a machine shared with other jobs: its rate is "
+                  "if anything understated.", "",
+                  "| cube side (r̄) | spherical-cow N (3 runs) | fill | time (s) | rate (1/s) | method1 N, same fill | CPU (s) | rate (1/s) | rate ratio | method1 to saturation: N | fill | time (s) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
+            ours = r["n"] / r["cpu"] if r["cpu"] > 0 else float("nan")
             if "scow_n" in r:
+                theirs = r["scow_n"] / r["scow_time"]
                 sc = (f"{r['scow_n']} ({', '.join(map(str, r['scow_runs']))}) | {r['scow_fill']:.3f} | "
-                      f"{r['scow_time']:.2f}")
-                speed = f"{r['scow_time'] / r['time']:.1f}×"
+                      f"{r['scow_time']:.3f} | {theirs:,.0f}")
+                speed = f"{ours / theirs:.2f}×"
             else:
-                sc, speed = "– | – | –", "–"
-            lines.append(f"| {r['side']:g} | {sc} | {r['n']} | {r['time']:.2f} | {speed} | "
+                sc, speed = "– | – | – | –", "–"
+            lines.append(f"| {r['side']:g} | {sc} | {r['n']} | {r['cpu']:.3f} | {ours:,.0f} | {speed} | "
                          f"{r['sat_n']} | {r['sat_fill']:.3f} | {r['sat_time']:.2f} |")
-        lines.append("")
+        lines += ["", f"Fixed cost per call (CPU, the same packer on a 2.2 r̄ cube that holds only "
+                  f"{fixed['n']} spheres): {fixed['cpu'] * 1e3:.1f} ms, median of 7 warm "
+                  f"calls. In a fresh process the first call took {fixed['first_call'] * 1e3:.0f} ms "
+                  f"(loading the compiled kernels from numba's disk cache: first-call dispatch) and "
+                  f"the second {fixed['second_call'] * 1e3:.1f} ms.", ""]
+    # the peer table is its own page section (docs/benchmarks/3drsp_peer.md), so that
+    # `--only peer` leaves the other tables as they are
+    peer_lines, lines = lines[start:], lines[:start]
     if "study" in res:
         lines += ["## Accuracy and its cost: ε (contact) and δ (parent)", "",
                   "One 30 r̄ cube (Weibull), seed 0; the other knob at its default (ε 0.1, δ 0.5). "
@@ -442,7 +492,11 @@ def write_page(res, quick, cmd):
             lines.append(f"| {r['label']} | {r['correct_bias']} | {r['n_unit']} | {r['fill']:.3f} | {r['ks']:.3f} | "
                          f"{r['drawn']} | {r['discarded']} | {r['deferred']} | {r['time']:.2f} |")
         lines += ["", "![radius histograms against the law](3drsp_radii.png)", ""]
-    (OUT / "3drsp.md").write_text("\n".join(lines) + "\n")
+    if peer_lines:
+        head = [line.replace("# 3DRSP benchmarks", "# 3DRSP against spherical-cow") for line in header]
+        (OUT / "3drsp_peer.md").write_text("\n".join(head + peer_lines) + "\n")
+    if any(k != "peer" for k in res):
+        (OUT / "3drsp.md").write_text("\n".join(lines) + "\n")
 
 
 def main(argv=None):
@@ -471,13 +525,18 @@ def main(argv=None):
     if "examples" in wanted:
         plot_bricks(OUT / "3drsp_example1b.png", quick)
     if "scaling" in res:
-        plot_scaling(res["scaling"], res.get("peer", ([], False))[0], OUT / "3drsp_scaling.png")
+        plot_scaling(res["scaling"], res.get("peer", ({"rows": []}, False))[0]["rows"],
+                     OUT / "3drsp_scaling.png")
     cmd = "python benchmarks/3drsp_examples.py" + (" --quick" if quick else "") + \
         ("" if args.only == ap.get_default("only") else f" --only {args.only}")
     write_page(res, quick, cmd)
     dump = {k: (v[0] if isinstance(v, tuple) else v) for k, v in res.items()}
-    (OUT / "3drsp.json").write_text(json.dumps(dump, indent=1, default=str))
-    print("wrote", OUT / "3drsp.md")
+    if "peer" in dump:
+        (OUT / "3drsp_peer.json").write_text(json.dumps(dump.pop("peer"), indent=1, default=str))
+    if dump:
+        (OUT / "3drsp.json").write_text(json.dumps(dump, indent=1, default=str))
+    print("wrote", ", ".join(str(OUT / f) for f in (["3drsp.md"] if any(k != "peer" for k in res) else [])
+                             + (["3drsp_peer.md"] if "peer" in res else [])))
 
 
 if __name__ == "__main__":
