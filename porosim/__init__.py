@@ -15,7 +15,8 @@ from .densities import SpatialDensity
 from .distributions import FixedRadius, RadiusDistribution
 from .domains import Box, Cavity, Domain
 from .errors import (ConvergenceError, EffectWarning, FileFormatError, OutputMissingError, PackingError,
-                     ParameterError, PluginError, PorosimError, SceneError, UnknownNameError)
+                     ParameterError, PluginError, PorosimError, SceneError, UnknownNameError,
+                     WriteError)
 from .io import open_result, write_result
 from .packing import Packing
 from .registry import available, density, distribution, domain, packer, register, solver
@@ -37,4 +38,5 @@ __all__ = [
     "domain", "solver", "distribution", "density", "open_result", "write_result",
     "PorosimError", "ParameterError", "PluginError", "UnknownNameError", "PackingError",
     "ConvergenceError", "FileFormatError", "SceneError", "OutputMissingError", "EffectWarning",
+    "WriteError",
 ]

@@ -188,22 +188,28 @@ def _write_summary(rows: dict[str, dict], references: dict[str, dict], out: Path
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from .config import expand_variants, load_toml, solver_options
+    from .config import check_case, expand_variants, load_toml
     if args.scene is None:
         config = load_toml((files("porosim") / "data" / DEFAULT_SCENE).read_text())
         name = "the default scene"
     else:
         config = load_toml(Path(args.scene))
         name = args.scene
+    cases = expand_variants(config)
+    for label, case in cases:  # every case's whole scene is checked before any work
+        try:
+            check_case(case)
+        except (ValueError, FileNotFoundError) as exc:
+            if len(cases) == 1:
+                raise
+            from .errors import SceneError
+            raise SceneError(f"variant {label!r}: {exc}") from exc
     out = Path(args.output or config.get("output", {}).get("folder", "porosim-output"))
     out.mkdir(parents=True, exist_ok=True)
     progress = not args.quiet
     title = config.get("title")
     print(f"porosim: running {name}{f' ({title})' if title else ''}; output folder {out.resolve()}")
     start = time.perf_counter()
-    cases = expand_variants(config)
-    for _, case in cases:  # a misspelt solver table fails here, before any case runs
-        solver_options(case)
     rows, references = {}, {}
     for label, case in cases:
         if len(cases) > 1:

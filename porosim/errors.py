@@ -48,6 +48,11 @@ class FileFormatError(PorosimError, ValueError):
     """Raised when a file is not a porosim file, is corrupted, or has an unknown format version."""
 
 
+class WriteError(PorosimError, OSError):
+    """Raised when a file cannot be written (disk full, file-size limit, permissions); the
+    message names the path, and the file that was there is left unchanged."""
+
+
 class SceneError(PorosimError, ValueError):
     """Raised when a scene asks for an effect no installed solver provides, or is malformed."""
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import io as _io
 import json
-import os
 import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -58,16 +57,8 @@ def format_of(path: Any, format: str | None = None) -> str:
 
 
 def _atomic_write(path: Path, data: bytes) -> Path:
-    if path.parent and not path.parent.exists():
-        raise ParameterError(f"path={str(path)!r} is invalid: folder {str(path.parent)!r} does not exist")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    from ._atomic import atomic_write
+    return atomic_write(path, lambda tmp: tmp.write_bytes(data))
 
 
 def write(p, path: Any, format: str | None = None, **options) -> Path:

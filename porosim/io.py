@@ -8,13 +8,13 @@ variable ``array_<name>`` per per-sphere array, and in its global attributes the
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from . import _json
+from ._atomic import atomic_write
 from .domains import Box, Domain
 from .errors import FileFormatError, ParameterError
 
@@ -29,18 +29,10 @@ _ARRAY_PREFIX = "array_"
 # --- atomic writing -------------------------------------------------------------------
 def write_dataset(ds: xr.Dataset, path: Any) -> Path:
     """Write ``ds`` to ``path`` as netCDF4 atomically: a temporary file in the same folder,
-    renamed over the target only once complete, so an interrupted write leaves no half file."""
-    path = Path(path)
-    if path.parent and not path.parent.exists():
-        raise ParameterError(f"path={str(path)!r} is invalid: folder {str(path.parent)!r} does not exist")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    renamed over the target only once complete, so an interrupted write leaves no half file
+    (see :mod:`porosim._atomic`: stale temporaries of dead processes are removed, a failed
+    write raises :class:`~porosim.errors.WriteError` naming the path)."""
+    return atomic_write(Path(path), lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4"))
 
 
 def _load(path: Any) -> xr.Dataset:
@@ -60,7 +52,12 @@ def _check_format(ds: xr.Dataset, kind: str, where: str) -> None:
         raise FileFormatError(f"{where} is not a porosim file (no 'porosim_format' attribute)")
     if fmt != kind:
         raise FileFormatError(f"{where} is a porosim {fmt!r} file, not a {kind!r} file")
-    version = int(ds.attrs.get("porosim_format_version", -1))
+    raw = ds.attrs.get("porosim_format_version", -1)
+    try:
+        version = int(raw)
+    except (TypeError, ValueError):
+        raise FileFormatError(f"{where} has porosim_format_version={raw!r}: must be an integer "
+                              f"(this porosim reads versions 1 to {FORMAT_VERSION})") from None
     if not 1 <= version <= FORMAT_VERSION:
         raise FileFormatError(f"{where} has porosim format version {version}; this porosim "
                               f"reads versions 1 to {FORMAT_VERSION}: upgrade porosim")
@@ -75,16 +72,16 @@ def _source() -> str:
 def packing_to_dataset(p) -> xr.Dataset:
     n = len(p)
     data = {
-        "positions": (("sphere", "xyz"), p.positions,
-                      {"units": "m", "long_name": "sphere centre position"}),
-        "radii": (("sphere",), p.radii, {"units": "m", "long_name": "sphere radius"}),
+        "positions": (("sphere", "xyz"), p.positions.copy(),   # copies: the Dataset is the
+                      {"units": "m", "long_name": "sphere centre position"}),   # caller's
+        "radii": (("sphere",), p.radii.copy(), {"units": "m", "long_name": "sphere radius"}),
     }
     for name, arr in p.arrays.items():
         if arr.dtype.kind not in "biufUS":
             raise ParameterError(f"array {name!r} has dtype {arr.dtype}: files hold bool, int, "
                                  "float and string arrays")
         dims = ("sphere",) + tuple(f"{name}_dim{k}" for k in range(1, arr.ndim))
-        data[_ARRAY_PREFIX + name] = (dims, arr, {"porosim_array": name,
+        data[_ARRAY_PREFIX + name] = (dims, arr.copy(), {"porosim_array": name,
                                                  "porosim_dtype": arr.dtype.str,
                                                  "long_name": f"per-sphere array {name}"})
     import xarray as xr

@@ -70,13 +70,8 @@ class Packing:
         rad = np.array(radii, dtype=np.float64).reshape(-1)
         if len(rad) != len(pos):
             raise ParameterError(f"radii has wrong length: {len(rad)} != {len(pos)} positions")
-        if not np.all(np.isfinite(pos)):
-            raise ParameterError("positions contain NaN or infinite values")
-        if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
-            bad = rad[~(np.isfinite(rad) & (rad > 0))][:3]
-            raise ParameterError(f"radii must be finite and > 0, got {bad.tolist()}")
-        self._positions = pos
-        self._radii = rad
+        self._positions = _frozen(_checked_positions(pos))
+        self._radii = _frozen(_checked_radii(rad))
         self.domain = domain
         self.info: dict[str, Any] = dict(info or {})
         self.arrays: dict[str, np.ndarray] = {}
@@ -84,9 +79,11 @@ class Packing:
             self.set_array(name, values)
 
     # --- per-sphere data ------------------------------------------------------------
+    # The arrays handed out are read-only views (``p.positions[0, 0] = nan`` raises): a
+    # change goes through the setters, which check shape, finiteness and radii > 0.
     @property
     def positions(self) -> np.ndarray:
-        """Sphere centres (N, 3) (m)."""
+        """Sphere centres (N, 3) (m); a read-only view, assign a new array to change it."""
         return self._positions
 
     @positions.setter
@@ -94,21 +91,19 @@ class Packing:
         value = np.array(value, dtype=np.float64)
         if value.shape != self._positions.shape:
             raise ParameterError(f"positions has wrong shape: {value.shape} != {self._positions.shape}")
-        self._positions = value
+        self._positions = _frozen(_checked_positions(value))
 
     @property
     def radii(self) -> np.ndarray:
-        """Sphere radii (N,) (m)."""
+        """Sphere radii (N,) (m); a read-only view, assign a new array to change it."""
         return self._radii
 
     @radii.setter
     def radii(self, value: Any) -> None:
-        value = np.array(value, dtype=np.float64).reshape(-1)
-        if len(value) != len(self):
-            raise ParameterError(f"radii has wrong length: {len(value)} != {len(self)}")
-        if not np.all(np.isfinite(value)) or np.any(value <= 0):
-            raise ParameterError("radii must be finite and > 0")
-        self._radii = value
+        value = np.array(value, dtype=np.float64)
+        if value.shape != self._radii.shape:
+            raise ParameterError(f"radii has wrong shape: {value.shape} != {self._radii.shape}")
+        self._radii = _frozen(_checked_radii(value))
 
     def set_array(self, name: str, values: Any) -> None:
         """Store a per-sphere array; its first dimension must equal ``len(self)``."""
@@ -144,6 +139,10 @@ class Packing:
         """Append the spheres of ``other`` in place; arrays present on one side are zero-filled."""
         if not isinstance(other, Packing):
             raise ParameterError(f"other={other!r} is invalid: must be a Packing")
+        if other.domain != self.domain:
+            raise ParameterError(f"other.domain={other.domain!r} is invalid: must equal this "
+                                 f"packing's domain {self.domain!r} (spheres of one domain may "
+                                 "lie outside or overlap in another); re-place them first")
         n, m = len(self), len(other)
         arrays = {}
         for name in list(self.arrays) + [k for k in other.arrays if k not in self.arrays]:
@@ -153,8 +152,8 @@ class Packing:
             a = np.zeros((n,) + ref.shape[1:], ref.dtype) if a is None else a
             b = np.zeros((m,) + ref.shape[1:], ref.dtype) if b is None else b
             arrays[name] = np.concatenate([a, b])
-        self._positions = np.concatenate([self._positions, other.positions])
-        self._radii = np.concatenate([self._radii, other.radii])
+        self._positions = _frozen(np.concatenate([self._positions, other.positions]))
+        self._radii = _frozen(np.concatenate([self._radii, other.radii]))
         self.arrays = arrays
         return self
 
@@ -169,8 +168,7 @@ class Packing:
                 and self.domain == other.domain
                 and _equal(self.info, other.info)
                 and self.arrays.keys() == other.arrays.keys()
-                and all(self.arrays[k].dtype == other.arrays[k].dtype
-                        and np.array_equal(self.arrays[k], other.arrays[k]) for k in self.arrays))
+                and all(_equal(self.arrays[k], other.arrays[k]) for k in self.arrays))
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -328,12 +326,40 @@ def _copy_info(info: dict[str, Any]) -> dict[str, Any]:
     return copy.deepcopy(info)
 
 
+def _checked_positions(pos: np.ndarray) -> np.ndarray:
+    if not np.all(np.isfinite(pos)):
+        bad = np.argwhere(~np.isfinite(pos))[:3].tolist()
+        raise ParameterError(f"positions contain NaN or infinite values (at [sphere, axis] {bad}): "
+                             "must be finite (m)")
+    return pos
+
+
+def _checked_radii(rad: np.ndarray) -> np.ndarray:
+    if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
+        bad = rad[~(np.isfinite(rad) & (rad > 0))][:3]
+        raise ParameterError(f"radii={bad.tolist()} (first bad values) are invalid: must be "
+                             "finite and > 0 (m)")
+    return rad
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    """``arr`` (owned by the packing) marked read-only; views handed out cannot write it."""
+    arr.flags.writeable = False
+    return arr
+
+
 def _equal(a: Any, b: Any) -> bool:
+    """Exact equality of info values and arrays, NaN equal to NaN (a round trip keeps it)."""
     if isinstance(a, dict) and isinstance(b, dict):
         return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray)
-                and a.dtype == b.dtype and np.array_equal(a, b))
+        if not (isinstance(a, np.ndarray) and isinstance(b, np.ndarray)) or a.dtype != b.dtype:
+            return False
+        return np.array_equal(a, b, equal_nan=a.dtype.kind in "fc")
     if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
         return type(a) is type(b) and len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
-    return type(a) is type(b) and a == b
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, (float, complex, np.floating, np.complexfloating)):
+        return a == b or (a != a and b != b)
+    return bool(a == b)

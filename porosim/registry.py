@@ -207,28 +207,54 @@ def check_names(group: str, names: Any, what: str, error: type = UnknownNameErro
             f"that name (misspelt?); installed {group}: {', '.join(sorted(known)) or '(none)'}")
 
 
-def packer(name: Any, **params: Any):
+def _keywords_only(group: str, name: Any, args: tuple) -> None:
+    """Refuse positional parameters (``distribution("uniform", 2e-5, 4e-5)``), naming the
+    keywords the plugin takes."""
+    if not args:
+        return
+    accepted = ""
+    if isinstance(name, str):
+        try:
+            sig = inspect.signature(load(group, name))
+            accepted = ", ".join(k for k, p in sig.parameters.items() if k != "self"
+                                 and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD))
+        except (PluginError, TypeError, ValueError):
+            pass
+    got = ", ".join(map(repr, args))
+    raise ParameterError(f"{_SINGULAR[group]}({name!r}, {got}) is invalid: parameters are "
+                         f"keywords, e.g. {_SINGULAR[group]}({name!r}, "
+                         f"{accepted.split(', ')[0] if accepted else 'name'}=...)"
+                         + (f"; {name!r} takes {accepted}" if accepted else ""))
+
+
+def packer(name: Any, *args: Any, **params: Any):
     """A packer by name, e.g. ``porosim.packer("rsa", volume_fraction=0.2)``."""
     from .roles import Packer
+    _keywords_only("packers", name, args)
     return _make("packers", name, params, Packer)
 
 
-def domain(name: Any, **params: Any):
+def domain(name: Any, *args: Any, **params: Any):
     """A domain by name, e.g. ``porosim.domain("box", lengths=(1e-3,) * 3)``."""
     from .domains import Domain
+    _keywords_only("domains", name, args)
     return _make("domains", name, params, Domain)
 
 
-def solver(name: Any, **params: Any):
+def solver(name: Any, *args: Any, **params: Any):
     """A solver by name, e.g. ``porosim.solver("lbm", resolution=64)``."""
     from .roles import Solver
+    _keywords_only("solvers", name, args)
     return _make("solvers", name, params, Solver)
 
 
-def distribution(name_or_law: Any, **params: Any):
+def distribution(name_or_law: Any, *args: Any, **params: Any):
     """A radius law: a name (``"uniform"``, ...), a frozen scipy.stats law (keywords
-    ``low``/``high`` truncate it) or a :class:`RadiusDistribution`."""
+    ``low``/``high`` truncate it) or a :class:`RadiusDistribution`. Parameters are keywords:
+    ``distribution("uniform", low=20e-6, high=40e-6)``."""
     from .distributions import RadiusDistribution, is_frozen_law
+    _keywords_only("distributions", name_or_law if isinstance(name_or_law, str)
+                   else type(name_or_law).__name__, args) if args else None
     if is_frozen_law(name_or_law):
         bad = set(params) - {"low", "high"}
         if bad:
@@ -237,10 +263,11 @@ def distribution(name_or_law: Any, **params: Any):
     return _make("distributions", name_or_law, params, RadiusDistribution)
 
 
-def density(name: Any = "uniform", **params: Any):
+def density(name: Any = "uniform", *args: Any, **params: Any):
     """A centre density by name (``"uniform"``, ``"normal"``, ``"exponential"``,
     ``"product"``, ``"callable"``), or a vectorised callable."""
     from .densities import SpatialDensity, from_callable
+    _keywords_only("densities", name, args)
     if callable(name) and not isinstance(name, (str, type, SpatialDensity)):
         return from_callable(name)
     return _make("densities", name, params, SpatialDensity)

@@ -18,6 +18,7 @@ from ._version import __version__
 from .distributions import as_radius_law
 from .domains import Domain
 from .errors import OutputMissingError, ParameterError
+from .validate import check_seed
 
 
 if TYPE_CHECKING:  # a solver's plugin imports xarray; the core imports it where used
@@ -44,6 +45,10 @@ def _describe(value: Any) -> Any:
 
 class _Configurable:
     name: ClassVar[str] = ""
+    quantities: ClassVar[dict[str, str]] = {}
+    """Dimension of each dimensional parameter (a key of :data:`porosim.units.DIMENSIONS`,
+    e.g. ``{"duration": "time", "laser_radius": "length"}``): a scene file's ``"1 ms"``
+    given for a length is then refused with the accepted units. Optional."""
 
     def get_params(self) -> dict[str, Any]:
         """The constructor keywords and their current values."""
@@ -78,8 +83,7 @@ class Packer(_Configurable, abc.ABC):
             raise ParameterError(f"domain={domain!r} is invalid: must be a porosim Domain "
                                  "(e.g. porosim.domain('box', lengths=(L, L, L)))")
         law = as_radius_law(radii)
-        if seed is not None and not isinstance(seed, (int, np.integer, np.random.Generator)):
-            raise ParameterError(f"seed={seed!r} is invalid: must be an integer, a numpy Generator or None")
+        seed = check_seed("seed", seed)
         rng = np.random.default_rng(seed)
         start = time.perf_counter()
         packing = self._pack(domain, law, rng, bool(progress))
@@ -132,13 +136,25 @@ class Solver(_Configurable, abc.ABC):
             raise ParameterError("effects=[] is invalid: ask for at least one effect")
         return effects
 
+    def check(self, effects: Any = None, domain: Any = None) -> tuple[str, ...]:
+        """Whether this solver, as configured, can run ``effects`` on ``domain``; cheap.
+
+        A :class:`~porosim.Scene` and ``porosim run`` call it for every needed solver
+        before any packing is built or any solver runs (``domain`` is None when it is not
+        known yet), and :meth:`run` calls it first. Raise
+        :class:`~porosim.errors.ParameterError` for options that do not suit the effects
+        or the domain (e.g. a periodic-only drive on a walled axis). Nothing expensive:
+        no packing is there yet. The default checks the effect names. Returns the effects.
+        """
+        return self.check_effects(effects)
+
     def plan(self, effects: Any = None) -> list[str]:
         """Human-readable list of the terms that :meth:`run` will assemble (nothing runs)."""
         return list(self.check_effects(effects))
 
     def run(self, packing, effects: Any = None, *, progress: bool = False) -> xr.Dataset:
         """Simulate ``effects`` on ``packing``; returns an ``xarray.Dataset`` with CF attributes."""
-        effects = self.check_effects(effects)
+        effects = self.check(self.check_effects(effects), getattr(packing, "domain", None))
         start = time.perf_counter()
         ds = self._run(packing, effects, bool(progress))
         wall = time.perf_counter() - start

@@ -1,5 +1,7 @@
 """Scenes: a packing and the effects asked for; only the solvers those need are run.
 
+The whole scene is checked before anything runs (:func:`porosim.preflight.prepare`).
+
 >>> scene = Scene(packing, effects=["flow"], lbm={"resolution": 64})   # doctest: +SKIP
 >>> print(scene.plan())      # which solvers and terms, before anything runs  # doctest: +SKIP
 >>> ds = scene.run()                                                          # doctest: +SKIP
@@ -13,8 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 from .errors import SceneError
 from .packing import Packing
-from .registry import check_names, effect_providers, solver
-from .roles import Solver
+from .preflight import _choose, _effects, _split, prepare
+from .registry import effect_providers
 
 
 if TYPE_CHECKING:
@@ -44,11 +46,16 @@ class Plan:
 class Scene:
     """A packing, the effects to simulate on it, and the solvers' options.
 
+    The whole scene is checked here, before anything runs (:func:`~porosim.preflight.prepare`): unknown or
+    ambiguous effects, unknown solver names, and each needed solver's options (values out
+    of range, options that do not suit the effects or the packing's domain).
+
     Parameters
     ----------
     packing : Packing
     effects : list of str
-        e.g. ``["flow"]`` or ``["laser", "conduction", "convection", "bonding"]``.
+        e.g. ``["flow"]`` or ``["laser", "conduction", "convection", "bonding"]``; ``[]``
+        for none.
     **solvers : dict or Solver
         Per solver name, its keyword parameters (``lbm={"resolution": 64}``) or a built
         :class:`~porosim.Solver` (``lbm=porosim.solver("lbm", resolution=64)``; a solver
@@ -59,24 +66,10 @@ class Scene:
     def __init__(self, packing, effects: Any = (), **solvers: Any) -> None:
         if not isinstance(packing, Packing):
             raise SceneError(f"packing={packing!r} is invalid: must be a porosim Packing")
-        if isinstance(effects, str):
-            effects = [effects]
         self.packing = packing
-        self.effects = tuple(dict.fromkeys(effects))
-        self.solver_options: dict[str, dict[str, Any]] = {}
-        self.solvers: dict[str, Solver] = {}
-        for name, value in solvers.items():
-            if isinstance(value, Solver):
-                if value.name and value.name != name:
-                    raise SceneError(f"{name}={value!r} is invalid: it is the solver "
-                                     f"{value.name!r}; give it as {value.name}=...")
-                self.solvers[name] = value
-            elif isinstance(value, dict):
-                self.solver_options[name] = value
-            else:
-                raise SceneError(f"{name}={value!r} is invalid: give a solver's options as a "
-                                 "dict or a porosim Solver")
-        check_names("solvers", self.solver_options, "Scene got options for solver(s)", SceneError)
+        self.effects = _effects(effects)
+        self.solver_options, self.solvers = _split(solvers)
+        self._runners = prepare(self.effects, packing.domain, **solvers)
 
     def _providers(self) -> dict[str, list[str]]:
         providers = effect_providers()
@@ -86,22 +79,9 @@ class Scene:
         return providers
 
     def plan(self) -> Plan:
-        """Which solvers will run and for which effects; imports no solver plugin."""
-        providers = self._providers()
+        """Which solvers will run and for which effects (nothing runs)."""
         given = set(self.solver_options) | set(self.solvers)
-        chosen: dict[str, list[str]] = {}
-        for effect in self.effects:
-            names = providers.get(effect, [])
-            if not names:
-                known = ", ".join(f"{e} ({'/'.join(s)})" for e, s in providers.items()) or "none"
-                raise SceneError(f"no installed solver provides the effect {effect!r}; "
-                                 f"available effects (solver): {known}")
-            preferred = [n for n in names if n in given]
-            if len(names) > 1 and len(preferred) != 1:
-                raise SceneError(f"effect {effect!r} is provided by several solvers {names}: "
-                                 "choose one by giving its options, e.g. "
-                                 f"Scene(..., {names[0]}={{}})")
-            chosen.setdefault(preferred[0] if preferred else names[0], []).append(effect)
+        chosen = _choose(self.effects, given, self._providers())
         unused = sorted(given - set(chosen))
         if unused:
             warnings.warn(f"options given for solver(s) {unused} that no requested effect needs; "
@@ -115,30 +95,55 @@ class Scene:
         return dict(self.solver_options.get(name, {}))
 
     def run(self, *, progress: bool = False) -> xr.Dataset:
-        """Run each needed solver once and merge their Datasets."""
+        """Run each needed solver once and merge their Datasets (:func:`merge_results`)."""
         plan = self.plan()
         if not plan.steps:
             raise SceneError("the scene asks for no effects: give effects=[...]")
-        results = []
-        for name, effects, options in plan.steps:
-            runner = self.solvers[name] if name in self.solvers else solver(name, **options)
-            results.append(runner.run(self.packing, effects, progress=progress))
-        if len(results) == 1:
-            ds = results[0]
-        else:
-            attrs = {}
-            for r in results:
-                attrs.update({f"{r.attrs.get('solver')}:{k}": v for k, v in r.attrs.items()})
-            import xarray as xr
-            ds = xr.merge(results, combine_attrs="drop")
-            ds.attrs.update(attrs)
+        results = [self._runners[name].run(self.packing, effects, progress=progress)
+                   for name, effects, _ in plan.steps]
+        ds = results[0] if len(results) == 1 else merge_results(results)
         ds.attrs["scene_effects"] = ",".join(self.effects)
         return ds
 
     # --- TOML -----------------------------------------------------------------------
     @classmethod
     def from_toml(cls, source: Any) -> "Scene":
-        """A scene from a TOML file (or a TOML string); see :mod:`porosim.config`."""
+        """A scene from a TOML file (or a TOML string); see :mod:`porosim.config`. The
+        scene is checked before its packing is packed or read."""
         from .config import load_toml, scene_parts
         packing, effects, options, _ = scene_parts(load_toml(source))
         return cls(packing, effects=effects, **options)
+
+
+def _first_wins(attrs_list: list[dict[str, Any]], context: Any = None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for attrs in attrs_list:
+        for key, value in attrs.items():
+            out.setdefault(key, value)
+    return out
+
+
+def merge_results(results: list[xr.Dataset]) -> xr.Dataset:
+    """One Dataset from several solvers' results.
+
+    Every variable and coordinate keeps its own attributes (``units``, ``long_name``; where
+    two solvers share a coordinate, the first one's). The global attributes say what ran:
+    ``solver`` and ``effects`` joined with commas, ``wall_time`` the sum (s), the common
+    ``porosim_version``, ``Conventions`` and ``source``, and every solver's own attributes
+    under ``"<solver>:<key>"``.
+    """
+    import xarray as xr
+    ds = xr.merge(results, combine_attrs=_first_wins, join="outer", compat="no_conflicts")
+    attrs: dict[str, Any] = {}
+    for key in ("Conventions", "source", "porosim_version"):
+        values = {str(r.attrs[key]) for r in results if key in r.attrs}
+        if len(values) == 1:
+            attrs[key] = values.pop()
+    names = [str(r.attrs.get("solver", f"solver{k}")) for k, r in enumerate(results)]
+    attrs["solver"] = ",".join(names)
+    attrs["effects"] = ",".join(str(r.attrs["effects"]) for r in results if "effects" in r.attrs)
+    attrs["wall_time"] = float(sum(float(r.attrs.get("wall_time", 0.0)) for r in results))
+    for name, r in zip(names, results):
+        attrs.update({f"{name}:{k}": v for k, v in r.attrs.items()})
+    ds.attrs = attrs
+    return ds

@@ -38,4 +38,27 @@ mPa_s = 1e-3
 darcy = 9.869233e-13  # m2
 millidarcy = darcy * 1e-3
 
+DIMENSIONS = {
+    "length": ("m", "cm", "mm", "um", "micron", "nm"),
+    "time": ("s", "ms", "us", "ns", "minute"),
+    "mass": ("kg", "g", "mg"),
+    "temperature": ("K",),
+    "power": ("W",),
+    "energy": ("J",),
+    "pressure": ("Pa", "kPa", "bar"),
+    "viscosity": ("Pa_s", "mPa_s"),
+    "permeability": ("darcy", "millidarcy"),
+}
+"""The unit names of each dimension, as written in scene files (``"20 um"``; the micro
+sign ``µ`` or the Greek ``μ`` may stand for ``u``: ``"20 µm"``)."""
+
+
+def dimension_of(unit: str) -> str | None:
+    """The dimension (a key of :data:`DIMENSIONS`) of a unit name, or None if unknown."""
+    for dim, names in DIMENSIONS.items():
+        if unit in names:
+            return dim
+    return None
+
+
 __all__ = [name for name in dir() if not name.startswith("_")]

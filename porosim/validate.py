@@ -29,12 +29,14 @@ def _fail(name: str, value: Any, must: str) -> ParameterError:
 
 
 def check_real(name: str, value: Any) -> float:
-    """A finite real number."""
+    """A finite real number (not a bool, a string or bytes: ``"0.3"`` is refused)."""
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise _fail(name, value, "a finite real number, not " + type(value).__name__)
     try:
         x = float(value)
     except (TypeError, ValueError):
         raise _fail(name, value, "a real number") from None
-    if isinstance(value, bool) or not math.isfinite(x):
+    if not math.isfinite(x):
         raise _fail(name, value, "a finite real number")
     return x
 
@@ -72,6 +74,17 @@ def check_int(name: str, value: Any, *, minimum: int | None = None,
     if maximum is not None and value > maximum:
         raise _fail(name, value, f"an integer <= {maximum}")
     return value
+
+
+def check_seed(name: str, value: Any) -> int | np.random.Generator | None:
+    """A random seed: None, a non-negative integer (not a bool) or a ``numpy.random.Generator``."""
+    if value is None or isinstance(value, np.random.Generator):
+        return value
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise _fail(name, value, "None, a non-negative integer or a numpy.random.Generator")
+    if value < 0:
+        raise _fail(name, value, "a non-negative integer (or None, or a numpy.random.Generator)")
+    return int(value)
 
 
 def check_bool(name: str, value: Any) -> bool:
@@ -125,5 +138,5 @@ def as_points(points: Any, name: str = "points") -> np.ndarray:
     return arr
 
 
-__all__ = ["as_points", "check_real", "check_positive", "check_fraction", "check_int", "check_bool",
+__all__ = ["as_points", "check_real", "check_positive", "check_fraction", "check_int", "check_seed", "check_bool",
            "check_choice", "check_vector", "check_flags"]

@@ -71,9 +71,15 @@ def test_copy_and_extend(p, q):
     c = p.copy()
     assert c == p
     if len(c):
-        c.positions[0, 0] += 1.0
+        moved = c.positions.copy()
+        moved[0, 0] += 1.0
+        c.positions = moved
         assert c != p
     n = len(p)
+    if q.domain != p.domain:
+        with pytest.raises(ParameterError, match="other.domain=.*must equal this packing's domain"):
+            p + q
+        q = Packing(q.positions, q.radii, p.domain, info=q.info, arrays=q.arrays)
     both = p + q
     assert len(both) == n + len(q)
     assert np.array_equal(both.radii[n:], q.radii)

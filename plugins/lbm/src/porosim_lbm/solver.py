@@ -146,6 +146,8 @@ class LBMSolver(porosim.Solver):
         "flow": ("permeability", "porosity", "velocity", "pressure"),
     }
 
+    quantities: ClassVar[dict[str, str]] = {"viscosity": "viscosity"}
+
     def __init__(self, *, resolution=64, axis="z", collision="trt", tau=1.0, tolerance=1e-5,
                  criterion="permeability", max_steps=200000, precision="float64",
                  threads=None, boundary="cli", drive="auto", buffer=None,
@@ -201,6 +203,21 @@ class LBMSolver(porosim.Solver):
                 pts = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, z[k])]) * dx + lo
                 solid[k] |= (domain.signed_distance(pts) > 0).reshape(shape[1], shape[2])
         return dx, shape, solid, (centres, radii), periodic
+
+    def check(self, effects=None, domain=None):
+        """The effects, and the options that depend on the domain (the drive needs a
+        domain periodic along ``axis`` for ``force``; ``streaming="aa"`` needs the force
+        drive): refused before anything is packed or run."""
+        effects = self.check_effects(effects)
+        if domain is not None:
+            drive = self._choose_drive(tuple(bool(p) for p in domain.periodic))
+            if self.streaming == "aa" and drive != "force":
+                raise ParameterError("streaming='aa' is invalid with the pressure drive: use "
+                                     "streaming='two' or 'auto'")
+        elif self.streaming == "aa" and self.drive == "pressure":
+            raise ParameterError("streaming='aa' is invalid with drive='pressure': use "
+                                 "streaming='two' or 'auto'")
+        return effects
 
     def _choose_drive(self, periodic):
         ax = _AXES.index(self.axis)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from typing import Any
+from typing import Any, ClassVar
 
 import networkx as nx
 import numpy as np
@@ -150,6 +150,13 @@ class ThermalSolver(porosim.Solver):
         "melting": _COMMON + ("melt_fraction", "peak_melt_fraction"),
     }
 
+    quantities: ClassVar[dict[str, str]] = {
+        "duration": "time", "dt": "time", "output_times": "time", "laser_power": "power",
+        "laser_radius": "length", "mean_radius": "length", "contact_tolerance": "length",
+        "ambient_temperature": "temperature", "sintering_temperature": "temperature",
+        "solidus_temperature": "temperature", "liquidus_temperature": "temperature",
+        "initial_temperature": "temperature"}
+
     def __init__(self, *, path: Any = None, scan_speed: float = 1.0, duration: float | None = None,
                  dt: float | None = None, integrator: str = "backward-euler",
                  output_times: Any = 51, linear_solver: str = "auto",
@@ -243,6 +250,14 @@ class ThermalSolver(porosim.Solver):
         return self._bond_graph
 
     # ---------------------------------------------------------------------------- plan
+    def check(self, effects: Any = None, domain: Any = None) -> tuple[str, ...]:
+        """The effects, and options that need them: without ``laser`` a ``duration`` is
+        required. Refused before anything is packed or run."""
+        effects = self.check_effects(effects)
+        if self.duration is None and "laser" not in effects:
+            raise ParameterError("duration=None is invalid without the laser effect: give duration (s)")
+        return effects
+
     def plan(self, effects: Any = None) -> list[str]:
         effects = self.check_effects(effects)
         terms = ["heat capacity m_i c_p"]
