@@ -129,16 +129,19 @@ def merge_results(results: list[xr.Dataset]) -> xr.Dataset:
     Every variable and coordinate keeps its own attributes (``units``, ``long_name``; where
     two solvers share a coordinate, the first one's). The global attributes say what ran:
     ``solver`` and ``effects`` joined with commas, ``wall_time`` the sum (s), the common
-    ``porosim_version``, ``Conventions`` and ``source``, and every solver's own attributes
-    under ``"<solver>:<key>"``.
+    ``porosim_version`` and ``Conventions``, the solvers' ``source`` joined by ``; ``, and
+    every solver's own attributes under ``"<solver>:<key>"``.
     """
     import xarray as xr
     ds = xr.merge(results, combine_attrs=_first_wins, join="outer", compat="no_conflicts")
     attrs: dict[str, Any] = {}
-    for key in ("Conventions", "source", "porosim_version"):
+    for key in ("Conventions", "porosim_version"):
         values = {str(r.attrs[key]) for r in results if key in r.attrs}
         if len(values) == 1:
             attrs[key] = values.pop()
+    sources = dict.fromkeys(str(r.attrs["source"]) for r in results if "source" in r.attrs)
+    if sources:
+        attrs["source"] = "; ".join(sources)
     names = [str(r.attrs.get("solver", f"solver{k}")) for k, r in enumerate(results)]
     attrs["solver"] = ",".join(names)
     attrs["effects"] = ",".join(str(r.attrs["effects"]) for r in results if "effects" in r.attrs)
