@@ -169,7 +169,8 @@ def radial_distribution(p, r_max: float | None = None, bins: int = 100) -> xr.Da
     fields", Wiley): reference centres are those at least ``r_max`` from every wall; on
     periodic axes every centre is one (minimum image, ``r_max`` at most half the period).
     ``g(r) = dN(r) / (n_ref * rho * 4/3 pi (r1^3 - r0^3))`` with ``rho`` the centre density
-    of the reference region. ``r_max`` (m) defaults to 10 mean radii.
+    of the reference region. ``r_max`` (m) defaults to 10 mean radii, or to a quarter of the
+    box (half the period) along its shortest side where that is less.
 
     Returns a DataArray ``g`` (units 1) on the bin centres ``r`` (m), attrs ``n_reference``.
     """
@@ -178,10 +179,14 @@ def radial_distribution(p, r_max: float | None = None, bins: int = 100) -> xr.Da
     bins = check_int("bins", bins, minimum=1, maximum=10**6)
     if len(p) < 2:
         raise ParameterError(f"packing has {len(p)} spheres: g(r) needs at least 2")
-    r_max = 10 * float(p.radii.mean()) if r_max is None else check_positive("r_max", r_max)
     lo, hi = (np.asarray(b, dtype=float) for b in p.domain.bounds)
     lengths = hi - lo
     periodic = p.domain.periodic
+    if r_max is None:  # 10 mean radii, or less where the domain is small
+        fits = [lengths[a] / 2 if periodic[a] else lengths[a] / 4 for a in range(3)]
+        r_max = min(10 * float(p.radii.mean()), *fits)
+    else:
+        r_max = check_positive("r_max", r_max)
     x = p.positions - lo
     ref = np.ones(len(p), dtype=bool)
     ref_len = lengths.copy()
