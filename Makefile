@@ -11,6 +11,7 @@ $(STAMP): pyproject.toml $(wildcard plugins/*/pyproject.toml)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,dask,analysis,viz,lammps]' $(foreach p,$(PLUGINS),-e ./$(p))
+	$(BIN)/porosim warm
 	touch $(STAMP)
 
 install: $(STAMP)

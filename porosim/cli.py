@@ -1,4 +1,4 @@
-"""The ``porosim`` command: ``run``, ``plugins``, ``info``, ``sweep``."""
+"""The ``porosim`` command: ``run``, ``plugins``, ``info``, ``sweep``, ``warm``."""
 
 from __future__ import annotations
 
@@ -241,7 +241,6 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    import xarray as xr
     from .errors import FileFormatError
     from .io import _load, packing_from_dataset
     from .packing import Packing
@@ -262,6 +261,14 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_warm(args: argparse.Namespace) -> int:
+    from .jit import warm
+    start = time.perf_counter()
+    times = warm(args.names or None)
+    print(f"porosim warm: {len(times)} compiled in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ._version import __version__
     parser = argparse.ArgumentParser(prog="porosim", description=__doc__)
@@ -279,6 +286,10 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument("--plot", action="store_true",
                       help="also write pictures beside the file (overview PNG; 3-D renders with porosim[viz])")
     info.set_defaults(func=cmd_info)
+    warm = sub.add_parser("warm", help="compile every installed plugin's numba kernels now "
+                          "(cached on disk; make install runs it), so first runs take seconds")
+    warm.add_argument("names", nargs="*", help="warm only these (default: the core and every plugin)")
+    warm.set_defaults(func=cmd_warm)
     from .study import add_sweep_command
     add_sweep_command(sub)
     return parser

@@ -16,10 +16,11 @@ is solid).  Sphere surfaces use half-way bounce-back or, given the spheres, Bouz
 from __future__ import annotations
 
 import math
-import time
 
 import numba
 import numpy as np
+
+from porosim.jit import KernelClock
 
 from . import _codegen, _kernels
 from .lattice import C, CS2, OPPOSITE, W, omegas, viscosity
@@ -421,7 +422,7 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
     bar = _ConvergenceBar(tolerance, k_scale, k_unit, max_steps) if progress else None
     min_checks = -(-min_steps // check_every)
     converged = False
-    t0 = time.perf_counter()
+    clock = KernelClock().start()   # MLUPS and wall time without numba's compile time
     k = 0.0
     try:
         while p.step_count < max_steps:
@@ -469,7 +470,7 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
         if bar is not None:
             bar.close()
         numba.set_num_threads(old_threads)
-    wall = time.perf_counter() - t0
+    wall = clock.stop()
     mass1 = p.monitor(F)[2]
     return {
         "permeability": k,

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from collections.abc import Callable
 
 import numpy as np
+
+from porosim.jit import KernelClock
 
 from . import _kernels as K
 
@@ -263,10 +264,10 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     rebuilds = checks = 0
     kernel_time = 0.0
     while True:
-        t0 = time.perf_counter()
+        clock = KernelClock().start()   # compile time stays out of kernel_time
         K._rsa_run(st, K.Spheres(pos, rad, nxt), index.grid, box, vx.bitmap(vpad),
                    K.Draws(radii_q, u, X, sd), lim)
-        kernel_time += time.perf_counter() - t0
+        kernel_time += clock.stop()
         code = int(st["code"][0])
         if code in REASONS:
             break

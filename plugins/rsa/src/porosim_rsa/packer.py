@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
 import porosim
+from porosim.jit import KernelClock
 from porosim.validate import check_bool, check_fraction, check_int, check_positive
 from porosim.errors import PackingError, ParameterError
 
@@ -120,7 +120,7 @@ class RSAPacker(porosim.Packer):
             bar.n = min(volume / float(domain.volume), self.volume_fraction)
             bar.refresh()
 
-        start = time.perf_counter()
+        clock = KernelClock().start()   # the rate leaves numba's compile time out
         try:
             res = run_rsa(lo, lengths, domain.periodic, lambda n: radii.sample(n, rng), rng,
                           target_volume=target_volume, max_failures=self.max_failures,
@@ -133,7 +133,7 @@ class RSAPacker(porosim.Packer):
         finally:
             if bar is not None:
                 bar.close()
-        wall = time.perf_counter() - start
+        wall = clock.stop()
         reached = res.volume / float(domain.volume)
         n = len(res.radii)
         target_reached = res.reason == "target"
@@ -164,6 +164,7 @@ class RSAPacker(porosim.Packer):
             "consecutive_failures": res.failures,
             "kernel_time": res.kernel_time,
             "rsa_time": wall,
+            "compile_time": clock.compile_time,
             "rate": n / wall if wall > 0 else 0.0,
             "index_levels": res.levels,
             "index_rebuilds": res.rebuilds,

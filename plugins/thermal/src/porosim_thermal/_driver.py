@@ -20,6 +20,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from porosim.errors import ConvergenceError, ParameterError
+from porosim.jit import KernelClock
 
 from . import _kernels as K
 from .assembly import Network
@@ -168,7 +169,7 @@ def integrate(net: Network, src: Source, ph: Physics, T0, *, duration: float, dt
     info["step_sizes"] = sorted({b[2] for b in blocks})
     rec = _alloc(net, src, ph, T0, out_times, len(net.i))
     st, out = rec[0], rec[1]
-    t_run = time.perf_counter()
+    clock = KernelClock().start()   # numba's compile time stays out of the timings
     c_run = time.process_time()
     bar = _progress_bar(progress, n_steps, integrator)
     try:
@@ -182,8 +183,9 @@ def integrate(net: Network, src: Source, ph: Physics, T0, *, duration: float, dt
     finally:
         if bar is not None:
             bar.close()
-    info["integrator_wall_time"] = time.perf_counter() - t_run
-    info["integrator_cpu_time"] = time.process_time() - c_run
+    info["integrator_wall_time"] = clock.stop()
+    info["integrator_cpu_time"] = max(time.process_time() - c_run - clock.compile_time, 0.0)
+    info["compile_time"] = clock.compile_time
     info["particle_steps_per_second"] = net.n * n_steps / max(info["integrator_wall_time"], 1e-12)
     T = st.T
     if not np.all(np.isfinite(T)):
