@@ -65,11 +65,16 @@ def test_listing_and_an_unrelated_scene_import_no_plugin(fake_plugins):
         import porosim
         for g in ("packers", "domains", "distributions", "densities", "solvers"):
             porosim.available(g)
-        scene = porosim.Scene(porosim.Packing([[0.5] * 3], [0.1], porosim.Box((1, 1, 1))), effects=["glow"])
+        bed = porosim.Packing([[0.5] * 3], [0.1], porosim.Box((1, 1, 1)))
+        porosim.Scene(bed, effects=[]).plan()
+        def plugins():
+            new = {m.split(".")[0] for m in set(sys.modules) - before}
+            return sorted(m for m in new if m.startswith("porosim_") or m.startswith("fakeplug"))
+        assert not plugins(), plugins()
+        # the scene checks the options of the solver its effects need (it imports that one only)
+        scene = porosim.Scene(bed, effects=["glow"])
         print(scene.plan())
-        new = {m.split(".")[0] for m in set(sys.modules) - before}
-        plugins = sorted(m for m in new if m.startswith("porosim_") or m.startswith("fakeplug"))
-        assert not plugins, plugins
+        assert plugins() == ["fakeplug_glow"], plugins()
         scene.run()
         assert "fakeplug_glow" in sys.modules and "fakeplug_explode" not in sys.modules
         print("ok")
