@@ -156,7 +156,7 @@ class FlowProblem:
         q = np.concatenate(q_of).astype(np.int64)
         shift = C[q, 0] + C[q, 1] * sy + C[q, 2] * sz
         if spheres is not None:
-            qw = link_fractions(spheres[0], spheres[1], self.fluid, self.periodic, keys, NP)
+            qw = self._wall_fractions(spheres, keys)
         else:
             qw = np.full(keys.size, 0.5)
         behind_open = ~sp[n + shift]
@@ -182,6 +182,20 @@ class FlowProblem:
         self.links = (q_ptr, cell, b.astype(self.dtype), c.astype(self.dtype))
         self.link_keys = keys
         self.n_links = keys.size
+
+    def _wall_fractions(self, spheres, keys):
+        """Wall fractions of the sorted link ``keys`` (a subdomain overrides this)."""
+        return link_fractions(spheres[0], spheres[1], self.fluid, self.periodic, keys, self.np_)
+
+    @property
+    def global_shape(self):
+        """Shape of the whole lattice (a subdomain of a parallel run holds part of it)."""
+        return self.shape
+
+    def plane_drho(self, z: int) -> float:
+        """Mean density deviation over the fluid cells of interior plane z (may be -1 or nz:
+        the reservoir ghost planes)."""
+        return _plane_drho(self, z)
 
     # -- run ------------------------------------------------------------------------------
     def initialise(self, force=0.0):
@@ -399,7 +413,7 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
     sum |u_z| changes by less than ``tolerance`` (absolute, lattice units) over 50 steps.
     """
     p = problem
-    nz, ny, nx = p.shape
+    nz, ny, nx = p.global_shape
     ncell = nx * ny * nz
     if p.drive == "force":
         F, rho_in, rho_out = float(force), 1.0, 1.0
@@ -460,7 +474,7 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
                 converged = True
                 break
         if not converged:
-            settled = p.step_count >= 10 * math.sqrt(3.0) * max(p.shape)
+            settled = p.step_count >= 10 * math.sqrt(3.0) * max(p.global_shape)
             why = _divergence(k_hist, min_checks, at_end=True, settled=settled, scale=k_scale,
                               unit=k_unit)
             if why is not None:
@@ -489,9 +503,9 @@ def _face_drho(p: FlowProblem, z: int, side: int) -> float:
     """Density deviation at the face at z (between planes z - 1 and z), extrapolated
     from the two buffer planes on ``side`` (-1: below, planes z-1, z-2; +1: planes z, z+1)."""
     if side < 0:
-        a, b = _plane_drho(p, z - 1), _plane_drho(p, z - 2)
+        a, b = p.plane_drho(z - 1), p.plane_drho(z - 2)
     else:
-        a, b = _plane_drho(p, z), _plane_drho(p, z + 1)
+        a, b = p.plane_drho(z), p.plane_drho(z + 1)
     return a + 0.5 * (a - b)
 
 

@@ -20,7 +20,7 @@ import porosim
 from porosim.validate import check_choice, check_int, check_positive
 from porosim.errors import ConvergenceError, ParameterError
 
-from . import connectivity
+from . import _comm, connectivity
 from ._driver import Diverged, FlowProblem, solve
 from .lattice import CS2, MAGIC, viscosity
 from .reference import kozeny_carman
@@ -139,6 +139,21 @@ class LBMSolver(porosim.Solver):
     pressure_gradient : float
         Mean pressure gradient (Pa/m) to which the velocity and pressure fields are scaled
         (Stokes flow is linear in it); also gives the physical Reynolds number.
+    mpi : {"auto", "off"}
+        ``auto``: when the program was started by an MPI launcher with R > 1 ranks
+        (``mpiexec -n R porosim run scene.toml``, ``srun``) and mpi4py is installed
+        (``pip install 'porosim-lbm[mpi]'``), the lattice is cut into R slabs along ``axis``
+        and each rank runs one (:mod:`porosim_lbm.distributed`; same populations bitwise as
+        one process).  ``off``: every rank runs the whole problem alone.
+    mpi_timeout : float
+        Seconds a rank waits for another (halo, sums, start-up) before it fails with
+        :class:`porosim_lbm._comm.RankTimeout` - a dead or hung rank never hangs the others.
+    decomposition : list of int or None
+        Planes along ``axis`` per rank (with the pressure drive's buffer layers), each >= 1
+        (the halo); None: cut to balance ``balance``.
+    balance : {"fluid", "volume"}
+        What the automatic cuts share equally between ranks: fluid cells (default) or
+        planes.
     """
 
     name = "lbm"
@@ -151,7 +166,8 @@ class LBMSolver(porosim.Solver):
                  threads=None, boundary="cli", drive="auto", buffer=None,
                  equilibrium="stokes", reynolds=0.01, kernel="dense", streaming="auto",
                  check_every=50,
-                 viscosity=1.0016e-3, fluid_density=998.2, pressure_gradient=1.0e3):
+                 viscosity=1.0016e-3, fluid_density=998.2, pressure_gradient=1.0e3,
+                 mpi="auto", mpi_timeout=300.0, decomposition=None, balance="fluid"):
         self.resolution = check_int("resolution", resolution, minimum=4)
         self.axis = check_choice("axis", axis, _AXES)
         self.collision = check_choice("collision", collision, ("trt", "bgk"))
@@ -174,11 +190,39 @@ class LBMSolver(porosim.Solver):
         self.viscosity = check_positive("viscosity", viscosity)
         self.fluid_density = check_positive("fluid_density", fluid_density)
         self.pressure_gradient = check_positive("pressure_gradient", pressure_gradient)
+        self.mpi = check_choice("mpi", mpi, ("auto", "off"))
+        self.mpi_timeout = check_positive("mpi_timeout", mpi_timeout)
+        if decomposition is not None:
+            try:
+                counts = [int(c) for c in decomposition]
+            except (TypeError, ValueError):
+                counts = None
+            if counts is None or any(c != d for c, d in zip(counts, decomposition)):
+                raise ParameterError(f"decomposition={decomposition!r} is invalid: give None or "
+                                     "a list of whole plane counts, one per MPI rank")
+            decomposition = counts
+        self.decomposition = decomposition
+        self.balance = check_choice("balance", balance, ("fluid", "volume"))
 
     # ------------------------------------------------------------------------------------
     def grid(self, packing):
         """Lattice spacing (m), interior shape ``(nz, ny, nx)`` and solid mask ``[z, y, x]``
         (physical axes), and the spheres in cells (centres from the grid origin, radii)."""
+        dx, shape, (centres, radii), periodic = self._geometry(packing)
+        domain = packing.domain
+        lo = np.asarray(domain.bounds[0], dtype=float)
+        solid = voxelise(centres, radii, shape, periodic)
+        if not isinstance(domain, porosim.Box):  # curved domains: outside counts as solid
+            z, y, x = (np.arange(s) + 0.5 for s in shape)
+            for k in range(shape[0]):
+                yy, xx = np.meshgrid(y, x, indexing="ij")
+                pts = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, z[k])]) * dx + lo
+                solid[k] |= (domain.signed_distance(pts) > 0).reshape(shape[1], shape[2])
+        return dx, shape, solid, (centres, radii), periodic
+
+    def _geometry(self, packing):
+        """Lattice spacing (m), interior shape ``(nz, ny, nx)``, the spheres in cells and
+        the periodicity per (x, y, z) - everything of :meth:`grid` but the voxels."""
         domain = packing.domain
         lo, hi = (np.asarray(b, dtype=float) for b in domain.bounds)
         lengths = hi - lo
@@ -189,18 +233,11 @@ class LBMSolver(porosim.Solver):
             if periodic[a] and abs(n[a] * dx - lengths[a]) > 1e-6 * dx:
                 warnings.warn(f"lbm: periodic {_AXES[a]} length {lengths[a]:.6g} m is not a "
                               f"whole number of cells of {dx:.6g} m; the period is rounded to "
-                              f"{n[a]} cells", stacklevel=3)
+                              f"{n[a]} cells", stacklevel=4)
         centres = (np.asarray(packing.positions, dtype=float).reshape(-1, 3) - lo) / dx
         radii = np.asarray(packing.radii, dtype=float) / dx
         shape = (int(n[2]), int(n[1]), int(n[0]))
-        solid = voxelise(centres, radii, shape, periodic)
-        if not isinstance(domain, porosim.Box):  # curved domains: outside counts as solid
-            z, y, x = (np.arange(s) + 0.5 for s in shape)
-            for k in range(shape[0]):
-                yy, xx = np.meshgrid(y, x, indexing="ij")
-                pts = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, z[k])]) * dx + lo
-                solid[k] |= (domain.signed_distance(pts) > 0).reshape(shape[1], shape[2])
-        return dx, shape, solid, (centres, radii), periodic
+        return dx, shape, (centres, radii), periodic
 
     def _choose_drive(self, periodic):
         ax = _AXES.index(self.axis)
@@ -273,6 +310,10 @@ class LBMSolver(porosim.Solver):
                                 f"resolution={self.resolution}){hint}")
 
     def _run(self, packing, effects, progress):
+        comm = _comm.world() if self.mpi == "auto" else None
+        if comm is not None:
+            from . import distributed
+            return distributed.run(self, packing, progress, comm)
         dx, shape, solid, (centres, radii), periodic = self.grid(packing)
         drive = self._choose_drive(periodic)
         self._check_lattice(packing, dx, solid, radii, periodic, drive)

@@ -1,0 +1,77 @@
+"""Small lbm problems run both on MPI ranks and in one process (tests/lbm/test_mpi.py).
+
+Run as a program under ``mpiexec -n R`` it solves every case named on the command line
+(default: all) and rank 0 saves each result as ``<out>/<case>.nc``; the test solves the same
+case in one process and compares.  ``fault=hang`` / ``fault=die`` make rank 1 sleep or
+exit instead of solving (the others must fail with a timeout, not hang).
+"""
+
+import os
+import sys
+import time
+import warnings
+
+import porosim
+
+L = 1.0e-3
+COMMON = {"resolution": 16, "tolerance": 1e-6, "max_steps": 4000, "balance": "volume"}
+
+#: name -> (drive, solver options); every boundary scheme with each drive, the three axes,
+#: the sparse kernel, float32, balance by fluid cells and a one-plane slab among 3 ranks
+CASES = {
+    "force-cli": ("force", {"boundary": "cli"}),
+    "force-bouzidi-x": ("force", {"boundary": "bouzidi", "axis": "x"}),
+    "force-halfway-y": ("force", {"boundary": "halfway", "axis": "y"}),
+    "pressure-cli": ("pressure", {"boundary": "cli"}),
+    "pressure-bouzidi-y": ("pressure", {"boundary": "bouzidi", "axis": "y"}),
+    "pressure-halfway-x": ("pressure", {"boundary": "halfway", "axis": "x"}),
+    "force-sparse-f32": ("force", {"boundary": "cli", "kernel": "sparse", "precision": "float32"}),
+    "pressure-fluid-balance": ("pressure", {"boundary": "cli", "balance": "fluid"}),
+    "force-walls-xy": ("walls", {"boundary": "cli"}),
+}
+THREE_RANKS = {"force-thin-slab": ("force", {"boundary": "cli", "decomposition": [9, 1, 6]})}
+
+
+def packing(drive):
+    """A seeded RSA bed: periodic cube (force), walled cube (pressure), or periodic only
+    along the flow (walls across it, force drive)."""
+    per = {"force": (True, True, True), "pressure": (False, False, False),
+           "walls": (False, False, True)}[drive]
+    box = porosim.domain("box", lengths=(L, L, L), periodic=per)
+    radii = porosim.distribution("uniform", low=0.12e-3, high=0.2e-3)
+    return porosim.packer("rsa", volume_fraction=0.2).pack(box, radii, seed=3)
+
+
+def options(name):
+    drive, opts = {**CASES, **THREE_RANKS}[name]
+    return {**COMMON, **opts, "drive": "force" if drive == "walls" else drive}
+
+
+def solve(name, **extra):
+    drive = {**CASES, **THREE_RANKS}[name][0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        solver = porosim.solver("lbm", **{**options(name), **extra})
+        return solver.run(packing(drive), ["flow"])
+
+
+def main(argv):
+    out = argv[1]
+    args = [a for a in argv[2:] if "=" not in a]
+    kw = dict(a.split("=", 1) for a in argv[2:] if "=" in a)
+    from mpi4py import MPI
+    rank = MPI.COMM_WORLD.Get_rank()
+    fault = kw.pop("fault", None)
+    extra = {k: float(v) for k, v in kw.items()}
+    if fault and rank == 1:
+        if fault == "hang":
+            time.sleep(120)
+        os._exit(7)
+    for name in args or list(CASES):
+        ds = solve(name, **extra)
+        if rank == 0:
+            ds.to_netcdf(os.path.join(out, f"{name}.nc"))
+
+
+if __name__ == "__main__":
+    main(sys.argv)

@@ -1,0 +1,161 @@
+"""The lbm on MPI ranks (``mpiexec -n 2`` in a subprocess) against one process.
+
+Populations must be bitwise those of one process; k is a sum over cells added in another
+order (per rank, then over ranks), so it may differ in the last bits: within 1e-12.  The
+force drive's fields are scaled by the force (bitwise equal), the pressure drive's by k
+(equal within 1e-12).  Also: faults end the job with a clear error
+instead of hanging, bad decompositions are refused before any work, and the pieces
+(decomposition, percolation across the cuts) agree with their one-process twins.
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from porosim.errors import ParameterError
+from porosim_lbm import connectivity, decomposition
+
+from . import mpi_cases
+
+HERE = Path(__file__).parent
+MPIEXEC = Path(sys.executable).parent / "mpiexec"
+needs_mpi = pytest.mark.skipif(
+    not MPIEXEC.exists() or shutil.which("true") is None
+    or __import__("importlib").util.find_spec("mpi4py") is None,
+    reason="MPI extra not installed (pip install 'porosim-lbm[mpi]')")
+
+
+def mpirun(ranks, *args, timeout=900):
+    env = {**os.environ, "PYTHONPATH": str(HERE.parent.parent)}
+    env.pop("PMI_SIZE", None)
+    return subprocess.run([str(MPIEXEC), "-n", str(ranks), sys.executable, "-m",
+                           "tests.lbm.mpi_cases", *map(str, args)],
+                          cwd=HERE.parent.parent, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def mpi_results(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mpi")
+    run = mpirun(2, out, *mpi_cases.CASES)
+    assert run.returncode == 0, run.stderr[-4000:]
+    run3 = mpirun(3, out, *mpi_cases.THREE_RANKS)
+    assert run3.returncode == 0, run3.stderr[-4000:]
+    return out, run.stderr + run3.stderr
+
+
+def _compare(name, out):
+    par = xr.open_dataset(out / f"{name}.nc")
+    one = mpi_cases.solve(name, mpi="off", streaming="two")
+    assert par.attrs["steps"] == one.attrs["steps"]
+    assert np.array_equal(par["solid"].values, one["solid"].values)
+    for v in ("velocity", "pressure"):
+        a, b = par[v].values, one[v].values
+        if par.attrs["drive"] == "force":  # fields scaled by the force: bitwise
+            assert np.array_equal(a, b, equal_nan=True), v
+        else:  # scaled by k (a sum in another order): the same factor, within 1e-12
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=0, equal_nan=True, err_msg=v)
+    assert float(par["permeability"]) > 0
+    assert float(par["permeability"]) == pytest.approx(float(one["permeability"]), rel=1e-12)
+    assert float(par["porosity"]) == float(one["porosity"])
+    return par
+
+
+@needs_mpi
+@pytest.mark.parametrize("name", list(mpi_cases.CASES))
+def test_two_ranks_same_as_one_process(mpi_results, name):
+    out, _ = mpi_results
+    par = _compare(name, out)
+    assert par.attrs["mpi_ranks"] == 2
+    axis = mpi_cases.options(name).get("axis", "z")
+    planes = par.attrs["lattice_shape"]["zyx".index(axis)] + 2 * par.attrs["buffer_layers"]
+    assert sum(par.attrs["mpi_decomposition"]) == planes
+
+
+@needs_mpi
+def test_one_plane_slab_among_three_ranks(mpi_results):
+    out, _ = mpi_results
+    par = _compare("force-thin-slab", out)
+    assert list(par.attrs["mpi_decomposition"]) == [9, 1, 6]
+
+
+@needs_mpi
+def test_decomposition_and_rank_lines_printed(mpi_results):
+    _, err = mpi_results
+    assert "lbm decomposition: 2 slabs along the flow axis" in err
+    assert "lbm[mpi] rank 0/2" in err and "lbm[mpi] rank 1/2" in err
+    assert "imbalance" in err
+
+
+@needs_mpi
+def test_fluid_balance_evens_the_fluid(mpi_results):
+    out, _ = mpi_results
+    par = xr.open_dataset(out / "pressure-fluid-balance.nc")
+    fluid = np.array(par.attrs["mpi_fluid_cells"], float)
+    plane = 16 * 16  # largest single-plane step of the cut
+    assert abs(fluid[0] - fluid[1]) <= plane
+
+
+@needs_mpi
+def test_hung_rank_times_out_with_clear_error(tmp_path):
+    run = mpirun(2, tmp_path, "force-cli", "fault=hang", "mpi_timeout=3", timeout=300)
+    assert run.returncode != 0
+    assert "no answer from another rank after 3 s" in run.stderr
+
+
+@needs_mpi
+def test_dead_rank_ends_the_job(tmp_path):
+    run = mpirun(2, tmp_path, "force-cli", "fault=die", "mpi_timeout=5", timeout=300)
+    assert run.returncode != 0
+
+
+# -- pieces, in one process ------------------------------------------------------------
+def test_balanced_cuts_share_the_weight():
+    w = np.r_[np.full(10, 100.0), np.full(10, 10.0)]
+    b = decomposition.balanced(w, 2)
+    assert b[0] == 0 and b[-1] == 20
+    left, right = w[:b[1]].sum(), w[b[1]:].sum()
+    assert abs(left - right) <= w.max()
+    assert decomposition.balanced(np.zeros(8), 4).tolist() == [0, 2, 4, 6, 8]
+
+
+def test_every_slab_keeps_the_halo():
+    w = np.r_[np.full(4, 1000.0), np.zeros(4)]
+    b = decomposition.balanced(w, 4)
+    assert (np.diff(b) >= decomposition.HALO).all()
+
+
+def test_bad_decompositions_refused():
+    with pytest.raises(ParameterError, match="ranks=5 is invalid.*4 planes"):
+        decomposition.check_ranks(4, 5)
+    with pytest.raises(ParameterError, match="thinner than the halo"):
+        decomposition.from_counts([6, 0], 6, 2)
+    with pytest.raises(ParameterError, match="add up to 5"):
+        decomposition.from_counts([4, 1], 6, 2)
+    with pytest.raises(ParameterError, match="3 slabs for 2 MPI ranks"):
+        decomposition.from_counts([2, 2, 2], 6, 2)
+    with pytest.raises(ParameterError, match="decomposition="):
+        mpi_cases.porosim.solver("lbm", decomposition=[1.5, 2])
+
+
+def test_slab_voxels_equal_the_whole_image():
+    import porosim
+    from porosim_lbm.distributed import slab_solid
+    for drive, axis in (("force", "x"), ("pressure", "y"), ("walls", "z")):
+        p = mpi_cases.packing(drive)
+        s = porosim.solver("lbm", resolution=16, axis=axis, buffer=2)
+        dx, shape, whole, (c, r), per = s.grid(p)
+        perm = {"z": (0, 1, 2), "y": (1, 0, 2), "x": (2, 1, 0)}[axis]
+        nb = 2 if drive == "pressure" else 0
+        inner = whole.transpose(perm)
+        pad = np.zeros((nb,) + inner.shape[1:], bool)
+        ref = np.concatenate([pad, inner, pad])
+        cuts = [0, 1, 5, 11, ref.shape[0]]
+        parts = [slab_solid(p, dx, shape, c, r, per, axis, nb, a, b) for a, b in zip(cuts, cuts[1:])]
+        assert np.array_equal(np.concatenate(parts), ref)
