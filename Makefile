@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml $(wildcard plugins/*/pyproject.toml)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,dask,analysis,viz,lammps]' $(foreach p,$(PLUGINS),-e ./$(p)) -e './plugins/lbm[mpi]'
+	$(BIN)/python -m pip install --quiet -e '.[test,dask,analysis,viz,lammps]' $(foreach p,$(filter-out plugins/lbm,$(PLUGINS)),-e ./$(p)) -e './plugins/lbm[mpi]'
 	touch $(STAMP)
 
 install: $(STAMP)

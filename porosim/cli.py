@@ -187,7 +187,38 @@ def _write_summary(rows: dict[str, dict], references: dict[str, dict], out: Path
     print("\n".join(lines))
 
 
+def _launcher_rank() -> int:
+    """This process's rank when an MPI launcher started several (``mpiexec -n R``, ``srun``),
+    from the launcher's environment (MPICH/Intel PMI, Open MPI, PMIx, Slurm); else 0."""
+    import os
+    for name in ("PMI_RANK", "OMPI_COMM_WORLD_RANK", "PMIX_RANK"):
+        try:
+            return int(os.environ[name])
+        except (KeyError, ValueError):
+            continue
+    return 0
+
+
 def cmd_run(args: argparse.Namespace) -> int:
+    """Run a scene; under ``mpiexec -n R`` every rank runs it (a parallel solver shares the
+    work) and only rank 0 prints and writes: the others write to a scratch folder, removed."""
+    rank = _launcher_rank()
+    if rank == 0:
+        return _cmd_run(args)
+    import contextlib
+    import io
+    import shutil
+    import tempfile
+    scratch = tempfile.mkdtemp(prefix=f"porosim-rank{rank}-")
+    try:
+        args = argparse.Namespace(**{**vars(args), "output": scratch})
+        with contextlib.redirect_stdout(io.StringIO()):
+            return _cmd_run(args)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
     from .config import expand_variants, load_toml, solver_options
     if args.scene is None:
         config = load_toml((files("porosim") / "data" / DEFAULT_SCENE).read_text())

@@ -159,3 +159,45 @@ def test_slab_voxels_equal_the_whole_image():
         cuts = [0, 1, 5, 11, ref.shape[0]]
         parts = [slab_solid(p, dx, shape, c, r, per, axis, nb, a, b) for a, b in zip(cuts, cuts[1:])]
         assert np.array_equal(np.concatenate(parts), ref)
+
+
+SCENE = """
+title = "two-rank check"
+[packing]
+packer = "rsa"
+seed = 3
+[packing.domain]
+name = "box"
+lengths = ["1 mm", "1 mm", "1 mm"]
+[packing.radii]
+name = "uniform"
+low = "0.12 mm"
+high = "0.2 mm"
+[packing.params]
+volume_fraction = 0.2
+[scene]
+effects = ["flow"]
+[lbm]
+resolution = 16
+drive = "pressure"
+tolerance = 1e-6
+balance = "volume"
+"""
+
+
+@needs_mpi
+def test_porosim_run_under_mpiexec(tmp_path):
+    scene = tmp_path / "scene.toml"
+    scene.write_text(SCENE)
+    porosim_cmd = Path(sys.executable).parent / "porosim"
+    run = subprocess.run([str(MPIEXEC), "-n", "2", str(porosim_cmd), "run", str(scene), "-q",
+                          "-o", str(tmp_path / "out")], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-4000:]
+    assert run.stdout.count("wrote") == 2  # packing and result, printed once (rank 0)
+    assert "lbm[mpi] rank 1/2" in run.stderr
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["packing.nc", "result.nc"]
+    par = xr.open_dataset(tmp_path / "out" / "result.nc")
+    assert par.attrs["mpi_ranks"] == 2
+    one = mpi_cases.solve("pressure-cli", mpi="off")
+    assert float(par["permeability"]) == pytest.approx(float(one["permeability"]), rel=1e-12)
