@@ -1,0 +1,70 @@
+"""Strong scaling of the lbm's MPI decomposition, 1 -> 2 ranks, side by side in one run.
+
+Runs ``mpiexec -n R python benchmarks/lbm_mpi_scaling.py --child N STEPS`` for R = 1, 2 one
+after the other: the same periodic RSA bed (solid fraction 0.3), force drive, CLI walls,
+two-lattice streaming, one thread per rank, a fixed number of steps (the tolerance is out of
+reach).  Prints MLUPS (whole lattice), per-rank MLUPS, the halo wait and the efficiency.
+
+    nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 192 60
+"""
+
+import json
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+
+def child(n, steps):
+    import porosim
+    from mpi4py import MPI
+    warnings.simplefilter("ignore")
+    L = 1e-3
+    box = porosim.domain("box", lengths=(L, L, L), periodic=(True, True, True))
+    radii = porosim.distribution("uniform", low=0.06e-3, high=0.1e-3)
+    p = porosim.packer("rsa", volume_fraction=0.3).pack(box, radii, seed=1)
+    def solve(steps):
+        return porosim.solver("lbm", resolution=n, drive="force", streaming="two", threads=1,
+                              tolerance=1e-14, max_steps=steps, check_every=max(1, steps // 3),
+                              balance="volume").run(p, ["flow"])
+
+    solve(3)  # compile (or load from numba's cache) the kernels of this slab shape
+    cpu0 = time.process_time()
+    ds = solve(steps)
+    cpu = time.process_time() - cpu0
+    cpus = MPI.COMM_WORLD.allgather(cpu) if MPI.COMM_WORLD.Get_size() > 1 else [cpu]
+    if MPI.COMM_WORLD.Get_rank() == 0:
+        print("RESULT " + json.dumps({
+            "ranks": MPI.COMM_WORLD.Get_size(), "mlups": ds.attrs["mlups"],
+            "lbm_wall": ds.attrs["lbm_wall_time"], "steps": ds.attrs["steps"],
+            "per_rank": ds.attrs.get("mpi_mlups_per_rank", [ds.attrs["mlups"]]),
+            "halo_wait": ds.attrs.get("mpi_halo_wait_time", [0.0]), "cpu": cpus,
+            "k": float(ds["permeability"])}), flush=True)
+
+
+def main(n, steps):
+    mpiexec = Path(sys.executable).parent / "mpiexec"
+    rows = []
+    for r in (1, 2):
+        out = subprocess.run([str(mpiexec), "-n", str(r), sys.executable, __file__, "--child",
+                              str(n), str(steps)], capture_output=True, text=True, check=True)
+        line = [x for x in out.stdout.splitlines() if x.startswith("RESULT ")][0]
+        rows.append(json.loads(line[7:]))
+    base = rows[0]["mlups"]
+    print(f"| ranks | MLUPS (lattice) | MLUPS per rank | halo wait (s) | LBM wall (s) | "
+          f"efficiency | k (m2) |\n|---|---|---|---|---|---|---|")
+    for row in rows:
+        eff = row["mlups"] / (base * row["ranks"])
+        print(f"| {row['ranks']} | {row['mlups']:.2f} | "
+              f"{', '.join(f'{v:.2f}' for v in row['per_rank'])} | "
+              f"{', '.join(f'{v:.2f}' for v in row['halo_wait'])} | {row['lbm_wall']:.1f} | "
+              f"{eff:.2f} | {row['k']:.6e} |")
+    print(f"grid {n}^3, {rows[0]['steps']} steps, force drive, CLI, float64, two lattices")
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "--child":
+        child(int(sys.argv[2]), int(sys.argv[3]))
+    else:
+        main(int(sys.argv[1]), int(sys.argv[2]))
