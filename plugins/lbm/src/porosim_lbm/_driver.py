@@ -198,21 +198,27 @@ class FlowProblem:
         return _plane_drho(self, z)
 
     # -- run ------------------------------------------------------------------------------
-    def initialise(self, force=0.0):
+    def initialise(self, force=0.0, start=None):
         """Populations of the forced rest state: the post-collision state of fluid at rest,
         g* = 3/2 w (c.F), so the first macroscopic velocity is exactly zero.  (AA layout:
-        stored as after an even step, population q in slot opp(q).)"""
+        stored as after an even step, population q in slot opp(q).)
+
+        ``start`` = (drho [z, y, x], j [3, z, y, x]) in lattice units (a warm start): the
+        post-collision state g* = w (drho + 3 c.j) + 3/2 w (c.F), whose moments are that
+        density deviation and momentum."""
         NP = self.np_
-        if self.streaming == "aa":
-            f = np.zeros(20 * NP, dtype=self.dtype)
-            for q in range(19):
-                f[OPPOSITE[q] * NP + self.fluid_padded] = 1.5 * W[q] * C[q, 2] * force
-            f[19 * NP + self.fluid_padded] = 1.0
-        else:
-            f = np.zeros(39 * NP, dtype=self.dtype)
-            for q in range(19):
-                f[q * NP + self.fluid_padded] = 1.5 * W[q] * C[q, 2] * force
-            f[38 * NP + self.fluid_padded] = 1.0
+        aa = self.streaming == "aa"
+        f = np.zeros((20 if aa else 39) * NP, dtype=self.dtype)
+        for q in range(19):
+            slot = OPPOSITE[q] if aa else q
+            g = 1.5 * W[q] * C[q, 2] * force
+            if start is not None:
+                drho, j = start
+                fl = self.fluid
+                g = g + W[q] * (drho[fl] + 3.0 * (C[q, 0] * j[0][fl] + C[q, 1] * j[1][fl]
+                                                  + C[q, 2] * j[2][fl]))
+            f[slot * NP + self.fluid_padded] = g
+        f[(19 if aa else 38) * NP + self.fluid_padded] = 1.0
         self.f = f
         self.step_count = 0
 
@@ -394,7 +400,7 @@ class _ConvergenceBar:
 
 def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance=1e-6,
           criterion="permeability", max_steps=100000, check_every=50, min_steps=None,
-          progress=False, callback=None, k_scale=1.0, k_unit="cells^2"):
+          progress=False, callback=None, k_scale=1.0, k_unit="cells^2", start=None):
     """Run ``problem`` to steady state; return a dict with the lattice permeability.
 
     Raises :class:`Diverged` when the populations become non-finite, when k turns negative
@@ -429,7 +435,7 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
         min_steps = 3 * check_every
     old_threads = numba.get_num_threads()
     numba.set_num_threads(max(1, min(p.threads, numba.config.NUMBA_NUM_THREADS)))
-    p.initialise(F)
+    p.initialise(F) if start is None else p.initialise(F, start)
     steps_hist, k_hist, s_hist = [], [], []
     mass0 = p.monitor(F)[2]
     bar = _ConvergenceBar(tolerance, k_scale, k_unit, max_steps) if progress else None

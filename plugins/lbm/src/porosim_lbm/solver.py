@@ -10,6 +10,7 @@ for accuracy.  Units: SI throughout (m, s, Pa, kg); the lattice is an internal d
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from typing import ClassVar
 
@@ -154,6 +155,11 @@ class LBMSolver(porosim.Solver):
     balance : {"fluid", "volume"}
         What the automatic cuts share equally between ranks: fluid cells (default) or
         planes.
+    warm_start : bool
+        Start from the interpolated converged flow at half the resolution
+        (:mod:`porosim_lbm.warmstart`).  Off by default: measured, it does not pay yet
+        (the interpolated field's divergence next to walls leaves a slowly decaying
+        pressure mode; docs/plugins/lbm.md).
     """
 
     name = "lbm"
@@ -167,7 +173,8 @@ class LBMSolver(porosim.Solver):
                  equilibrium="stokes", reynolds=0.01, kernel="dense", streaming="auto",
                  check_every=50,
                  viscosity=1.0016e-3, fluid_density=998.2, pressure_gradient=1.0e3,
-                 mpi="auto", mpi_timeout=300.0, decomposition=None, balance="fluid"):
+                 mpi="auto", mpi_timeout=300.0, decomposition=None, balance="fluid",
+                 warm_start=False):
         self.resolution = check_int("resolution", resolution, minimum=4)
         self.axis = check_choice("axis", axis, _AXES)
         self.collision = check_choice("collision", collision, ("trt", "bgk"))
@@ -203,6 +210,9 @@ class LBMSolver(porosim.Solver):
             decomposition = counts
         self.decomposition = decomposition
         self.balance = check_choice("balance", balance, ("fluid", "volume"))
+        if warm_start not in (True, False):
+            raise ParameterError(f"warm_start={warm_start!r} is invalid: give True or False")
+        self.warm_start = warm_start
 
     # ------------------------------------------------------------------------------------
     def grid(self, packing):
@@ -361,11 +371,21 @@ class LBMSolver(porosim.Solver):
                                   spheres=(icentres, radii), boundary=self.boundary,
                                   threads=threads, streaming=streaming)
             drho = min(force * isolid.shape[0] / CS2, 1e-2)
+            start, warm = None, None
+            if self.warm_start and self.resolution // 2 >= 8:
+                from . import warmstart
+                t0 = time.perf_counter()
+                coarse = warmstart.coarse_fields(self, packing)
+                g_lat = force if drive == "force" else CS2 * drho / (sample[1] - sample[0])
+                start = warmstart.start_state(coarse, solid.shape, dx, self, perm, order, nb,
+                                              g_lat, ~isolid)
+                warm = (self.resolution // 2, int(coarse.attrs["steps"]),
+                        time.perf_counter() - t0)
             try:
                 result = solve(problem, force=force, drho=drho, sample=sample,
                                tolerance=self.tolerance, criterion=self.criterion,
                                max_steps=self.max_steps, check_every=self.check_every,
-                               progress=progress, k_scale=dx * dx, k_unit="m2")
+                               progress=progress, k_scale=dx * dx, k_unit="m2", start=start)
             except Diverged as exc:
                 raise self._diverged(str(exc), dx) from exc
             k_last = result["permeability"]
@@ -376,6 +396,7 @@ class LBMSolver(porosim.Solver):
             if not result["converged"]:
                 warnings.warn(self._not_converged(result, dx), SlowConvergenceWarning, stacklevel=3)
             result["streaming"] = problem.streaming
+            result["warm"] = warm
             rho, u = problem.fields(force if drive == "force" else 0.0)
         else:
             warnings.warn("lbm: the pore space has no connected path along "
@@ -504,6 +525,9 @@ class LBMSolver(porosim.Solver):
             "lattice_reynolds": re_lat,
             "reynolds": reynolds_phys,
             "mass_change": float(result["mass_change"]) if result else 0.0,
+            "warm_start_resolution": int(result["warm"][0]) if result and result.get("warm") else 0,
+            "warm_start_steps": int(result["warm"][1]) if result and result.get("warm") else 0,
+            "warm_start_wall_time": float(result["warm"][2]) if result and result.get("warm") else 0.0,
             "voxel_solid_fraction": float(solid.mean()),
             "packing_volume_fraction": float(packing.volume_fraction),
             "method": (f"D3Q19 {self.collision.upper()} (magic 3/16)" if self.collision == "trt"
