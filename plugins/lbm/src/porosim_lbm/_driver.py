@@ -157,7 +157,7 @@ class FlowProblem:
         q = np.concatenate(q_of).astype(np.int64)
         shift = C[q, 0] + C[q, 1] * sy + C[q, 2] * sz
         if spheres is not None:
-            qw = link_fractions(spheres[0], spheres[1], self.fluid, self.periodic, keys, NP)
+            qw = self._wall_fractions(spheres, keys)
         else:
             qw = np.full(keys.size, 0.5)
         behind_open = ~sp[n + shift]
@@ -184,22 +184,42 @@ class FlowProblem:
         self.link_keys = keys
         self.n_links = keys.size
 
+    def _wall_fractions(self, spheres, keys):
+        """Wall fractions of the sorted link ``keys`` (a subdomain overrides this)."""
+        return link_fractions(spheres[0], spheres[1], self.fluid, self.periodic, keys, self.np_)
+
+    @property
+    def global_shape(self):
+        """Shape of the whole lattice (a subdomain of a parallel run holds part of it)."""
+        return self.shape
+
+    def plane_drho(self, z: int) -> float:
+        """Mean density deviation over the fluid cells of interior plane z (may be -1 or nz:
+        the reservoir ghost planes)."""
+        return _plane_drho(self, z)
+
     # -- run ------------------------------------------------------------------------------
-    def initialise(self, force=0.0):
+    def initialise(self, force=0.0, start=None):
         """Populations of the forced rest state: the post-collision state of fluid at rest,
         g* = 3/2 w (c.F), so the first macroscopic velocity is exactly zero.  (AA layout:
-        stored as after an even step, population q in slot opp(q).)"""
+        stored as after an even step, population q in slot opp(q).)
+
+        ``start`` = (drho [z, y, x], j [3, z, y, x]) in lattice units (a warm start): the
+        post-collision state g* = w (drho + 3 c.j) + 3/2 w (c.F), whose moments are that
+        density deviation and momentum."""
         NP = self.np_
-        if self.streaming == "aa":
-            f = np.zeros(20 * NP, dtype=self.dtype)
-            for q in range(19):
-                f[OPPOSITE[q] * NP + self.fluid_padded] = 1.5 * W[q] * C[q, 2] * force
-            f[19 * NP + self.fluid_padded] = 1.0
-        else:
-            f = np.zeros(39 * NP, dtype=self.dtype)
-            for q in range(19):
-                f[q * NP + self.fluid_padded] = 1.5 * W[q] * C[q, 2] * force
-            f[38 * NP + self.fluid_padded] = 1.0
+        aa = self.streaming == "aa"
+        f = np.zeros((20 if aa else 39) * NP, dtype=self.dtype)
+        for q in range(19):
+            slot = OPPOSITE[q] if aa else q
+            g = 1.5 * W[q] * C[q, 2] * force
+            if start is not None:
+                drho, j = start
+                fl = self.fluid
+                g = g + W[q] * (drho[fl] + 3.0 * (C[q, 0] * j[0][fl] + C[q, 1] * j[1][fl]
+                                                  + C[q, 2] * j[2][fl]))
+            f[slot * NP + self.fluid_padded] = g
+        f[(19 if aa else 38) * NP + self.fluid_padded] = 1.0
         self.f = f
         self.step_count = 0
 
@@ -381,7 +401,7 @@ class _ConvergenceBar:
 
 def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance=1e-6,
           criterion="permeability", max_steps=100000, check_every=50, min_steps=None,
-          progress=False, callback=None, k_scale=1.0, k_unit="cells^2"):
+          progress=False, callback=None, k_scale=1.0, k_unit="cells^2", start=None):
     """Run ``problem`` to steady state; return a dict with the lattice permeability.
 
     Raises :class:`Diverged` when the populations become non-finite, when k turns negative
@@ -400,7 +420,7 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
     sum |u_z| changes by less than ``tolerance`` (absolute, lattice units) over 50 steps.
     """
     p = problem
-    nz, ny, nx = p.shape
+    nz, ny, nx = p.global_shape
     ncell = nx * ny * nz
     if p.drive == "force":
         F, rho_in, rho_out = float(force), 1.0, 1.0
@@ -416,7 +436,7 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
         min_steps = 3 * check_every
     old_threads = numba.get_num_threads()
     numba.set_num_threads(max(1, min(p.threads, numba.config.NUMBA_NUM_THREADS)))
-    p.initialise(F)
+    p.initialise(F) if start is None else p.initialise(F, start)
     steps_hist, k_hist, s_hist = [], [], []
     mass0 = p.monitor(F)[2]
     bar = _ConvergenceBar(tolerance, k_scale, k_unit, max_steps) if progress else None
@@ -461,7 +481,7 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
                 converged = True
                 break
         if not converged:
-            settled = p.step_count >= 10 * math.sqrt(3.0) * max(p.shape)
+            settled = p.step_count >= 10 * math.sqrt(3.0) * max(p.global_shape)
             why = _divergence(k_hist, min_checks, at_end=True, settled=settled, scale=k_scale,
                               unit=k_unit)
             if why is not None:
@@ -490,9 +510,9 @@ def _face_drho(p: FlowProblem, z: int, side: int) -> float:
     """Density deviation at the face at z (between planes z - 1 and z), extrapolated
     from the two buffer planes on ``side`` (-1: below, planes z-1, z-2; +1: planes z, z+1)."""
     if side < 0:
-        a, b = _plane_drho(p, z - 1), _plane_drho(p, z - 2)
+        a, b = p.plane_drho(z - 1), p.plane_drho(z - 2)
     else:
-        a, b = _plane_drho(p, z), _plane_drho(p, z + 1)
+        a, b = p.plane_drho(z), p.plane_drho(z + 1)
     return a + 0.5 * (a - b)
 
 
