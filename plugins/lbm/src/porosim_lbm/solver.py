@@ -10,6 +10,7 @@ for accuracy.  Units: SI throughout (m, s, Pa, kg); the lattice is an internal d
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from typing import ClassVar
 
@@ -20,7 +21,7 @@ import porosim
 from porosim.validate import check_choice, check_int, check_positive
 from porosim.errors import ConvergenceError, ParameterError
 
-from . import connectivity
+from . import _comm, connectivity
 from ._driver import Diverged, FlowProblem, solve
 from .lattice import CS2, MAGIC, viscosity
 from .reference import kozeny_carman
@@ -139,6 +140,26 @@ class LBMSolver(porosim.Solver):
     pressure_gradient : float
         Mean pressure gradient (Pa/m) to which the velocity and pressure fields are scaled
         (Stokes flow is linear in it); also gives the physical Reynolds number.
+    mpi : {"auto", "off"}
+        ``auto``: when the program was started by an MPI launcher with R > 1 ranks
+        (``mpiexec -n R porosim run scene.toml``, ``srun``) and mpi4py is installed
+        (``pip install 'porosim-lbm[mpi]'``), the lattice is cut into R slabs along ``axis``
+        and each rank runs one (:mod:`porosim_lbm.distributed`; same populations bitwise as
+        one process).  ``off``: every rank runs the whole problem alone.
+    mpi_timeout : float
+        Seconds a rank waits for another (halo, sums, start-up) before it fails with
+        :class:`porosim_lbm._comm.RankTimeout` - a dead or hung rank never hangs the others.
+    decomposition : list of int or None
+        Planes along ``axis`` per rank (with the pressure drive's buffer layers), each >= 1
+        (the halo); None: cut to balance ``balance``.
+    balance : {"fluid", "volume"}
+        What the automatic cuts share equally between ranks: fluid cells (default) or
+        planes.
+    warm_start : bool
+        Start from the interpolated converged flow at half the resolution
+        (:mod:`porosim_lbm.warmstart`).  Off by default: measured, it does not pay yet
+        (the interpolated field's divergence next to walls leaves a slowly decaying
+        pressure mode; docs/plugins/lbm.md).
     """
 
     name = "lbm"
@@ -153,7 +174,9 @@ class LBMSolver(porosim.Solver):
                  threads=None, boundary="cli", drive="auto", buffer=None,
                  equilibrium="stokes", reynolds=0.01, kernel="dense", streaming="auto",
                  check_every=50,
-                 viscosity=1.0016e-3, fluid_density=998.2, pressure_gradient=1.0e3):
+                 viscosity=1.0016e-3, fluid_density=998.2, pressure_gradient=1.0e3,
+                 mpi="auto", mpi_timeout=300.0, decomposition=None, balance="fluid",
+                 warm_start=False):
         self.resolution = check_int("resolution", resolution, minimum=4)
         self.axis = check_choice("axis", axis, _AXES)
         self.collision = check_choice("collision", collision, ("trt", "bgk"))
@@ -176,11 +199,42 @@ class LBMSolver(porosim.Solver):
         self.viscosity = check_positive("viscosity", viscosity)
         self.fluid_density = check_positive("fluid_density", fluid_density)
         self.pressure_gradient = check_positive("pressure_gradient", pressure_gradient)
+        self.mpi = check_choice("mpi", mpi, ("auto", "off"))
+        self.mpi_timeout = check_positive("mpi_timeout", mpi_timeout)
+        if decomposition is not None:
+            try:
+                counts = [int(c) for c in decomposition]
+            except (TypeError, ValueError):
+                counts = None
+            if counts is None or any(c != d for c, d in zip(counts, decomposition)):
+                raise ParameterError(f"decomposition={decomposition!r} is invalid: give None or "
+                                     "a list of whole plane counts, one per MPI rank")
+            decomposition = counts
+        self.decomposition = decomposition
+        self.balance = check_choice("balance", balance, ("fluid", "volume"))
+        if warm_start not in (True, False):
+            raise ParameterError(f"warm_start={warm_start!r} is invalid: give True or False")
+        self.warm_start = warm_start
 
     # ------------------------------------------------------------------------------------
     def grid(self, packing):
         """Lattice spacing (m), interior shape ``(nz, ny, nx)`` and solid mask ``[z, y, x]``
         (physical axes), and the spheres in cells (centres from the grid origin, radii)."""
+        dx, shape, (centres, radii), periodic = self._geometry(packing)
+        domain = packing.domain
+        lo = np.asarray(domain.bounds[0], dtype=float)
+        solid = voxelise(centres, radii, shape, periodic)
+        if not isinstance(domain, porosim.Box):  # curved domains: outside counts as solid
+            z, y, x = (np.arange(s) + 0.5 for s in shape)
+            for k in range(shape[0]):
+                yy, xx = np.meshgrid(y, x, indexing="ij")
+                pts = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, z[k])]) * dx + lo
+                solid[k] |= (domain.signed_distance(pts) > 0).reshape(shape[1], shape[2])
+        return dx, shape, solid, (centres, radii), periodic
+
+    def _geometry(self, packing):
+        """Lattice spacing (m), interior shape ``(nz, ny, nx)``, the spheres in cells and
+        the periodicity per (x, y, z) - everything of :meth:`grid` but the voxels."""
         domain = packing.domain
         lo, hi = (np.asarray(b, dtype=float) for b in domain.bounds)
         lengths = hi - lo
@@ -191,18 +245,11 @@ class LBMSolver(porosim.Solver):
             if periodic[a] and abs(n[a] * dx - lengths[a]) > 1e-6 * dx:
                 warnings.warn(f"lbm: periodic {_AXES[a]} length {lengths[a]:.6g} m is not a "
                               f"whole number of cells of {dx:.6g} m; the period is rounded to "
-                              f"{n[a]} cells", stacklevel=3)
+                              f"{n[a]} cells", stacklevel=4)
         centres = (np.asarray(packing.positions, dtype=float).reshape(-1, 3) - lo) / dx
         radii = np.asarray(packing.radii, dtype=float) / dx
         shape = (int(n[2]), int(n[1]), int(n[0]))
-        solid = voxelise(centres, radii, shape, periodic)
-        if not isinstance(domain, porosim.Box):  # curved domains: outside counts as solid
-            z, y, x = (np.arange(s) + 0.5 for s in shape)
-            for k in range(shape[0]):
-                yy, xx = np.meshgrid(y, x, indexing="ij")
-                pts = np.column_stack([xx.ravel(), yy.ravel(), np.full(xx.size, z[k])]) * dx + lo
-                solid[k] |= (domain.signed_distance(pts) > 0).reshape(shape[1], shape[2])
-        return dx, shape, solid, (centres, radii), periodic
+        return dx, shape, (centres, radii), periodic
 
     def check(self, effects=None, domain=None):
         """The effects, and the options that depend on the domain (the drive needs a
@@ -290,6 +337,10 @@ class LBMSolver(porosim.Solver):
                                 f"resolution={self.resolution}){hint}")
 
     def _run(self, packing, effects, progress):
+        comm = _comm.world() if self.mpi == "auto" else None
+        if comm is not None:
+            from . import distributed
+            return distributed.run(self, packing, progress, comm)
         dx, shape, solid, (centres, radii), periodic = self.grid(packing)
         drive = self._choose_drive(periodic)
         self._check_lattice(packing, dx, solid, radii, periodic, drive)
@@ -337,11 +388,21 @@ class LBMSolver(porosim.Solver):
                                   spheres=(icentres, radii), boundary=self.boundary,
                                   threads=threads, streaming=streaming)
             drho = min(force * isolid.shape[0] / CS2, 1e-2)
+            start, warm = None, None
+            if self.warm_start and self.resolution // 2 >= 8:
+                from . import warmstart
+                t0 = time.perf_counter()
+                coarse = warmstart.coarse_fields(self, packing)
+                g_lat = force if drive == "force" else CS2 * drho / (sample[1] - sample[0])
+                start = warmstart.start_state(coarse, solid.shape, dx, self, perm, order, nb,
+                                              g_lat, ~isolid)
+                warm = (self.resolution // 2, int(coarse.attrs["steps"]),
+                        time.perf_counter() - t0)
             try:
                 result = solve(problem, force=force, drho=drho, sample=sample,
                                tolerance=self.tolerance, criterion=self.criterion,
                                max_steps=self.max_steps, check_every=self.check_every,
-                               progress=progress, k_scale=dx * dx, k_unit="m2")
+                               progress=progress, k_scale=dx * dx, k_unit="m2", start=start)
             except Diverged as exc:
                 raise self._diverged(str(exc), dx) from exc
             k_last = result["permeability"]
@@ -352,6 +413,7 @@ class LBMSolver(porosim.Solver):
             if not result["converged"]:
                 warnings.warn(self._not_converged(result, dx), SlowConvergenceWarning, stacklevel=3)
             result["streaming"] = problem.streaming
+            result["warm"] = warm
             rho, u = problem.fields(force if drive == "force" else 0.0)
         else:
             warnings.warn("lbm: the pore space has no connected path along "
@@ -480,6 +542,9 @@ class LBMSolver(porosim.Solver):
             "lattice_reynolds": re_lat,
             "reynolds": reynolds_phys,
             "mass_change": float(result["mass_change"]) if result else 0.0,
+            "warm_start_resolution": int(result["warm"][0]) if result and result.get("warm") else 0,
+            "warm_start_steps": int(result["warm"][1]) if result and result.get("warm") else 0,
+            "warm_start_wall_time": float(result["warm"][2]) if result and result.get("warm") else 0.0,
             "voxel_solid_fraction": float(solid.mean()),
             "packing_volume_fraction": float(packing.volume_fraction),
             "method": (f"D3Q19 {self.collision.upper()} (magic 3/16)" if self.collision == "trt"
