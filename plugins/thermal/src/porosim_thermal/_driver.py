@@ -10,6 +10,7 @@ implicit matrices are factorised once per distinct step size (a handful per run)
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 import warnings
@@ -117,9 +118,13 @@ def _links(net: Network, g_fix=None, c_fix: float = 0.0) -> K.Links:
 
 def integrate(net: Network, src: Source, ph: Physics, T0, *, duration: float, dt: float,
               integrator: str = "backward-euler", output_times=None, linear_solver: str = "splu",
-              max_steps: int = 10 ** 9, check_limit: bool = True, progress: bool = False) -> Result:
+              max_steps: int = 10 ** 9, check_limit: bool = True, progress: bool = False,
+              threads: int = 1, fused: bool = True) -> Result:
     """Advance the network from ``T0`` over [0, duration] with steps of at most ``dt``.
 
+    ``threads``: numba threads of the explicit pass (1: serial; the result is the same,
+    temperatures bit for bit); ``fused=False`` runs the unfused reference kernel
+    :func:`~porosim_thermal._kernels._explicit_steps` (the twin the tests compare with).
     Raises :class:`ParameterError` for an explicit ``dt`` above the stability limit and
     :class:`ConvergenceError` if a temperature ever becomes non-finite.
     """
@@ -174,7 +179,7 @@ def integrate(net: Network, src: Source, ph: Physics, T0, *, duration: float, dt
     try:
         with _single_threaded_blas():
             if integrator == "explicit":
-                _run_explicit(net, rec, blocks, bar)
+                _run_explicit(net, rec, blocks, bar, threads=threads, fused=fused)
             elif integrator == "bdf":
                 _run_bdf(net, src, rec, blocks, info)
             else:
@@ -227,19 +232,63 @@ def _chunks(a, n, h, bar):
         yield a + s0 * h, min(size, n - s0)
 
 
-def _run_explicit(net, rec, blocks, bar=None):
+def rows_layout(net: Network, bond_time=None, width: int | None = None) -> K.Rows:
+    """The contacts of each sphere for :func:`~porosim_thermal._kernels._explicit_fused`:
+    ``width`` entries per row (default: the degree that covers 95 % of the spheres, so the
+    padding stays small), the rest in an overflow CSR; the CSR's entry order is kept.
+    ``bond_time`` (pairs,) NaN where not bonded: sets the count of unbonded contacts."""
+    n = net.n
+    deg = np.diff(net.indptr)
+    if width is None:
+        width = int(np.percentile(deg, 95)) if n else 0
+    W = max(int(width), 0)
+    index_type = np.int32 if max(n, len(net.indices)) < 2 ** 31 - 1 else np.int64
+    pos = np.arange(len(net.indices)) - np.repeat(net.indptr[:-1], deg)   # place in its row
+    row = np.repeat(np.arange(n), deg)
+    head = pos < W
+    idx = np.repeat(np.arange(n, dtype=index_type), W)          # padding: the row itself, k = 0
+    k = np.zeros(n * W)
+    at = row[head] * W + pos[head]
+    idx[at] = net.indices[head]
+    k[at] = net.kdata[head]
+    extra = np.maximum(deg - W, 0)
+    xptr = np.concatenate([[0], np.cumsum(extra)]).astype(np.int64)
+    open_ = np.ones(len(net.indices), bool) if bond_time is None else np.isnan(bond_time[net.entry_pair])
+    unbonded = np.bincount(row[open_ & (net.indices != row)], minlength=n).astype(np.int64)
+    return K.Rows(W, idx, k, xptr, net.indices[~head].astype(index_type), net.kdata[~head].copy(),
+                  np.zeros(n, np.bool_), unbonded)
+
+
+def _run_explicit(net, rec, blocks, bar=None, threads=1, fused=True):
     st, out, beam, nl = rec
     A_FF, b, g, c0, F = net.reduced(st.T)
     gfull = np.zeros(net.n)
     gfull[:] = g
     links = _links(net, gfull, c0)
+    rows = rows_layout(net, st.bond_time) if fused else None
     chunks = [(a, n, h) for (a0, n0, h) in blocks for (a, n) in _chunks(a0, n0, h, bar)]
-    for (a, n, h) in chunks:
-        if bar is not None:
-            bar.update(n)
-        K._explicit_steps(n, a, h, links, beam, nl, st, out)
-        if not np.all(np.isfinite(st.T)):
-            raise ConvergenceError(f"explicit thermal step produced non-finite temperatures by t={a + n * h:.4g} s")
+    with _numba_threads(threads):
+        for (a, n, h) in chunks:
+            if bar is not None:
+                bar.update(n)
+            if fused:
+                K._explicit_fused(n, a, h, links, rows, beam, nl, st, out)
+            else:
+                K._explicit_steps(n, a, h, links, beam, nl, st, out)
+            if not np.all(np.isfinite(st.T)):
+                raise ConvergenceError(f"explicit thermal step produced non-finite temperatures by t={a + n * h:.4g} s")
+
+
+@contextlib.contextmanager
+def _numba_threads(threads):
+    """Run numba's parallel loops on ``threads`` threads (restored after)."""
+    import numba
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
 
 
 class _CG:

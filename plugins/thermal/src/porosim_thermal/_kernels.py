@@ -219,6 +219,57 @@ def _radiate(Ts, C, h, hr, T_R):
 
 
 @njit(**_OPTS)
+def _post_one(x, Told_i, C_i, h, hr_i, mL_i, T_R, rad_on, melt_on, Tsol, Tliq):
+    """Radiation and melting of one free sphere after its linear step: returns the final
+    temperature (K), its stored energy (J, relative to T_R) and the energy it radiated (J).
+    Scalars only: a record of arrays passed per sphere would cost reference counting."""
+    radiated = 0.0
+    if rad_on and hr_i > 0.0:
+        xr = _radiate(x, C_i, h, hr_i, T_R)
+        radiated = C_i * (x - xr)
+        x = xr
+    if melt_on:
+        H = _enthalpy(Told_i, C_i, mL_i, T_R, Tsol, Tliq) + C_i * (x - Told_i)
+        x = _temperature_of_enthalpy(H, C_i, mL_i, T_R, Tsol, Tliq)
+        return x, H, radiated
+    return x, C_i * (x - T_R), radiated
+
+
+@njit(**_OPTS)
+def _bonds(t0, h, T, Told, net, Ts, bond_time, sphere_bond_time):
+    """Bonds that form during [t0, t0 + h]: a contact whose two spheres are both above the
+    sintering temperature ``Ts`` gets the later of their (linearly interpolated) crossing
+    times, once."""
+    indptr, indices, entry_pair = net.indptr, net.indices, net.entry_pair
+    N = T.shape[0]
+    t1 = t0 + h
+    for i in range(N):
+        if not (T[i] > Ts):
+            continue
+        for e in range(indptr[i], indptr[i + 1]):
+            j = indices[e]
+            if j == i or not (T[j] > Ts):
+                continue
+            p = entry_pair[e]
+            if not np.isnan(bond_time[p]):
+                continue
+            ci = t0
+            if Told[i] <= Ts and T[i] != Told[i]:
+                ci = t0 + h * (Ts - Told[i]) / (T[i] - Told[i])
+            cj = t0
+            if Told[j] <= Ts and T[j] != Told[j]:
+                cj = t0 + h * (Ts - Told[j]) / (T[j] - Told[j])
+            tb = ci if ci > cj else cj
+            if tb > t1:
+                tb = t1
+            bond_time[p] = tb
+            if np.isnan(sphere_bond_time[i]) or tb < sphere_bond_time[i]:
+                sphere_bond_time[i] = tb
+            if np.isnan(sphere_bond_time[j]) or tb < sphere_bond_time[j]:
+                sphere_bond_time[j] = tb
+
+
+@njit(**_OPTS)
 def _post_step(t0, h, net, nl, st):
     """Everything after the linear step on [t0, t0 + h]: radiation, melting, peaks, bonds.
 
@@ -226,63 +277,29 @@ def _post_step(t0, h, net, nl, st):
     Updates ``st.acc[RADIATED]`` and ``st.acc[STORED]``.
     """
     C, free, T_R = net.C, net.free, net.T_R
-    indptr, indices, entry_pair = net.indptr, net.indices, net.entry_pair
-    rad_on, hr, melt_on, mL, Tsol, Tliq, bond_on, Ts = nl
     T, Told, peak, bond_time, sphere_bond_time, acc = st[:6]
+    rad_on, hr, melt_on, mL, Tsol, Tliq = nl[:6]
     N = T.shape[0]
     stored = 0.0
     radiated = 0.0
     for i in range(N):
         if not free[i]:
             continue
-        x = T[i]
-        if rad_on and hr[i] > 0.0:
-            xr = _radiate(x, C[i], h, hr[i], T_R)
-            radiated += C[i] * (x - xr)
-            x = xr
-        if melt_on:
-            H = _enthalpy(Told[i], C[i], mL[i], T_R, Tsol, Tliq) + C[i] * (x - Told[i])
-            x = _temperature_of_enthalpy(H, C[i], mL[i], T_R, Tsol, Tliq)
-            stored += H
-        else:
-            stored += C[i] * (x - T_R)
+        x, s, r = _post_one(T[i], Told[i], C[i], h, hr[i], mL[i], T_R, rad_on, melt_on, Tsol, Tliq)
+        stored += s
+        radiated += r
         T[i] = x
         if x > peak[i]:
             peak[i] = x
     acc[RADIATED] += radiated
     acc[STORED] = stored
-    if bond_on:
-        t1 = t0 + h
-        for i in range(N):
-            if not (T[i] > Ts):
-                continue
-            for e in range(indptr[i], indptr[i + 1]):
-                j = indices[e]
-                if j == i or not (T[j] > Ts):
-                    continue
-                p = entry_pair[e]
-                if not np.isnan(bond_time[p]):
-                    continue
-                ci = t0
-                if Told[i] <= Ts and T[i] != Told[i]:
-                    ci = t0 + h * (Ts - Told[i]) / (T[i] - Told[i])
-                cj = t0
-                if Told[j] <= Ts and T[j] != Told[j]:
-                    cj = t0 + h * (Ts - Told[j]) / (T[j] - Told[j])
-                tb = ci if ci > cj else cj
-                if tb > t1:
-                    tb = t1
-                bond_time[p] = tb
-                if np.isnan(sphere_bond_time[i]) or tb < sphere_bond_time[i]:
-                    sphere_bond_time[i] = tb
-                if np.isnan(sphere_bond_time[j]) or tb < sphere_bond_time[j]:
-                    sphere_bond_time[j] = tb
+    if nl.bond_on:
+        _bonds(t0, h, T, Told, net, nl.Ts, bond_time, sphere_bond_time)
 
 
 @njit(**_OPTS)
-def _record(t0, h, st, out):
-    """Linear interpolation of state and budget at the output times inside (t0, t0 + h]."""
-    T, Told, acc, acc_old = st.T, st.Told, st.acc, st.acc_old
+def _record_arrays(t0, h, T, Told, acc, acc_old, out):
+    """Linear interpolation of temperatures and budget at the output times inside (t0, t0 + h]."""
     out_times, out_ptr, out_T, out_acc = out
     t1 = t0 + h
     k = out_ptr[0]
@@ -300,6 +317,12 @@ def _record(t0, h, st, out):
             out_acc[k, q] = acc_old[q] + w * (acc[q] - acc_old[q])
         k += 1
     out_ptr[0] = k
+
+
+@njit(**_OPTS)
+def _record(t0, h, st, out):
+    """Linear interpolation of state and budget at the output times inside (t0, t0 + h]."""
+    _record_arrays(t0, h, st.T, st.Told, st.acc, st.acc_old, out)
 
 
 @njit(**_OPTS)
@@ -346,6 +369,154 @@ def _explicit_steps(n_steps, t_start, h, net, beam, nl, st, out):
         acc[ABSORBED] += absorbed
         _post_step(t0, h, net, nl, st)
         _record(t0, h, st, out)
+
+
+class Rows(NamedTuple):
+    """The contacts of each sphere in the layout the fused explicit kernel reads: the first
+    ``W`` entries of row i at ``idx[i*W:(i+1)*W]``, ``k[...]`` (W/K; padded with the row's
+    own index and a zero conductance), any further ones in the overflow CSR ``xptr, xidx,
+    xk``; the order of the entries is the CSR's, so each row's sum is the same. Scratch:
+    ``mark`` (N,) bool (spheres the beam heats this step), ``unbonded`` (N,) contacts of
+    each sphere not bonded yet."""
+
+    W: int
+    idx: np.ndarray
+    k: np.ndarray
+    xptr: np.ndarray
+    xidx: np.ndarray
+    xk: np.ndarray
+    mark: np.ndarray
+    unbonded: np.ndarray
+
+
+@njit(**_OPTS)
+def _bonds_unbonded(t0, h, T, Told, net, Ts, bond_time, sphere_bond_time, unbonded):
+    """:func:`_bonds`, skipping spheres all of whose contacts are bonded already
+    (``unbonded`` counts the others and is kept up to date): the same bonds, the same times."""
+    indptr, indices, entry_pair = net.indptr, net.indices, net.entry_pair
+    N = T.shape[0]
+    t1 = t0 + h
+    for i in range(N):
+        if unbonded[i] == 0 or not (T[i] > Ts):
+            continue
+        for e in range(indptr[i], indptr[i + 1]):
+            j = indices[e]
+            if j == i or not (T[j] > Ts):
+                continue
+            p = entry_pair[e]
+            if not np.isnan(bond_time[p]):
+                continue
+            ci = t0
+            if Told[i] <= Ts and T[i] != Told[i]:
+                ci = t0 + h * (Ts - Told[i]) / (T[i] - Told[i])
+            cj = t0
+            if Told[j] <= Ts and T[j] != Told[j]:
+                cj = t0 + h * (Ts - Told[j]) / (T[j] - Told[j])
+            tb = ci if ci > cj else cj
+            if tb > t1:
+                tb = t1
+            bond_time[p] = tb
+            unbonded[i] -= 1
+            unbonded[j] -= 1
+            if np.isnan(sphere_bond_time[i]) or tb < sphere_bond_time[i]:
+                sphere_bond_time[i] = tb
+            if np.isnan(sphere_bond_time[j]) or tb < sphere_bond_time[j]:
+                sphere_bond_time[j] = tb
+
+
+@njit(**_OPTS)
+def _explicit_fused(n_steps, t_start, h, net, rows, beam, nl, st, out):
+    """The steps of :func:`_explicit_steps` with every per-sphere pass fused into one.
+
+    One pass over the spheres per step computes the
+    linear update (fixed-width rows: the inner loop's trip count is constant, so it is
+    predicted), the convection and boundary rates, and the radiation, melting, stored
+    energy and peak of every sphere the beam does not heat this step; the few it heats get
+    their energy and then the same post-step afterwards, in the same order of operations.
+    ``st.T`` and ``st.Told`` swap roles each step instead of being copied; the bond search
+    skips spheres with every contact bonded. Temperatures, peaks, bond times and the
+    budget equal :func:`_explicit_steps`' bit for bit, except the stored and radiated
+    energies of a step, summed in another order when the beam heats spheres (round-off,
+    about N x 1e-16 relative).
+    """
+    C, kb, T_R, free, g_fix, c_fix = net.C, net.kb, net.T_R, net.free, net.g_fix, net.c_fix
+    W, ridx, rk, xptr, xidx, xk, mark, unbonded = rows
+    peak, acc, acc_old = st.peak, st.acc, st.acc_old
+    rad_on, hr, melt_on, mL, Tsol, Tliq = nl[:6]
+    linear = not (rad_on or melt_on)
+    overflow = xidx.shape[0] > 0
+    src_idx, src_E = beam.idx, beam.E
+    N = C.shape[0]
+    a = st.T
+    b = st.Told
+    for n in range(n_steps):
+        t0 = t_start + n * h
+        for q in range(acc.shape[0]):
+            acc_old[q] = acc[q]
+        cnt = _source_step(t0, t0 + h, beam)
+        for k in range(cnt):
+            mark[src_idx[k]] = True
+        conv = 0.0
+        bnd = 0.0
+        stored = 0.0
+        radiated = 0.0
+        for i in range(N):
+            Ti = a[i]
+            if not free[i]:
+                b[i] = Ti
+                continue
+            q = kb[i] * (T_R - Ti)
+            conv -= q
+            base = i * W
+            for w in range(W):
+                q += rk[base + w] * (a[ridx[base + w]] - Ti)
+            if overflow:
+                for e in range(xptr[i], xptr[i + 1]):
+                    q += xk[e] * (a[xidx[e]] - Ti)
+            x = Ti + h * q / C[i]
+            if g_fix[i] != 0.0:
+                bnd += g_fix[i] * Ti
+            if not mark[i]:
+                if linear:
+                    stored += C[i] * (x - T_R)
+                else:
+                    x, s_i, r_i = _post_one(x, Ti, C[i], h, hr[i], mL[i], T_R, rad_on, melt_on, Tsol, Tliq)
+                    stored += s_i
+                    radiated += r_i
+                if x > peak[i]:
+                    peak[i] = x
+            b[i] = x
+        acc[CONVECTED] += h * conv
+        acc[BOUNDARY] += h * (bnd - c_fix)
+        absorbed = 0.0
+        for k in range(cnt):
+            p = src_idx[k]
+            if free[p]:
+                b[p] += src_E[k] / C[p]
+                absorbed += src_E[k]
+        acc[ABSORBED] += absorbed
+        for k in range(cnt):
+            p = src_idx[k]
+            if mark[p]:
+                mark[p] = False
+                if free[p]:
+                    x, s_i, r_i = _post_one(b[p], a[p], C[p], h, hr[p], mL[p], T_R, rad_on, melt_on, Tsol, Tliq)
+                    stored += s_i
+                    radiated += r_i
+                    b[p] = x
+                    if x > peak[p]:
+                        peak[p] = x
+        acc[RADIATED] += radiated
+        acc[STORED] = stored
+        if nl.bond_on:
+            _bonds_unbonded(t0, h, b, a, net, nl.Ts, st.bond_time, st.sphere_bond_time, unbonded)
+        _record_arrays(t0, h, b, a, acc, acc_old, out)
+        a, b = b, a
+    if n_steps % 2 == 1:  # the latest temperatures are in st.Told's array: swap back
+        for i in range(N):
+            x = st.T[i]
+            st.T[i] = st.Told[i]
+            st.Told[i] = x
 
 
 @njit(**_OPTS)
