@@ -15,6 +15,7 @@ import numpy as np
 
 from .domains import Domain
 from .errors import ParameterError
+from . import cellpairs as _cells
 from .neighbors import close_pairs
 
 if TYPE_CHECKING:
@@ -223,11 +224,19 @@ class Packing:
         return 1e-9 * 2 * float(self._radii.mean()) if len(self) else 0.0
 
     def contact_pairs(self, tolerance: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Touching pairs ``(i, j, gap)`` with ``i < j`` and gap <= tolerance (m)."""
+        """Touching pairs ``(i, j, gap)`` with ``i < j`` and gap <= tolerance (m), sorted.
+
+        The array route for large beds (no Python object per contact): 10^6 spheres with
+        3 x 10^6 contacts in about a second with numba installed (a cell list,
+        :mod:`porosim.cellpairs`), else a k-d tree."""
         tol = self.default_tolerance() if tolerance is None else float(tolerance)
         if not math.isfinite(tol):
             raise ParameterError(f"tolerance={tolerance!r} is invalid: must be finite")
         lo, hi = self.domain.bounds
+        if len(self) >= _cells.MIN_SPHERES:  # numba cell list; None where it does not apply
+            found = _cells.cell_pairs(self._positions, self._radii, lo, hi, self.domain.periodic, tol)
+            if found is not None:
+                return found
         return close_pairs(self._positions, self._radii, lo, hi, self.domain.periodic, tol)
 
     def contacts(self, tolerance: float | None = None) -> nx.Graph:
