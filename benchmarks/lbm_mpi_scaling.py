@@ -1,11 +1,15 @@
-"""Strong scaling of the lbm's MPI decomposition, 1 -> 2 ranks, side by side in one run.
+"""Strong and weak scaling of the lbm's MPI decomposition, 1 -> 2 ranks, side by side in one run.
 
 Runs ``mpiexec -n R python benchmarks/lbm_mpi_scaling.py --child N STEPS`` for R = 1, 2 one
 after the other: the same periodic RSA bed (solid fraction 0.3), force drive, CLI walls,
 two-lattice streaming, one thread per rank, a fixed number of steps (the tolerance is out of
 reach).  Prints MLUPS (whole lattice), per-rank MLUPS, the halo wait and the efficiency.
 
-    nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 192 60
+    nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 192 60          # strong
+    nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 96 60 --weak    # weak
+
+Weak: R ranks solve a bed R times as long along the flow (R x 96 cells), the same
+subdomain per rank.
 """
 
 import json
@@ -16,12 +20,15 @@ import warnings
 from pathlib import Path
 
 
-def child(n, steps):
+def child(n, steps, weak=False):
     import porosim
     from mpi4py import MPI
     warnings.simplefilter("ignore")
     L = 1e-3
-    box = porosim.domain("box", lengths=(L, L, L), periodic=(True, True, True))
+    ranks = MPI.COMM_WORLD.Get_size()
+    long = ranks if weak else 1
+    n = n * long
+    box = porosim.domain("box", lengths=(L, L, long * L), periodic=(True, True, True))
     radii = porosim.distribution("uniform", low=0.06e-3, high=0.1e-3)
     p = porosim.packer("rsa", volume_fraction=0.3).pack(box, radii, seed=1)
     def solve(steps):
@@ -43,28 +50,32 @@ def child(n, steps):
             "k": float(ds["permeability"])}), flush=True)
 
 
-def main(n, steps):
+def main(n, steps, weak=False):
     mpiexec = Path(sys.executable).parent / "mpiexec"
     rows = []
     for r in (1, 2):
-        out = subprocess.run([str(mpiexec), "-n", str(r), sys.executable, __file__, "--child",
-                              str(n), str(steps)], capture_output=True, text=True, check=True)
+        cmd = [str(mpiexec), "-n", str(r), sys.executable, __file__, "--child", str(n),
+               str(steps), *(["--weak"] if weak else [])]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True)
         line = [x for x in out.stdout.splitlines() if x.startswith("RESULT ")][0]
         rows.append(json.loads(line[7:]))
     base = rows[0]["mlups"]
     print(f"| ranks | MLUPS (lattice) | MLUPS per rank | halo wait (s) | LBM wall (s) | "
           f"efficiency | k (m2) |\n|---|---|---|---|---|---|---|")
     for row in rows:
-        eff = row["mlups"] / (base * row["ranks"])
+        eff = row["mlups"] / (base * row["ranks"])  # weak: the same formula (rate per rank)
         print(f"| {row['ranks']} | {row['mlups']:.2f} | "
               f"{', '.join(f'{v:.2f}' for v in row['per_rank'])} | "
               f"{', '.join(f'{v:.2f}' for v in row['halo_wait'])} | {row['lbm_wall']:.1f} | "
               f"{eff:.2f} | {row['k']:.6e} |")
-    print(f"grid {n}^3, {rows[0]['steps']} steps, force drive, CLI, float64, two lattices")
+    kind = (f"weak: {n} x {n} x (ranks x {n})" if weak else f"strong: {n}^3")
+    print(f"{kind}, {rows[0]['steps']} steps, force drive, CLI, float64, two lattices")
 
 
 if __name__ == "__main__":
-    if sys.argv[1] == "--child":
-        child(int(sys.argv[2]), int(sys.argv[3]))
+    weak = "--weak" in sys.argv
+    args = [a for a in sys.argv[1:] if a != "--weak"]
+    if args[0] == "--child":
+        child(int(args[1]), int(args[2]), weak)
     else:
-        main(int(sys.argv[1]), int(sys.argv[2]))
+        main(int(args[0]), int(args[1]), weak)

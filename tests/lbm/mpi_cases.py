@@ -28,6 +28,7 @@ CASES = {
     "force-sparse-f32": ("force", {"boundary": "cli", "kernel": "sparse", "precision": "float32"}),
     "pressure-fluid-balance": ("pressure", {"boundary": "cli", "balance": "fluid"}),
     "force-walls-xy": ("walls", {"boundary": "cli"}),
+    "pressure-sealed": ("sealed", {"boundary": "cli"}),
 }
 THREE_RANKS = {"force-thin-slab": ("force", {"boundary": "cli", "decomposition": [9, 1, 6]})}
 
@@ -35,6 +36,13 @@ THREE_RANKS = {"force-thin-slab": ("force", {"boundary": "cli", "decomposition":
 def packing(drive):
     """A seeded RSA bed: periodic cube (force), walled cube (pressure), or periodic only
     along the flow (walls across it, force drive)."""
+    if drive == "sealed":  # a layer of overlapping spheres closes the pores at z = L/2
+        import numpy as np
+        box = porosim.domain("box", lengths=(L, L, L))
+        g = (np.arange(4) + 0.5) * L / 4
+        x, y = np.meshgrid(g, g)
+        pos = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, L / 2)])
+        return porosim.Packing(positions=pos, radii=np.full(len(pos), 0.19 * L), domain=box)
     per = {"force": (True, True, True), "pressure": (False, False, False),
            "walls": (False, False, True)}[drive]
     box = porosim.domain("box", lengths=(L, L, L), periodic=per)
@@ -44,7 +52,7 @@ def packing(drive):
 
 def options(name):
     drive, opts = {**CASES, **THREE_RANKS}[name]
-    return {**COMMON, **opts, "drive": "force" if drive == "walls" else drive}
+    return {**COMMON, **opts, "drive": {"walls": "force", "sealed": "pressure"}.get(drive, drive)}
 
 
 def solve(name, **extra):

@@ -53,6 +53,10 @@ def mpi_results(tmp_path_factory):
 def _compare(name, out):
     par = xr.open_dataset(out / f"{name}.nc")
     one = mpi_cases.solve(name, mpi="off", streaming="two")
+    if name == "pressure-sealed":  # percolation, decided jointly: no path, k = 0, no run
+        assert par.attrs["connected"] == one.attrs["connected"] == 0
+        assert float(par["permeability"]) == float(one["permeability"]) == 0.0
+        return par
     assert par.attrs["steps"] == one.attrs["steps"]
     assert np.array_equal(par["solid"].values, one["solid"].values)
     for v in ("velocity", "pressure"):
@@ -147,8 +151,14 @@ def test_bad_decompositions_refused():
 def test_slab_voxels_equal_the_whole_image():
     import porosim
     from porosim_lbm.distributed import slab_solid
-    for drive, axis in (("force", "x"), ("pressure", "y"), ("walls", "z")):
-        p = mpi_cases.packing(drive)
+    import porosim
+    half = porosim.Packing(positions=mpi_cases.packing("pressure").positions,
+                           radii=mpi_cases.packing("pressure").radii,
+                           domain=porosim.domain("hemisphere", lengths=(mpi_cases.L,) * 3,
+                                                 radii=(0.4 * mpi_cases.L, 0.3 * mpi_cases.L)))
+    for drive, axis in (("force", "x"), ("pressure", "y"), ("walls", "z"), (half, "x")):
+        p = mpi_cases.packing(drive) if isinstance(drive, str) else drive
+        drive = drive if isinstance(drive, str) else "pressure"
         s = porosim.solver("lbm", resolution=16, axis=axis, buffer=2)
         dx, shape, whole, (c, r), per = s.grid(p)
         perm = {"z": (0, 1, 2), "y": (1, 0, 2), "x": (2, 1, 0)}[axis]
