@@ -1,18 +1,23 @@
 """Strong and weak scaling of the lbm's MPI decomposition, 1 -> 2 ranks, side by side in one run.
 
 Runs ``mpiexec -n R python benchmarks/lbm_mpi_scaling.py --child N STEPS`` for R = 1, 2 one
-after the other: the same periodic RSA bed (solid fraction 0.3), force drive, CLI walls,
+after the other: the same periodic RSA bed (solid fraction 0.3, radii redrawn when jammed), force drive, CLI walls,
 two-lattice streaming, one thread per rank, a fixed number of steps (the tolerance is out of
-reach).  Prints MLUPS (whole lattice), per-rank MLUPS, the halo wait and the efficiency.
+reach).  Prints MLUPS (whole lattice), per-rank MLUPS, the halo wait and the efficiency, and
+keeps them in ``docs/benchmarks/lbm_mpi_{strong,weak}.json`` for
+``benchmarks/lbm_mpi_model.py``, which writes the docs section.
 
-    nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 192 60          # strong
-    nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 96 60 --weak    # weak
+    nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 192 40          # strong
+    nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 96 40 --weak    # weak
+
+Each is run twice, interleaved (1, 2, 1, 2 ranks); the faster of each is kept.
 
 Weak: R ranks solve a bed R times as long along the flow (R x 96 cells), the same
 subdomain per rank.
 """
 
 import json
+import platform
 import subprocess
 import sys
 import time
@@ -30,7 +35,7 @@ def child(n, steps, weak=False):
     n = n * long
     box = porosim.domain("box", lengths=(L, L, long * L), periodic=(True, True, True))
     radii = porosim.distribution("uniform", low=0.06e-3, high=0.1e-3)
-    p = porosim.packer("rsa", volume_fraction=0.3).pack(box, radii, seed=1)
+    p = porosim.packer("rsa", volume_fraction=0.3, redraw_radius=True).pack(box, radii, seed=1)
     def solve(steps):
         return porosim.solver("lbm", resolution=n, drive="force", streaming="two", threads=1,
                               tolerance=1e-14, max_steps=steps, check_every=max(1, steps // 3),
@@ -50,15 +55,26 @@ def child(n, steps, weak=False):
             "k": float(ds["permeability"])}), flush=True)
 
 
-def main(n, steps, weak=False):
+def main(n, steps, weak=False, repeats=2):
     mpiexec = Path(sys.executable).parent / "mpiexec"
-    rows = []
-    for r in (1, 2):
-        cmd = [str(mpiexec), "-n", str(r), sys.executable, __file__, "--child", str(n),
-               str(steps), *(["--weak"] if weak else [])]
-        out = subprocess.run(cmd, capture_output=True, text=True, check=True)
-        line = [x for x in out.stdout.splitlines() if x.startswith("RESULT ")][0]
-        rows.append(json.loads(line[7:]))
+    best = {}
+    for _ in range(repeats):  # interleaved 1, 2, 1, 2 ...: the best of each (least disturbed)
+        for r in (1, 2):
+            cmd = [str(mpiexec), "-n", str(r), sys.executable, __file__, "--child", str(n),
+                   str(steps), *(["--weak"] if weak else [])]
+            out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+            line = [x for x in out.stdout.splitlines() if x.startswith("RESULT ")][0]
+            row = json.loads(line[7:])
+            if r not in best or row["mlups"] > best[r]["mlups"]:
+                best[r] = row
+    rows = [best[1], best[2]]
+    kind = "weak" if weak else "strong"
+    record = {"kind": kind, "n": n, "steps": steps, "rows": rows, "repeats": repeats,
+              "command": f"nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py {n} {steps}"
+                         + (" --weak" if weak else ""),
+              "host": platform.node(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+    out = Path(__file__).resolve().parents[1] / "docs" / "benchmarks" / f"lbm_mpi_{kind}.json"
+    out.write_text(json.dumps(record, indent=1))
     base = rows[0]["mlups"]
     print(f"| ranks | MLUPS (lattice) | MLUPS per rank | halo wait (s) | LBM wall (s) | "
           f"efficiency | k (m2) |\n|---|---|---|---|---|---|---|")
