@@ -11,6 +11,7 @@ $(STAMP): pyproject.toml $(wildcard plugins/*/pyproject.toml)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test,dask,analysis,viz,lammps]' $(foreach p,$(filter-out plugins/lbm,$(PLUGINS)),-e ./$(p)) -e './plugins/lbm[mpi]'
+	$(BIN)/porosim warm
 	touch $(STAMP)
 
 install: $(STAMP)

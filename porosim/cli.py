@@ -1,4 +1,4 @@
-"""The ``porosim`` command: ``run``, ``plugins``, ``info``, ``sweep``."""
+"""The ``porosim`` command: ``run``, ``plugins``, ``info``, ``sweep``, ``warm``."""
 
 from __future__ import annotations
 
@@ -219,22 +219,28 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .config import expand_variants, load_toml, solver_options
+    from .config import check_case, expand_variants, load_toml
     if args.scene is None:
         config = load_toml((files("porosim") / "data" / DEFAULT_SCENE).read_text())
         name = "the default scene"
     else:
         config = load_toml(Path(args.scene))
         name = args.scene
+    cases = expand_variants(config)
+    for label, case in cases:  # every case's whole scene is checked before any work
+        try:
+            check_case(case)
+        except (ValueError, FileNotFoundError) as exc:
+            if len(cases) == 1:
+                raise
+            from .errors import SceneError
+            raise SceneError(f"variant {label!r}: {exc}") from exc
     out = Path(args.output or config.get("output", {}).get("folder", "porosim-output"))
     out.mkdir(parents=True, exist_ok=True)
     progress = not args.quiet
     title = config.get("title")
     print(f"porosim: running {name}{f' ({title})' if title else ''}; output folder {out.resolve()}")
     start = time.perf_counter()
-    cases = expand_variants(config)
-    for _, case in cases:  # a misspelt solver table fails here, before any case runs
-        solver_options(case)
     rows, references = {}, {}
     for label, case in cases:
         if len(cases) > 1:
@@ -266,7 +272,6 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    import xarray as xr
     from .errors import FileFormatError
     from .io import _load, packing_from_dataset
     from .packing import Packing
@@ -287,6 +292,14 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_warm(args: argparse.Namespace) -> int:
+    from .jit import warm
+    start = time.perf_counter()
+    times = warm(args.names or None)
+    print(f"porosim warm: {len(times)} compiled in {time.perf_counter() - start:.1f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from ._version import __version__
     parser = argparse.ArgumentParser(prog="porosim", description=__doc__)
@@ -304,6 +317,10 @@ def build_parser() -> argparse.ArgumentParser:
     info.add_argument("--plot", action="store_true",
                       help="also write pictures beside the file (overview PNG; 3-D renders with porosim[viz])")
     info.set_defaults(func=cmd_info)
+    warm = sub.add_parser("warm", help="compile every installed plugin's numba kernels now "
+                          "(cached on disk; make install runs it), so first runs take seconds")
+    warm.add_argument("names", nargs="*", help="warm only these (default: the core and every plugin)")
+    warm.set_defaults(func=cmd_warm)
     from .study import add_sweep_command
     add_sweep_command(sub)
     return parser
