@@ -71,6 +71,13 @@ def main(argv):
     rank = MPI.COMM_WORLD.Get_rank()
     fault = kw.pop("fault", None)
     extra = {k: float(v) for k, v in kw.items()}
+    if fault == "unseeded":  # every rank packs its own spheres
+        import numpy as np
+        box = porosim.domain("box", lengths=(L, L, L), periodic=(True,) * 3)
+        p = porosim.Packing(positions=np.random.default_rng().random((3, 3)) * L,
+                            radii=np.full(3, 0.1 * L), domain=box)
+        porosim.solver("lbm", resolution=8).run(p, ["flow"])
+        return
     if fault and rank == 1:
         if fault == "hang":
             time.sleep(120)

@@ -114,6 +114,14 @@ def test_hung_rank_times_out_with_clear_error(tmp_path):
 
 
 @needs_mpi
+def test_ranks_with_different_packings_refused(tmp_path):
+    run = mpirun(2, tmp_path, "fault=unseeded", timeout=300)
+    assert run.returncode != 0
+    assert "MPI ranks hold different packings" in run.stderr
+    assert "give the packer a seed" in run.stderr
+
+
+@needs_mpi
 def test_dead_rank_ends_the_job(tmp_path):
     run = mpirun(2, tmp_path, "force-cli", "fault=die", "mpi_timeout=5", timeout=300)
     assert run.returncode != 0

@@ -20,6 +20,7 @@ added in another order; the tests ask for 1e-12).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import socket
@@ -32,7 +33,7 @@ import numpy as np
 from scipy import ndimage
 
 import porosim
-from porosim.errors import ParameterError
+from porosim.errors import ParameterError, PorosimError
 
 from . import _comm, decomposition
 from ._driver import Diverged, solve
@@ -199,10 +200,25 @@ def _walk(parts, periodic):
     return False
 
 
+def same_packing(comm, packing, timeout):
+    """Every rank must hold the same spheres (each packs them itself: a packer without a
+    seed draws different ones per rank); else PorosimError on every rank, before work."""
+    h = hashlib.sha1(np.ascontiguousarray(packing.positions, dtype=np.float64).tobytes())
+    h.update(np.ascontiguousarray(packing.radii, dtype=np.float64).tobytes())
+    h.update(repr([np.asarray(b, float).tolist() for b in packing.domain.bounds]).encode())
+    digests = _comm.allgather(comm, h.hexdigest(), timeout, "the packing check")
+    if len(set(digests)) > 1:
+        groups = sorted({d: [r for r, e in enumerate(digests) if e == d] for d in digests}.values())
+        raise PorosimError(f"lbm: the {comm.Get_size()} MPI ranks hold different packings "
+                           f"(ranks grouped by packing: {groups}); every rank packs its own, so "
+                           "give the packer a seed (or read the packing from a file)")
+
+
 def run(solver, packing, progress, comm):
     """:meth:`LBMSolver._run` on the ranks of ``comm``; every rank returns the Dataset."""
     rank, size = comm.Get_rank(), comm.Get_size()
     T = solver.mpi_timeout
+    same_packing(comm, packing, T)
     dx, shape, (centres, radii), periodic = solver._geometry(packing)
     drive = solver._choose_drive(periodic)
     if solver.streaming == "aa":
