@@ -332,3 +332,19 @@ def test_packing_round_trips_through_netcdf(tmp_path):
     for key in ("volume_fraction_reached", "target_reached", "stop_reason", "attempts",
                 "contact_tolerance"):
         assert q.info[key] == p.info[key]
+
+
+@pytest.mark.parametrize("side_um, periodic", [(120, False), (180, False), (300, True), (600, False)])
+def test_default_fills_any_box_without_error(side_um, periodic):
+    """The default (volume_fraction=None) saturates: it works in boxes a few diameters wide
+    with walls, where any fixed fraction such as the former 0.3 fails."""
+    box = porosim.domain("box", lengths=(side_um * 1e-6,) * 3, periodic=(periodic,) * 3)
+    radii = porosim.distribution("uniform", low=20e-6, high=40e-6)
+    p = porosim.packer("rsa").pack(box, radii, seed=3)
+    assert len(p) > 0 and p.info["target_reached"] and p.info["stop_reason"] == "max_failures"
+    assert p.info["volume_fraction_target"] is None
+    assert 0.0 < p.volume_fraction < 0.45
+    assert len(p.overlaps()[0]) == 0 and bool(np.all(box.contains(p.positions, p.radii)))
+    with pytest.raises(porosim.errors.PackingError):   # what the old default did here
+        porosim.packer("rsa", volume_fraction=0.3).pack(
+            porosim.domain("box", lengths=(120e-6,) * 3), radii, seed=3)

@@ -215,7 +215,9 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     radii_q = draw_radii()
     if expected_count is None:
         mean_vol = float(np.mean(K.FOUR_THIRDS_PI * radii_q**3))
-        expected_count = target_volume / mean_vol
+        # no target (saturate): RSA fills about 0.38 of a box; the arrays grow if need be
+        goal = target_volume if math.isfinite(target_volume) else 0.4 * float(np.prod(L))
+        expected_count = goal / mean_vol
     expected_count = min(float(expected_count), float(max_spheres))
     cap = int(min(1.15 * expected_count + 1024, 1 << 22))      # grows by doubling
     # cells: enough for the spheres expected, never more than MAX_CELLS_PER_LEVEL

@@ -44,8 +44,13 @@ class RSAPacker(porosim.Packer):
 
     Parameters
     ----------
-    volume_fraction : float in (0, 1)
-        Target solid volume / domain volume.
+    volume_fraction : float in (0, 1) or None
+        Target solid volume / domain volume. None (the default): fill until
+        ``max_failures`` consecutive attempts fail, i.e. as full as RSA gets with that
+        budget in this domain, never an error. A fixed default cannot work everywhere:
+        with walls a box a few diameters wide saturates far below the 0.38 of an open one
+        (measured with radii uniform in [20, 40] um and the default budget: 0.17-0.22 in
+        boxes of 120-180 um, 0.25-0.28 in 0.6-1 mm boxes).
     max_failures : int >= 1
         Budget of consecutive failed attempts (for one sphere, unless ``redraw_radius``);
         this bounds the work, so the packer never hangs.
@@ -85,10 +90,11 @@ class RSAPacker(porosim.Packer):
 
     name = "rsa"
 
-    def __init__(self, *, volume_fraction: float = 0.3, max_failures: int = 10_000,
+    def __init__(self, *, volume_fraction: float | None = None, max_failures: int = 10_000,
                  max_spheres: int | None = None, contact_tolerance: float | None = None,
                  allow_partial: bool = False, redraw_radius: bool = False) -> None:
-        self.volume_fraction = check_fraction("volume_fraction", volume_fraction)
+        self.volume_fraction = (None if volume_fraction is None
+                                else check_fraction("volume_fraction", volume_fraction))
         self.max_failures = check_int("max_failures", max_failures, minimum=1)
         self.max_spheres = (None if max_spheres is None
                             else check_int("max_spheres", max_spheres, minimum=1))
@@ -104,7 +110,9 @@ class RSAPacker(porosim.Packer):
         if not np.all(np.isfinite(lengths)) or not np.all(lengths > 0):
             raise ParameterError(f"domain={domain!r} is invalid: its bounds must be finite "
                                  "with positive side lengths")
-        target_volume = self.volume_fraction * float(domain.volume)
+        saturate = self.volume_fraction is None
+        target_volume = math.inf if saturate else self.volume_fraction * float(domain.volume)
+        shown = 1.0 if saturate else self.volume_fraction   # the progress bar's full mark
         box = type(domain) is porosim.Box
         # the base Domain.contains is "signed distance <= -r": the kernel can apply it to
         # distances computed in bulk; an overridden contains is asked per candidate
@@ -113,11 +121,11 @@ class RSAPacker(porosim.Packer):
         bar = None
         if progress:
             from tqdm.auto import tqdm
-            bar = tqdm(total=self.volume_fraction, unit="", desc="rsa volume fraction",
+            bar = tqdm(total=shown, unit="", desc="rsa volume fraction",
                        bar_format="{l_bar}{bar}| {n:.4f}/{total:.4f} [{elapsed}]")
 
         def report(volume: float) -> None:
-            bar.n = min(volume / float(domain.volume), self.volume_fraction)
+            bar.n = min(volume / float(domain.volume), shown)
             bar.refresh()
 
         start = time.perf_counter()
@@ -136,7 +144,7 @@ class RSAPacker(porosim.Packer):
         wall = time.perf_counter() - start
         reached = res.volume / float(domain.volume)
         n = len(res.radii)
-        target_reached = res.reason == "target"
+        target_reached = res.reason == "target" or (saturate and res.reason == "max_failures")
         if not target_reached and res.reason == "max_failures" and not self.allow_partial:
             if r_low == r_high:
                 hint = f"; monodisperse RSA saturates near {MONODISPERSE_JAMMING}"
