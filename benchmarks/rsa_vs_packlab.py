@@ -1,7 +1,7 @@
 """porosim's ``rsa`` packer against packlab's C++ RSA, side by side, in one run.
 
 Both pack the same box with the same radius law to the same target volume fraction with
-the same budget of consecutive failed insertions (200 000, packlab's default), each case
+the same budget of consecutive failed insertions (100 000, as in issue 14), each case
 ``--repeats`` times with different seeds; the table gives the median wall time, spheres
 per second and attempts per second, and checks every packing for overlaps (cKDTree).
 porosim's numba kernels are compiled (and cached) before the timed runs; the compile time
@@ -41,7 +41,7 @@ try:  # benchmark-only dependency
 except ImportError:  # pragma: no cover - depends on the environment
     PACKLAB = None
 
-MAX_FAILURES = 200_000
+MAX_FAILURES = 100_000
 UM = units.um
 
 #: name, box side (m), periodic, radius law, target. Laws: ("constant", r),
@@ -50,6 +50,7 @@ UM = units.um
 #: enforce_radii_distribution=False), the others keep the radius until it is placed.
 LOGN = ("lognormal", 10 * UM, 1.5, 40 * UM)
 CASES = [
+    ("uniform r in [8, 12] um, walls (issue 14)", 600 * UM, False, ("uniform", 8 * UM, 12 * UM), 0.30),
     ("monodisperse r = 10 um, walls", 1000 * UM, False, ("constant", 10 * UM), 0.30),
     ("monodisperse r = 10 um, periodic", 1000 * UM, True, ("constant", 10 * UM), 0.30),
     ("uniform r in [20, 40] um, periodic", 3000 * UM, True, ("uniform", 20 * UM, 40 * UM), 0.25),
@@ -84,7 +85,8 @@ def run_porosim(side, periodic, law, phi, seed):
     p = packer.pack(box, radii, seed=seed)
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     return dict(wall=wall, cpu=cpu, n=len(p), attempts=p.info["attempts"],
-                phi=p.info["volume_fraction_reached"], pos=p.positions, rad=p.radii)
+                phi=p.info["volume_fraction_reached"], pos=p.positions, rad=p.radii,
+                fixed=wall - p.info["kernel_time"])
 
 
 def run_packlab(side, periodic, law, phi, seed):
@@ -126,18 +128,22 @@ def summarise(runs, side, periodic):
     att = statistics.median(r["attempts"] for r in runs)
     phi = statistics.median(r["phi"] for r in runs)
     ov = sum(count_overlaps(r["pos"], r["rad"], side, periodic) for r in runs)
+    fixed = statistics.median(r.get("fixed", math.nan) for r in runs)
     return dict(wall=wall, cpu=cpu, n=n, attempts=att, phi=phi, rate=n / wall,
-                arate=att / wall, overlaps=ov)
+                arate=att / wall, overlaps=ov, fixed=fixed)
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="smaller boxes (a smoke run)")
+    ap.add_argument("--first", type=int, default=None, help="run only the first N cases")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1]
                                          / "docs" / "benchmarks" / "rsa.md"))
     args = ap.parse_args(argv)
     cases = QUICK if args.quick else CASES
+    if args.first:
+        cases = cases[:args.first]
 
     t = time.perf_counter()   # compile (or load from cache) the numba kernels
     run_porosim(200 * UM, True, ("constant", 10 * UM), 0.05, 0)
@@ -156,19 +162,21 @@ def main(argv=None) -> None:
               + (f"packlab {theirs['wall']:.3f} s" if theirs else "packlab missing"), flush=True)
 
     head = ("| case | box side | target | code | spheres | fraction reached | attempts "
-            "| wall time (s) | CPU time (s) | spheres/s (wall) | overlaps | speed-up (wall, CPU) |")
-    lines = [head, "|" + "---|" * 12]
+            "| wall time (s) | CPU time (s) | outside the kernel (s, wall) | spheres/s (wall) | overlaps "
+            "| speed-up (wall, CPU) |")
+    lines = [head, "|" + "---|" * 13]
     for name, side, phi, ours, theirs in rows:
         for code, r in (("porosim rsa", ours), (f"packlab {PACKLAB}", theirs)):
             if r is None:
                 lines.append(f"| {name} | {side / units.mm:g} mm | {phi:g} | packlab | not installed "
-                             "| | | | | | | |")
+                             "| | | | | | | | |")
                 continue
             speed = (f"{theirs['wall'] / r['wall']:.1f}x, {theirs['cpu'] / r['cpu']:.1f}x"
                      if theirs and code.startswith("porosim") else "")
             lines.append(f"| {name} | {side / units.mm:g} mm | {phi:g} | {code} | {r['n']:.0f} "
                          f"| {r['phi']:.4f} | {r['attempts']:,.0f} | {r['wall']:.3f} "
-                         f"| {r['cpu']:.3f} | {r['rate']:,.0f} | {r['overlaps']} | {speed} |")
+                         f"| {r['cpu']:.3f} | {'' if math.isnan(r['fixed']) else format(r['fixed'], '.3f')} "
+                         f"| {r['rate']:,.0f} | {r['overlaps']} | {speed} |")
     table = "\n".join(lines)
     print(table)
 
@@ -190,7 +198,11 @@ porosim draws the continuous law. Both keep a sphere's radius until it is placed
 in the log-normal case, where both draw a new radius after each failure
 (`redraw_radius=True`; packlab `enforce_radii_distribution=False`).
 Both are single-threaded, so CPU time (`time.process_time`) is the fairer measure on a
-shared machine: wall time includes waiting for the cores other jobs hold.
+shared machine: wall time includes waiting for the cores other jobs hold. "outside the
+kernel" is porosim's wall time spent outside its numba attempt loop (`info["kernel_time"]`):
+drawing radii and centres, building and marking the exclusion bitmap, the index rebuilds,
+and building the `Packing` — the fixed costs. The issue's target: 10x packlab's rate in
+wall time on the first case.
 
 {table}
 """

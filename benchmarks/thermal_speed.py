@@ -15,6 +15,7 @@ numpy by :func:`porosim_thermal.beds.section52_bed`.
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import sys
@@ -153,11 +154,31 @@ def big_run(n_spheres, n_steps, integrator):
     t = time.perf_counter()
     ds = s.run(p, EFFECTS)
     wall = time.perf_counter() - t
+    bound = matvec_bound(p, int(ds["steps"])) if integrator == "explicit" else math.nan
     return {"spheres": len(p), "steps": int(ds["steps"]), "integrator": integrator, "dt": dt,
+            "bound": bound,
             "wall": wall, "integration": float(ds["integrator_wall_time"]),
             "psps": len(p) * int(ds["steps"]) / float(ds["integrator_wall_time"]), "cpu": float(ds["integrator_cpu_time"]),
             "peak": float(ds["max_temperature"]), "linear_solver": ds.attrs.get("linear_solver", "none"),
             "cg_iterations": int(ds.attrs.get("cg_iterations", 0))}
+
+
+def matvec_bound(p, steps, reps=200):
+    """CPU time (s) of ``steps`` sparse mat-vecs with the bed's conduction matrix (scipy CSR,
+    both directions and the diagonal), measured now: the floor of any explicit step, which
+    reads the same matrix once."""
+    import scipy.sparse as sp
+    i, j, _ = p.contact_pairs(p.info["contact_tolerance"])
+    n = len(p)
+    k = np.ones(len(i))
+    W = sp.coo_matrix((np.concatenate([k, k]), (np.concatenate([i, j]), np.concatenate([j, i]))), (n, n))
+    A = (W + sp.eye(n)).tocsr()
+    x = np.ones(n)
+    A @ x
+    c = time.process_time()
+    for _ in range(reps):
+        A @ x
+    return (time.process_time() - c) / reps * steps
 
 
 def main():
@@ -211,14 +232,28 @@ def main():
               f"### {n_big} spheres (two-layer lattice bed)", "",
               "Explicit at 0.9 x the monotone limit; implicit at 10 x it, linear solver chosen by "
               "`linear_solver=\"auto\"`.", "",
-              "| integrator | linear solver | spheres | steps | dt (s) | wall time (s) | integration wall (s) | integration CPU (s) | sphere-steps/s (wall) | sphere-steps/s (CPU) |",
-              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+              "| integrator | linear solver | spheres | steps | dt (s) | wall time (s) | integration wall (s) "
+              "| integration CPU (s) | CPU per step (ms) | per step / explicit's | sparse mat-vec bound (CPU s) "
+              "| bound / integration CPU | sphere-steps/s (wall) | sphere-steps/s (CPU) |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    per_step_explicit = big[0]["cpu"] / max(big[0]["steps"], 1)
     for b in big:
         ls = b["linear_solver"] + (f" ({b['cg_iterations'] / max(b['steps'], 1):.0f} it/step)" if b["cg_iterations"] else "")
+        per = b["cpu"] / max(b["steps"], 1)
+        bound = "" if math.isnan(b["bound"]) else f"{b['bound']:.1f}"
+        frac = "" if math.isnan(b["bound"]) else f"{b['bound'] / b['cpu']:.2f}"
         lines.append(f"| {b['integrator']} | {ls} | {b['spheres']} | {b['steps']} | {b['dt']:.3g} | {b['wall']:.1f} | "
-                     f"{b['integration']:.1f} | {b['cpu']:.1f} | {b['psps']:.3g} | "
+                     f"{b['integration']:.1f} | {b['cpu']:.1f} | {per * 1e3:.2f} | {per / per_step_explicit:.1f} | "
+                     f"{bound} | {frac} | {b['psps']:.3g} | "
                      f"{b['spheres'] * b['steps'] / max(b['cpu'], 1e-9):.3g} |")
-    lines += ["", "Target: 100 000 spheres x 10 000 steps in under 60 s (explicit).", ""]
+    e = big[0]
+    lines += ["", f"Explicit: {e['spheres']} spheres x {e['steps']} steps in {e['integration']:.1f} s wall, "
+              f"{e['cpu']:.1f} s CPU (target 10 s: {'met' if e['integration'] < 10 else 'missed'} in wall time, "
+              f"{'met' if e['cpu'] < 10 else 'missed'} in CPU time); the bound is {e['bound']:.1f} s of "
+              f"scipy CSR mat-vecs of the same matrix, measured in the same run, so the step runs at "
+              f"{e['bound'] / e['cpu']:.2f} of it. One thread: two threads on this shared 2-core machine were "
+              "slower (the other core is taken by other jobs)."]
+    lines += [""]
     write_section("speed", "\n".join(lines))
     (OUT / "thermal_speed.json").write_text(json.dumps({"print": [(i, w) for i, w, _ in rows], "big": big}, indent=1))
     print("\n".join(lines))
