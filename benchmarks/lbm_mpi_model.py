@@ -64,7 +64,9 @@ def measured(kind):
              f"(solid fraction 0.3), {grid}, {rec['steps']} steps after a warm-up, force drive, "
              "CLI, float64, two lattices, one thread per rank; 1 and 2 ranks ran interleaved, "
              f"{rec.get('repeats', 1)} times each, in one invocation, the faster kept. MLUPS over the whole lattice; halo wait = time spent in the "
-             "wait for the messages after the inner update.", "",
+             "wait for the messages after the inner update."
+             + (" The weak rows solve different beds (R times as long), so their k differ."
+                if kind == "weak" else ""), "",
              "| ranks | MLUPS | MLUPS per rank | halo wait per rank (s) | LBM wall (s) | "
              "efficiency | k (m2) |", "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for r in rows:

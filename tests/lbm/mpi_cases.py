@@ -78,6 +78,16 @@ def main(argv):
                             radii=np.full(3, 0.1 * L), domain=box)
         porosim.solver("lbm", resolution=8).run(p, ["flow"])
         return
+    if fault == "refusals":  # options a parallel run refuses, before any work
+        from porosim.errors import ParameterError
+        for opts in ({"warm_start": True}, {"streaming": "aa"}, {"decomposition": [16, 0]},
+                     {"decomposition": [3, 3, 10]}):
+            try:
+                solve("force-cli", **opts)
+            except ParameterError as exc:
+                if rank == 0:
+                    print(f"refused {opts}: {exc}", flush=True)
+        return
     if fault and rank == 1:
         if fault == "hang":
             time.sleep(120)

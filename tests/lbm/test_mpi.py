@@ -122,6 +122,16 @@ def test_ranks_with_different_packings_refused(tmp_path):
 
 
 @needs_mpi
+def test_parallel_run_refuses_what_it_cannot_do(tmp_path):
+    run = mpirun(2, tmp_path, "fault=refusals", timeout=300)
+    assert run.returncode == 0, run.stderr[-4000:]
+    assert "warm_start=True is invalid with MPI (2 ranks)" in run.stdout
+    assert "streaming='aa' is invalid with MPI (2 ranks)" in run.stdout
+    assert "slab 1 has 0 planes, thinner than the halo" in run.stdout
+    assert "3 slabs for 2 MPI ranks" in run.stdout
+
+
+@needs_mpi
 def test_dead_rank_ends_the_job(tmp_path):
     run = mpirun(2, tmp_path, "force-cli", "fault=die", "mpi_timeout=5", timeout=300)
     assert run.returncode != 0

@@ -159,7 +159,7 @@ class LBMSolver(porosim.Solver):
         Start from the interpolated converged flow at half the resolution
         (:mod:`porosim_lbm.warmstart`).  Off by default: measured, it does not pay yet
         (the interpolated field's divergence next to walls leaves a slowly decaying
-        pressure mode; docs/plugins/lbm.md).
+        pressure mode that costs steps and fools the stopping rule; docs/plugins/lbm.md).
     """
 
     name = "lbm"
