@@ -24,6 +24,9 @@ field name at no cost):
   budget ``acc`` / ``acc_old`` (5,) J indexed by :data:`ABSORBED`, :data:`CONVECTED`,
   :data:`RADIATED`, :data:`BOUNDARY` (to fixed spheres) and :data:`STORED` (a state, not
   a sum).
+* :class:`Rows` -- the contacts again, in fixed-width rows for the fused explicit kernel
+  :func:`_explicit_fused` (the one the driver runs; :func:`_explicit_steps` is its
+  unfused twin), with its scratch.
 * :class:`Output` -- the requested ``times`` (s), the next one to write ``ptr`` (1,),
   and the recorded ``T`` (n_out, N) K and ``acc`` (n_out, 5) J.
 """
