@@ -28,6 +28,10 @@ def test_default_scene_is_the_paper_filter_on_dense_beds():
         assert c["reference"]["permeability"] > 0
     for c in cases.values():
         assert c["lbm"]["axis"] == "z" and c["lbm"]["drive"] == "pressure"
+        assert c["lbm"]["tolerance"] == 1e-4                          # the paper's
+        # tau only sets the steps (TRT): small for the dense beds, large for the dilute ones,
+        # never below the solver's slow-convergence threshold
+        assert c["lbm"]["tau"] == (0.6 if c in dense.values() else 1.5)
 
 
 def test_table5_fraction_is_the_largest_all_three_densities_reach():
