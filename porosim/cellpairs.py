@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .neighbors import minimum_image
+from .neighbors import pair_gaps
 
 __all__ = ["cell_pairs", "MIN_SPHERES"]
 
@@ -142,12 +142,4 @@ def cell_pairs(positions: np.ndarray, radii: np.ndarray, lo: np.ndarray, hi: np.
         if count <= cap:
             break
         cap = count
-    i, j = out_i[:count], out_j[:count]
-    swap = i > j
-    i, j = np.where(swap, j, i), np.where(swap, i, j)
-    delta = minimum_image(positions[j] - positions[i], lengths, periodic)
-    gap = np.sqrt(np.einsum("ij,ij->i", delta, delta)) - radii[i] - radii[j]
-    keep = gap <= max_gap
-    i, j, gap = i[keep], j[keep], gap[keep]
-    order = np.lexsort((j, i))
-    return i[order], j[order], gap[order]
+    return pair_gaps(out_i[:count], out_j[:count], positions, radii, lengths, periodic, max_gap)

@@ -85,7 +85,9 @@ def _numba_available() -> bool:
 
 def warm(names=None, *, out=print) -> dict[str, float]:
     """Run the ``porosim.warmup`` hook of every installed plugin (or of ``names``); returns
-    the seconds each took. A hook that fails is reported and skipped."""
+    the seconds each took. A hook's warnings are silenced (its tiny problems are not a
+    user's); a hook that fails is reported and skipped."""
+    import warnings
     from importlib.metadata import entry_points
 
     class _Core:
@@ -103,7 +105,9 @@ def warm(names=None, *, out=print) -> dict[str, float]:
             continue
         t0 = time.perf_counter()
         try:
-            hooks[name].load()()
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                hooks[name].load()()
         except Exception as exc:  # one broken plugin must not stop the others
             out(f"porosim warm: {name} failed ({type(exc).__name__}: {exc})")
             continue

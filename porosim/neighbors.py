@@ -52,9 +52,14 @@ def close_pairs(positions: np.ndarray, radii: np.ndarray, lo: np.ndarray, hi: np
     pairs = tree.query_pairs(r=max(reach, 0.0), output_type="ndarray")
     if len(pairs) == 0:
         return empty
-    i, j = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
-    swap = i > j
-    i[swap], j[swap] = j[swap], i[swap]
+    return pair_gaps(pairs[:, 0], pairs[:, 1], positions, radii, lengths, periodic, max_gap)
+
+
+def pair_gaps(i, j, positions, radii, lengths, periodic, max_gap):
+    """Candidate pairs ``(i, j)`` to ``(i, j, gap)``: ordered ``i < j``, the surface gap
+    (m, by the minimum image on periodic axes), only gaps <= ``max_gap``, sorted by (i, j)."""
+    i, j = np.asarray(i, np.int64), np.asarray(j, np.int64)
+    i, j = np.minimum(i, j), np.maximum(i, j)
     delta = minimum_image(positions[j] - positions[i], lengths, periodic)
     gap = np.sqrt(np.einsum("ij,ij->i", delta, delta)) - radii[i] - radii[j]
     keep = gap <= max_gap

@@ -189,9 +189,9 @@ effects = ["laser"]
 center = [1e-4, 1e-4]
 side = "120 um"
 """
-    scene = porosim.Scene.from_toml(toml)
+    # the whole scene is checked when it is read (issue 15 item 5): nothing is packed or run
     with pytest.raises(ParameterError, match=r"path\.raster.*missing 'hatch'"):
-        scene.run()
+        porosim.Scene.from_toml(toml)
 
 
 # -- item 10: every keyword refused with its name ----------------------------------------

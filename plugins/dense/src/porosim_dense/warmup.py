@@ -1,19 +1,12 @@
-"""Warm-up hook (entry point ``porosim.warmup``, run by ``porosim warm`` at install):
-compiles this plugin's numba kernels, cached on disk, on a tiny problem, so that a user's
-first run does not wait for the compiler."""
-
-import warnings
+"""The ``porosim.warmup`` hook of dense: its numba kernels compiled into the disk cache
+on a tiny problem (``porosim warm``, which silences the hook's warnings)."""
 
 import porosim
-
-UM = 1e-6
 
 
 def warmup() -> None:
     """Jam a few dozen spheres, walled and periodic."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        law = porosim.distribution("uniform", low=10 * UM, high=20 * UM)
-        for periodic in (False, True):
-            box = porosim.domain("box", lengths=(120 * UM,) * 3, periodic=periodic)
-            porosim.packer("dense", volume_fraction=0.3, allow_partial=True).pack(box, law, seed=0)
+    law = porosim.distribution("uniform", low=10e-6, high=20e-6)
+    for periodic in (False, True):
+        box = porosim.domain("box", lengths=(120e-6,) * 3, periodic=periodic)
+        porosim.packer("dense", volume_fraction=0.3, allow_partial=True).pack(box, law, seed=0)

@@ -1,19 +1,12 @@
-"""Warm-up hook (entry point ``porosim.warmup``, run by ``porosim warm`` at install):
-compiles this plugin's numba kernels, cached on disk, on a tiny problem, so that a user's
-first run does not wait for the compiler."""
-
-import warnings
+"""The ``porosim.warmup`` hook of grid-compact: its numba kernels compiled into the disk cache
+on a tiny problem (``porosim warm``, which silences the hook's warnings)."""
 
 import porosim
-
-UM = 1e-6
 
 
 def warmup() -> None:
     """Filter and compact a small box."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        law = porosim.distribution("uniform", low=10 * UM, high=20 * UM)
-        box = porosim.domain("box", lengths=(200 * UM,) * 3)
-        dens = porosim.density("normal", axis="x", mean=100 * UM, std=40 * UM)
-        porosim.packer("grid-compact", volume_fraction=0.05, density=dens).pack(box, law, seed=0)
+    law = porosim.distribution("uniform", low=10e-6, high=20e-6)
+    box = porosim.domain("box", lengths=(200e-6,) * 3)
+    dens = porosim.density("normal", axis="x", mean=100e-6, std=40e-6)
+    porosim.packer("grid-compact", volume_fraction=0.05, density=dens).pack(box, law, seed=0)

@@ -1,21 +1,14 @@
-"""Warm-up hook (entry point ``porosim.warmup``, run by ``porosim warm`` at install):
-compiles this plugin's numba kernels, cached on disk, on a tiny problem, so that a user's
-first run does not wait for the compiler."""
-
-import warnings
+"""The ``porosim.warmup`` hook of lbm: its numba kernels compiled into the disk cache
+on a tiny problem (``porosim warm``, which silences the hook's warnings)."""
 
 import porosim
-
-UM = 1e-6
 
 
 def warmup() -> None:
     """Flow through one sphere: force drive in a periodic cube (in-place streaming) and
     pressure drive in a walled box, each at 8 cells across, both boundaries."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        for periodic in (True, False):
-            cell = porosim.domain("box", lengths=(100 * UM,) * 3, periodic=periodic)
-            one = porosim.Packing(positions=[[50 * UM] * 3], radii=[30 * UM], domain=cell)
-            for boundary in ("cli", "halfway"):
-                porosim.solver("lbm", resolution=8, max_steps=200, boundary=boundary).run(one)
+    for periodic in (True, False):
+        cell = porosim.domain("box", lengths=(100e-6,) * 3, periodic=periodic)
+        one = porosim.Packing(positions=[[50e-6] * 3], radii=[30e-6], domain=cell)
+        for boundary in ("cli", "halfway"):
+            porosim.solver("lbm", resolution=8, max_steps=200, boundary=boundary).run(one)
