@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from . import _edges as E
 from . import _kernels as K
 
 TINY = 1e-10      # wall margin and allowed overlap, in units of the mean radius
@@ -169,6 +170,44 @@ class Engine:
             return bool(self.inside(x[None, :], np.array([r]))[0])
         return True
 
+    # --- one edge ---------------------------------------------------------------------
+    def edge(self, start, axis, req, draw, max_failures, forward=1.0) -> int:
+        """Fill one edge from sphere ``start`` along ``axis`` (direction ``forward``): each
+        sphere tangent to the previous one and the two required rows ``req``, until
+        ``max_failures`` radii in a row fit nowhere. One call of ``_edges._edge``, resumed
+        whenever it needs Python. Returns the number of spheres placed."""
+        st = E.EdgeState(np.array([start, 0, 0, E.DRAW, 0, self.n], np.int64),
+                         np.array([0.0, self.solid, self.rmax]))
+        rules = E.EdgeRules(int(axis), float(forward), int(max_failures), self.inside is not None, 3.0)
+        reg = self.region(req)
+        if self.out.shape[0] != 2:
+            self.out = np.empty((2, 3))
+        ist, fst = st.ist, st.fst
+        while True:
+            status = E._edge(st, rules, draw_record(draw), self.nat, self.spheres(), reg, self.tol,
+                             self.local, self.out)
+            self.n = int(ist[E.N])
+            self.solid = float(fst[E.SOLID])
+            self.rmax = float(fst[E.RMAX])
+            if status == K.DONE:
+                return int(ist[E.PLACED])
+            if status == K.NEED_RADII:
+                draw.refill()
+            elif status == K.NEED_LOCAL:
+                self._lbuf *= 2
+                self._alloc_local()
+            elif status == K.NEED_ROOM:
+                self._room_spheres()
+            elif status == K.CHECK:
+                cands = self.out[:ist[E.NOUT]]
+                ok = np.flatnonzero(self.inside(cands, np.full(len(cands), fst[E.R])))
+                if len(ok) == 0:
+                    ist[E.FAILURES] += 1
+                    ist[E.PHASE] = E.DRAW
+                else:
+                    self.out[0] = cands[ok[0]]
+                    ist[E.PHASE] = E.COMMIT
+
     # --- one stage --------------------------------------------------------------------
     def grow(self, front, draw, rng, *, req=None, goal=None, covered=0.0, r_low=0.0,
              max_failures=1000, correct_bias=False, max_deferred=20):
@@ -243,10 +282,7 @@ class Engine:
     def _room(self, fr):
         """Grow whatever is full for the next sphere: the sphere arrays (doubled), the
         front's per-sphere arrays, the cell list (twice the members per cell)."""
-        if self.n == len(self.rad):
-            cap = 2 * len(self.rad)
-            self.pos = np.concatenate([self.pos, np.empty((cap - self.n, 3))])
-            self.rad = np.concatenate([self.rad, np.empty(cap - self.n)])
+        self._room_spheres()
         m = len(fr.cap)
         if self.n >= m:
             grow = max(m, self.n + 1 - m)
@@ -256,11 +292,19 @@ class Engine:
                              where_b=np.concatenate([fr.where_b, np.full(grow, -1, np.int64)]),
                              where_k=np.concatenate([fr.where_k, np.full(grow, -1, np.int64)]),
                              members=mem)
+        return fr
+
+    def _room_spheres(self):
+        """Room for the next sphere: the sphere arrays doubled when full, and the cell list
+        given twice the members per cell when a cell is full."""
+        if self.n == len(self.rad):
+            cap = 2 * len(self.rad)
+            self.pos = np.concatenate([self.pos, np.empty((cap - self.n, 3))])
+            self.rad = np.concatenate([self.rad, np.empty(cap - self.n)])
         if self.ccount.max() >= self.cells.shape[1]:
             grown = np.full((len(self.cells), 2 * self.cells.shape[1]), -1, np.int64)
             grown[:, :self.cells.shape[1]] = self.cells
             self.cells = grown
-        return fr
 
 
 def draw_record(draw) -> K.Radii:

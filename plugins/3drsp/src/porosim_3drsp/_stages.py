@@ -74,26 +74,10 @@ def _box_walls(lo, hi, periodic):
 
 
 def _fill_edge(eng, stage, start, axis, req, draw, max_failures, forward):
-    """Spheres along one edge: each touches the previous one and both required rows."""
-    prev = start
-    failures = 0
-    placed = 0
-    while failures < max_failures:
-        r = draw()
-        cands = eng.attempt(prev, r, req=req, maxout=2)
-        if eng.inside is not None and len(cands):
-            cands = cands[eng.inside(cands, np.full(len(cands), r))]
-        d = cands[:, axis] - eng.pos[prev, axis] if len(cands) else np.empty(0)
-        if eng.per[axis] and len(d):
-            d = d - eng.L[axis] * np.round(d / eng.L[axis])
-        ok = np.flatnonzero(d * forward > 0)
-        if len(ok) == 0:
-            failures += 1
-            continue
-        prev = eng.add(cands[ok[0]], r)
-        stage.append(EDGE)
-        placed += 1
-        failures = 0
+    """Spheres along one edge: each touches the previous one and both required rows
+    (one kernel call per edge: :meth:`Engine.edge`)."""
+    placed = eng.edge(start, axis, req, draw, max_failures, forward)
+    stage.extend([EDGE] * placed)
     return placed
 
 
