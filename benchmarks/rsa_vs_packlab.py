@@ -151,12 +151,14 @@ def main(argv=None) -> None:
 
     rows = []
     for name, side, periodic, law, phi in cases:
-        ours = summarise([run_porosim(side, periodic, law, phi, s) for s in range(args.repeats)],
-                         side, periodic)
-        theirs = None
-        if PACKLAB is not None:
-            theirs = summarise([run_packlab(side, periodic, law, phi, s)
-                                for s in range(args.repeats)], side, periodic)
+        # interleaved, seed by seed, so that both codes see the same load on a shared machine
+        mine, peer = [], []
+        for s in range(args.repeats):
+            mine.append(run_porosim(side, periodic, law, phi, s))
+            if PACKLAB is not None:
+                peer.append(run_packlab(side, periodic, law, phi, s))
+        ours = summarise(mine, side, periodic)
+        theirs = summarise(peer, side, periodic) if peer else None
         rows.append((name, side, phi, ours, theirs))
         print(f"{name}: porosim {ours['wall']:.3f} s, "
               + (f"packlab {theirs['wall']:.3f} s" if theirs else "packlab missing"), flush=True)
@@ -189,7 +191,8 @@ jobs, Python {platform.python_version()}, numba {__import__('numba').__version__
 Do not edit by hand: re-run the script.
 
 Same box, same radius law, same target volume fraction, same budget of
-{MAX_FAILURES:,} consecutive failed insertions; the median of {args.repeats} seeds.
+{MAX_FAILURES:,} consecutive failed insertions; the median of {args.repeats} seeds, the two codes interleaved
+seed by seed (porosim, packlab, porosim, ...) so that both see the same load.
 Wall and CPU time are of the packing call alone (porosim: `Packer.pack`, including drawing the random
 numbers and building the `Packing`; its numba kernels were compiled or loaded from the
 cache beforehand, {warm:.2f} s). "overlaps" counts interpenetrating pairs over all runs
