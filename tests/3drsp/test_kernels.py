@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import itertools
 
+import numba
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -45,10 +47,9 @@ def test_gather_equals_all_images(seed, n, per, reach):
     L = np.array([8.0, 5.0, 2.5])  # z thinner than the reach: several images
     eng, rng = random_engine(seed, n, L, per)
     x = eng.pos[0] if n else rng.random(3) * L
-    lpos = np.empty((4096, 3))
-    lrad = np.empty(4096)
-    lidx = np.empty(4096, np.int64)
-    m = K._gather(x, reach, 0, eng.spheres(), K.Local(lpos, lrad, lidx))
+    loc = K.make_local(4096)
+    lpos, lidx = loc.lpos, loc.lidx
+    m = K._gather(x, reach, 0, eng.spheres(), loc)
     got = sorted((int(lidx[k]), tuple(np.round(lpos[k], 12))) for k in range(m))
     assert got == gather_twin(x, reach, 0, eng.pos[:eng.n], eng.rad[:eng.n], L, per)
 
@@ -109,11 +110,24 @@ def test_attempt_finds_exactly_the_free_centres(seed, n, periodic, r):
             eng.add(got[0], rr)
     i = int(rng.integers(eng.n))
     out = np.empty((512, 3))
-    lpos = np.empty((4096, 3))
-    lrad = np.empty(4096)
-    lidx = np.empty(4096, np.int64)
-    k = K._attempt(i, r, 0.0, eng.spheres(), eng.region(), eng.tol, K.Local(lpos, lrad, lidx), out)
+    k = K._attempt(i, r, 0.0, eng.spheres(), eng.region(), eng.tol, K.make_local(4096), out)
     got = out[:k]
     want = attempt_twin(eng, i, r, eng.delta)
     key = lambda a: sorted(map(tuple, np.round(a, 7)))  # noqa: E731
     assert key(got) == key(want)
+
+
+@numba.njit
+def _numba_argsort(key):
+    return np.argsort(key)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 7, 15, 16, 17, 40, 300])
+def test_argsort_is_numbas(n):
+    """The allocation-free sort of the attempt gives numba's np.argsort order, ties
+    included (the order of the neighbours sets the order of the parents, so the packing)."""
+    rng = np.random.default_rng(n)
+    for key in (rng.random(n), np.round(rng.random(n) * 4) / 4, np.zeros(n), np.arange(n)[::-1] * 1.0):
+        loc = K.make_local(max(n, 1))
+        K._argsort(key, n, loc.work.order, loc.work.stack)
+        assert np.array_equal(loc.work.order[:n], _numba_argsort(key))

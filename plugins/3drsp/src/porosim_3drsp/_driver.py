@@ -80,10 +80,10 @@ class Engine:
 
     # --- storage --------------------------------------------------------------------
     def _alloc_local(self):
-        self.lpos = np.empty((self._lbuf, 3))
-        self.lrad = np.empty(self._lbuf)
-        self.lidx = np.empty(self._lbuf, np.int64)
-        self.local = K.Local(self.lpos, self.lrad, self.lidx)
+        self.local = K.make_local(self._lbuf)
+        self.lpos, self.lrad, self.lidx = self.local.lpos, self.local.lrad, self.local.lidx
+        # the plain-tuple form the per-call kernels take (see _kernels._attempt_call)
+        self.local_tuple = (*self.local[:3], tuple(self.local.work))
 
     def spheres(self) -> K.Spheres:
         """The spheres and their cell list as the kernels take them (arrays shared)."""
@@ -146,7 +146,7 @@ class Engine:
             self.out = np.empty((maxout, 3))
         while True:
             k = K._attempt_call(int(i), float(r), float(start), tuple(self.spheres()),
-                                tuple(reg), tuple(self.tol), tuple(self.local), self.out)
+                                tuple(reg), tuple(self.tol), self.local_tuple, self.out)
             if k >= 0:
                 break
             self._lbuf *= 2
@@ -159,7 +159,7 @@ class Engine:
         x = np.asarray(x, float)
         while True:
             k = K._is_free_call(x, float(r), tuple(self.spheres()), tuple(self.region()),
-                                tuple(self.tol), tuple(self.local))
+                                tuple(self.tol), self.local_tuple)
             if k >= 0:
                 break
             self._lbuf *= 2

@@ -71,12 +71,47 @@ class Tolerances(NamedTuple):
     atol: float
 
 
+class Work(NamedTuple):
+    """Scratch arrays of one attempt, allocated once with the neighbour buffers (an
+    allocation per attempt cost about a sixth of it): sort keys ``key`` (m,), the
+    permutation ``order`` (m,), copies ``tpos`` (m, 3), ``trad`` (m,), ``tidx`` (m,), parent
+    kinds and indices ``pk``, ``pi`` (m + PARENT_EXTRA,), the sort's ``stack`` (100, 2),
+    constraint rows ``cons`` (3, 5), tangency solutions ``sol`` (2, 3), a centre ``x`` (3,)."""
+
+    key: np.ndarray
+    order: np.ndarray
+    tpos: np.ndarray
+    trad: np.ndarray
+    tidx: np.ndarray
+    pk: np.ndarray
+    pi: np.ndarray
+    stack: np.ndarray
+    cons: np.ndarray
+    sol: np.ndarray
+    x: np.ndarray
+
+
 class Local(NamedTuple):
-    """Neighbour buffers: centres ``lpos`` (m, 3), radii ``lrad`` (m,), indices ``lidx`` (m,)."""
+    """Neighbour buffers: centres ``lpos`` (m, 3), radii ``lrad`` (m,), indices ``lidx`` (m,),
+    and the attempt's scratch arrays ``work`` (:class:`Work`)."""
 
     lpos: np.ndarray
     lrad: np.ndarray
     lidx: np.ndarray
+    work: Work
+
+
+#: parents beyond the local spheres (walls and obstacles) that the scratch arrays hold
+PARENT_EXTRA = 64
+
+
+def make_local(m: int) -> Local:
+    """Neighbour buffers for ``m`` spheres and their scratch arrays."""
+    work = Work(np.empty(m), np.empty(m, np.int64), np.empty((m, 3)), np.empty(m),
+                np.empty(m, np.int64), np.empty(m + PARENT_EXTRA, np.int64),
+                np.empty(m + PARENT_EXTRA, np.int64), np.empty((100, 2), np.int64),
+                np.empty((3, 5)), np.empty((2, 3)), np.empty(3))
+    return Local(np.empty((m, 3)), np.empty(m), np.empty(m, np.int64), work)
 
 
 class Front(NamedTuple):
@@ -129,6 +164,15 @@ def _insert(cells, ccount, j, x, lo, csize, gdim, per):
     return True
 
 
+@numba.njit(cache=True, inline="always")
+def _base_cell(x, lo, csize, gdim, per, a):
+    """Cell of x along axis a (clamped on a walled axis)."""
+    b = int(np.floor((x[a] - lo[a]) / csize[a]))
+    if not per[a]:
+        b = min(max(b, 0), gdim[a] - 1)
+    return b
+
+
 @numba.njit(cache=True)
 def _gather(x, reach, skip, sph, loc):
     """Spheres (all periodic images) whose centre is within ``reach`` of x, into ``loc``.
@@ -137,19 +181,18 @@ def _gather(x, reach, skip, sph, loc):
     when the buffers are too small.
     """
     pos, rad, cells, ccount, lo, L, csize, gdim, per = sph[:9]
-    lpos, lrad, lidx = loc
-    base = np.empty(3, np.int64)
-    kk = np.empty(3, np.int64)
-    for a in range(3):
-        base[a] = int(np.floor((x[a] - lo[a]) / csize[a]))
-        if not per[a]:
-            base[a] = min(max(base[a], 0), gdim[a] - 1)
-        kk[a] = int(np.ceil(reach / csize[a]))
+    lpos, lrad, lidx = loc.lpos, loc.lrad, loc.lidx
+    base0 = _base_cell(x, lo, csize, gdim, per, 0)
+    base1 = _base_cell(x, lo, csize, gdim, per, 1)
+    base2 = _base_cell(x, lo, csize, gdim, per, 2)
+    kk0 = int(np.ceil(reach / csize[0]))
+    kk1 = int(np.ceil(reach / csize[1]))
+    kk2 = int(np.ceil(reach / csize[2]))
     m = 0
     cap = lpos.shape[0]
     r2 = reach * reach
-    for o0 in range(-kk[0], kk[0] + 1):
-        c0 = base[0] + o0
+    for o0 in range(-kk0, kk0 + 1):
+        c0 = base0 + o0
         s0 = 0.0
         if per[0]:
             q = c0 // gdim[0]
@@ -157,8 +200,8 @@ def _gather(x, reach, skip, sph, loc):
             c0 -= q * gdim[0]
         elif c0 < 0 or c0 >= gdim[0]:
             continue
-        for o1 in range(-kk[1], kk[1] + 1):
-            c1 = base[1] + o1
+        for o1 in range(-kk1, kk1 + 1):
+            c1 = base1 + o1
             s1 = 0.0
             if per[1]:
                 q = c1 // gdim[1]
@@ -166,8 +209,8 @@ def _gather(x, reach, skip, sph, loc):
                 c1 -= q * gdim[1]
             elif c1 < 0 or c1 >= gdim[1]:
                 continue
-            for o2 in range(-kk[2], kk[2] + 1):
-                c2 = base[2] + o2
+            for o2 in range(-kk2, kk2 + 1):
+                c2 = base2 + o2
                 s2 = 0.0
                 if per[2]:
                     q = c2 // gdim[2]
@@ -266,6 +309,87 @@ def _own_image(r, sph, ovl):
     return False
 
 
+@numba.njit(cache=True, inline="always")
+def _lt(a, b):
+    """numba's comparison of floats in sorts (NaN last)."""
+    return a < b or (np.isnan(b) and not np.isnan(a))
+
+
+@numba.njit(cache=True)
+def _insertion(key, R, low, high):
+    """Insertion sort of R[low:high + 1] by key (numba's quicksort's, for short runs)."""
+    if high <= low:
+        return
+    for i in range(low + 1, high + 1):
+        k = R[i]
+        v = key[k]
+        j = i
+        while j > low and _lt(v, key[R[j - 1]]):
+            R[j] = R[j - 1]
+            j -= 1
+        R[j] = k
+
+
+@numba.njit(cache=True)
+def _partition(key, R, low, high):
+    """Partition R[low:high + 1] by key around the median of three (numba's quicksort's)."""
+    mid = (low + high) >> 1
+    if _lt(key[R[mid]], key[R[low]]):
+        R[low], R[mid] = R[mid], R[low]
+    if _lt(key[R[high]], key[R[mid]]):
+        R[high], R[mid] = R[mid], R[high]
+    if _lt(key[R[mid]], key[R[low]]):
+        R[low], R[mid] = R[mid], R[low]
+    pivot = key[R[mid]]
+    R[high], R[mid] = R[mid], R[high]
+    i = low
+    j = high - 1
+    while True:
+        while i < high and _lt(key[R[i]], pivot):
+            i += 1
+        while j >= low and _lt(pivot, key[R[j]]):
+            j -= 1
+        if i >= j:
+            break
+        R[i], R[j] = R[j], R[i]
+        i += 1
+        j -= 1
+    R[i], R[high] = R[high], R[i]
+    return i
+
+
+@numba.njit(cache=True)
+def _argsort(key, n, R, stack):
+    """``R[:n] = np.argsort(key[:n])`` as numba computes it (its quicksort: insertion sort
+    below 16 items, ties kept in the same order), without allocating (``stack`` (100, 2))."""
+    for t in range(n):
+        R[t] = t
+    if n < 2:
+        return
+    stack[0, 0] = 0
+    stack[0, 1] = n - 1
+    top = 1
+    while top > 0:
+        top -= 1
+        low = stack[top, 0]
+        high = stack[top, 1]
+        while high - low >= 15:
+            i = _partition(key, R, low, high)
+            if high - i > i - low:
+                if high > i:
+                    stack[top, 0] = i + 1
+                    stack[top, 1] = high
+                    top += 1
+                high = i - 1
+            else:
+                if i > low:
+                    stack[top, 0] = low
+                    stack[top, 1] = i - 1
+                    top += 1
+                low = i + 1
+        _insertion(key, R, low, high)
+
+
 @numba.njit(cache=True)
 def _attempt(i, r, start, sph, reg, tol, loc, out):
     """Try to place a sphere of radius r tangent to front sphere i and its parents.
@@ -277,7 +401,7 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
     lo, L, per = sph.lo, sph.L, sph.per
     walls, obst, cplanes, req, nreq = reg
     delta, margin, ovl, atol = tol
-    lpos, lrad, lidx = loc
+    lpos, lrad, lidx, wk = loc
     if _own_image(r, sph, ovl):
         return 0
     xi = sph.pos[i]
@@ -303,16 +427,19 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
     nloc = m2
     # nearest surfaces first: the likely blockers of a candidate touching sphere i
     if nloc > 1:
-        key = np.empty(nloc)
+        key, order, tp, tr, ti = wk.key, wk.order, wk.tpos, wk.trad, wk.tidx
         for m in range(nloc):
             d0 = lpos[m, 0] - xi[0]
             d1 = lpos[m, 1] - xi[1]
             d2 = lpos[m, 2] - xi[2]
             key[m] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - lrad[m]
-        order = np.argsort(key)
-        tp = lpos[:nloc].copy()
-        tr = lrad[:nloc].copy()
-        ti = lidx[:nloc].copy()
+        _argsort(key, nloc, order, wk.stack)
+        for m in range(nloc):
+            tp[m, 0] = lpos[m, 0]
+            tp[m, 1] = lpos[m, 1]
+            tp[m, 2] = lpos[m, 2]
+            tr[m] = lrad[m]
+            ti[m] = lidx[m]
         for m in range(nloc):
             lpos[m, 0] = tp[order[m], 0]
             lpos[m, 1] = tp[order[m], 1]
@@ -321,8 +448,11 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
             lidx[m] = ti[order[m]]
     # parents: (kind, index) with kind 0 local sphere, 1 wall, 2 obstacle
     npar_max = nloc + walls.shape[0] + obst.shape[0]
-    pk = np.empty(npar_max, np.int64)
-    pi = np.empty(npar_max, np.int64)
+    if npar_max <= wk.pk.shape[0]:
+        pk, pi = wk.pk, wk.pi
+    else:
+        pk = np.empty(npar_max, np.int64)
+        pi = np.empty(npar_max, np.int64)
     npar = 0
     for m in range(nloc):
         d0 = lpos[m, 0] - xi[0]
@@ -360,9 +490,7 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
         ntrip = 1
     if ntrip == 0:
         return 0
-    cons = np.empty((3, 5))
-    sol = np.empty((2, 3))
-    x = np.empty(3)
+    cons, sol, x = wk.cons, wk.sol, wk.x
     cons[0, 0] = 0.0
     cons[0, 1] = xi[0]
     cons[0, 2] = xi[1]
@@ -575,6 +703,12 @@ def _place(r, front, draws, sph, reg, tol, loc, out):
     return 0, -1, 0
 
 
+@numba.njit(cache=True, inline="always")
+def _local(loc):
+    """A :class:`Local` from the plain tuple ``(lpos, lrad, lidx, tuple(work))``."""
+    return Local(loc[0], loc[1], loc[2], Work(*loc[3]))
+
+
 @numba.njit(cache=True)
 def _attempt_call(i, r, start, sph, reg, tol, loc, out):
     """:func:`_attempt` called from Python, with each record passed as ``tuple(record)``.
@@ -583,13 +717,13 @@ def _attempt_call(i, r, start, sph, reg, tol, loc, out):
     records took about twice that of 34 plain arguments); the records are rebuilt by
     name here, at no cost. (A fill stage calls no kernel per radius: :func:`_grow`.)
     """
-    return _attempt(i, r, start, Spheres(*sph), Region(*reg), Tolerances(*tol), Local(*loc), out)
+    return _attempt(i, r, start, Spheres(*sph), Region(*reg), Tolerances(*tol), _local(loc), out)
 
 
 @numba.njit(cache=True)
 def _is_free_call(x, r, sph, reg, tol, loc):
     """:func:`_is_free` called from Python, records passed as tuples (see :func:`_attempt_call`)."""
-    return _is_free(x, r, Spheres(*sph), Region(*reg), Tolerances(*tol), Local(*loc))
+    return _is_free(x, r, Spheres(*sph), Region(*reg), Tolerances(*tol), _local(loc))
 
 
 # --- one fill stage in one call ------------------------------------------------------------
