@@ -129,6 +129,12 @@ SCOW_MAIN = r'''
 use rand_distr::Weibull;
 use spherical_cow::shapes::Cuboid;
 use std::time::Instant;
+fn cpu_seconds() -> f64 {
+    // CPU time of this process (s): the fair measure on a machine shared with other jobs
+    let mut t = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut t) };
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let half: f64 = args[1].parse().unwrap();
@@ -136,12 +142,14 @@ fn main() {
     let shape: f64 = args[3].parse().unwrap();
     let boundary = Cuboid::new(half as f32, half as f32, half as f32).unwrap();
     let mut sizes = Weibull::new(scale, shape).unwrap();
+    let c = cpu_seconds();
     let t = Instant::now();
     let spheres = spherical_cow::pack_spheres(&boundary, &mut sizes).unwrap();
     let dt = t.elapsed().as_secs_f64();
+    let dc = cpu_seconds() - c;
     let vol: f64 = spheres.iter().map(|s| 4.0 / 3.0 * std::f64::consts::PI * (s.radius as f64).powi(3)).sum();
     let side = 2.0 * half;
-    println!("{} {} {}", spheres.len(), dt, vol / (side * side * side));
+    println!("{} {} {} {}", spheres.len(), dt, vol / (side * side * side), dc);
 }
 '''
 SCOW_TOML = '''[package]
@@ -153,21 +161,22 @@ spherical-cow = "=0.1.4"
 rand = "0.8"
 rand_distr = "0.4"
 nalgebra = "0.24"
+libc = "0.2"
 [profile.release]
 opt-level = 3
 '''
 
 
 def scow_binary():
-    exe = Path("/tmp/scow/target/release/scow-bench")
-    if exe.exists():
-        return exe
-    if shutil.which("cargo") is None:
-        return None
+    """The spherical-cow benchmark binary, (re)built with cargo when its source changed."""
     src = Path("/tmp/scow")
+    exe = src / "target" / "release" / "scow-bench"
+    if shutil.which("cargo") is None:
+        return exe if exe.exists() else None
     (src / "src").mkdir(parents=True, exist_ok=True)
-    (src / "Cargo.toml").write_text(SCOW_TOML)
-    (src / "src" / "main.rs").write_text(SCOW_MAIN)
+    for path, text in ((src / "Cargo.toml", SCOW_TOML), (src / "src" / "main.rs", SCOW_MAIN)):
+        if not path.exists() or path.read_text() != text:
+            path.write_text(text)
     r = subprocess.run(["cargo", "build", "--release", "-q"], cwd=src, capture_output=True, text=True)
     return exe if r.returncode == 0 and exe.exists() else None
 
@@ -194,17 +203,20 @@ def section_peer(quick):
             for _ in range(3):
                 out = subprocess.run([str(exe), str(h), str(lam), "3.55"], capture_output=True,
                                      text=True, timeout=900)
-                n, t, fill = out.stdout.split()
-                runs.append((int(n), float(t), float(fill)))
+                n, t, fill, c = out.stdout.split()
+                runs.append((int(n), float(t), float(fill), float(c)))
             runs.sort()
-            n, t, fill = runs[-1]
-            row.update(scow_n=n, scow_time=t, scow_fill=fill, scow_runs=[r[0] for r in runs])
+            n, t, fill, c = runs[-1]
+            row.update(scow_n=n, scow_time=t, scow_fill=fill, scow_cpu=c, scow_runs=[r[0] for r in runs])
             goal = min(max(fill, 0.05), 0.58)
         pk = porosim.packer("3drsp-method1", face_goal=0.8, body_goal=goal, contact=0.1,
                             allow_partial=True)
-        c0 = time.process_time()
-        p = pk.pack(box, WEIBULL, seed=0)
-        cpu = time.process_time() - c0
+        cpus = []
+        for _ in range(3):      # the same pack (seed 0) three times: the median CPU time
+            c0 = time.process_time()
+            p = pk.pack(box, WEIBULL, seed=0)
+            cpus.append(time.process_time() - c0)
+        cpu = float(np.median(cpus))
         row.update(n=len(p), time=p.info["wall_time"], cpu=cpu, fill=p.info["unit_brick_fraction"],
                    goal=goal)
         s = porosim.packer("3drsp-method1", face_goal=1.0, body_goal=1.0, contact=0.1,
@@ -212,7 +224,59 @@ def section_peer(quick):
         row.update(sat_n=len(s), sat_time=s.info["wall_time"], sat_fill=s.info["unit_brick_fraction"])
         rows.append(row)
         print("peer", row, flush=True)
-    return {"rows": rows, "fixed": fixed_cost()}, exe is not None
+    return {"rows": rows, "fixed": fixed_cost(), "breakdown": breakdown(halves[0])}, exe is not None
+
+
+def breakdown(half, repeats=30):
+    """Where the CPU time of a small pack goes: ``3drsp-method1`` on the first cube of the
+    peer table (fill 0.38, about 300 spheres), each step timed by wrapping the function
+    that runs it (``time.process_time``; the wrappers add a few microseconds per call),
+    the mean over ``repeats`` packs after warm calls. Returns (total ms, [(step, ms)])."""
+    import collections
+    import porosim_3drsp._driver as D
+    import porosim_3drsp._edges as E
+    import porosim_3drsp._kernels as K
+    import porosim_3drsp._stages as S
+    import porosim_3drsp.packer as P
+    acc = collections.defaultdict(float)
+    steps = [(K, "_grow", "fill stages: numba kernel (faces, volume)"),
+             (E, "_edge", "edge stage: numba kernel"),
+             (D.Engine, "grow", "fill stages: kernel + Python around it"),
+             (S, "_fill_edge", "edge stage: kernel + Python around it"),
+             (P, "fill_method1", "all stages (corners, edges, faces, volume)"),
+             (P, "radius_ks", "KS statistic of the radii (scipy cdf)"),
+             (S.Draw, "refill", "drawing radii (law.sample, blocks of 4096)"),
+             (P, "reflect", "tiling (reflections)"),
+             (P, "face_lists", "face lists"),
+             (P, "check_inside", "Packing and its checks")]
+    saved = []
+    for mod, name, key in steps:
+        f = getattr(mod, name)
+        saved.append((mod, name, f))
+
+        def timed(*a, _f=f, _key=key, **k):
+            c = time.process_time()
+            try:
+                return _f(*a, **k)
+            finally:
+                acc[_key] += time.process_time() - c
+        setattr(mod, name, timed)
+    try:
+        box = porosim.domain("box", lengths=(2 * half * WEIBULL.mean,) * 3)
+        pk = porosim.packer("3drsp-method1", face_goal=0.8, body_goal=0.38, contact=0.1,
+                            allow_partial=True)
+        for _ in range(3):
+            pk.pack(box, WEIBULL, seed=0)
+        acc.clear()
+        c0 = time.process_time()
+        for _ in range(repeats):
+            p = pk.pack(box, WEIBULL, seed=0)
+        total = (time.process_time() - c0) / repeats
+    finally:
+        for mod, name, f in saved:
+            setattr(mod, name, f)
+    return {"n": len(p), "attempts": p.info["attempts"], "total": total * 1e3,
+            "steps": [(key, acc[key] / repeats * 1e3) for _, _, key in steps]}
 
 
 def fixed_cost(repeats=7):
@@ -439,25 +503,39 @@ def write_page(res, quick, cmd):
                   "benchmark only, never a porosim dependency."]
         if not have:
             lines += ["", "cargo or the crate was not available on this run: only our side is shown."]
-        lines += ["", "Rates are spheres per second: spherical-cow's from its own timer around "
-                  "`pack_spheres` (no process start), ours from the CPU time of `pack()` "
-                  "(everything: set-up, the stages, tiling, face lists, checks, the Packing). "
-                  "Rate ratio = our rate / spherical-cow's (target: ≥ 2 at every size). spherical-cow's "
-                  "timer is wall time, one thread, on a machine shared with other jobs: its rate is "
-                  "if anything understated.", "",
-                  "| cube side (r̄) | spherical-cow N (3 runs) | fill | time (s) | rate (1/s) | method1 N, same fill | CPU (s) | rate (1/s) | rate ratio | method1 to saturation: N | fill | time (s) |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += ["", "Rates are spheres per second of CPU time, both one thread: spherical-cow's "
+                  "from the process CPU clock read around `pack_spheres` in the Rust binary (no process "
+                  "start), ours from `time.process_time` around `pack()` (everything: set-up, the stages, "
+                  "tiling, face lists, checks, the Packing; the median of three calls). Rate ratio = our "
+                  "rate / spherical-cow's (target: ≥ 2 at every size). spherical-cow's wall time (its "
+                  "own `Instant` timer) is given too: on a machine shared with other jobs it includes "
+                  "waiting for a core, so a rate from it would understate spherical-cow.", "",
+                  "| cube side (r̄) | spherical-cow N (3 runs) | fill | wall (s) | CPU (s) | rate (1/s, CPU) | method1 N, same fill | CPU (s) | rate (1/s, CPU) | rate ratio (CPU) | method1 to saturation: N | fill | time (s) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
             ours = r["n"] / r["cpu"] if r["cpu"] > 0 else float("nan")
             if "scow_n" in r:
-                theirs = r["scow_n"] / r["scow_time"]
+                theirs = r["scow_n"] / r["scow_cpu"]
                 sc = (f"{r['scow_n']} ({', '.join(map(str, r['scow_runs']))}) | {r['scow_fill']:.3f} | "
-                      f"{r['scow_time']:.3f} | {theirs:,.0f}")
+                      f"{r['scow_time']:.3f} | {r['scow_cpu']:.3f} | {theirs:,.0f}")
                 speed = f"{ours / theirs:.2f}×"
             else:
-                sc, speed = "– | – | – | –", "–"
+                sc, speed = "– | – | – | – | –", "–"
             lines.append(f"| {r['side']:g} | {sc} | {r['n']} | {r['cpu']:.3f} | {ours:,.0f} | {speed} | "
                          f"{r['sat_n']} | {r['sat_fill']:.3f} | {r['sat_time']:.2f} |")
+        bd = peer.get("breakdown")
+        if bd:
+            lines += ["", f"Where the CPU time of the smallest pack goes ({bd['n']} spheres, "
+                      f"{bd['attempts']} placement attempts; {bd['total']:.2f} ms per pack, mean of 30, "
+                      "each step timed by wrapping the function that runs it; nested rows are "
+                      "parts of the rows below them):", "",
+                      "| step | CPU (ms) | share |", "|---|---|---|"]
+            for key, ms in bd["steps"]:
+                lines.append(f"| {key} | {ms:.2f} | {ms / bd['total']:.0%} |")
+            kern = sum(ms for key, ms in bd["steps"] if "numba kernel" in key)
+            lines += ["", f"The two numba kernels (the placement attempts themselves) take "
+                      f"{kern:.2f} ms, {kern / bd['total']:.0%} of the pack; everything else "
+                      f"(Python, scipy, numpy, the kernels' dispatch) {bd['total'] - kern:.2f} ms."]
         lines += ["", f"Fixed cost per call (CPU, the same packer on a 2.2 r̄ cube that holds only "
                   f"{fixed['n']} spheres): {fixed['cpu'] * 1e3:.1f} ms, median of 7 warm "
                   f"calls. In a fresh process the first call took {fixed['first_call'] * 1e3:.0f} ms "
