@@ -164,20 +164,21 @@ def main(argv=None) -> None:
               + (f"packlab {theirs['wall']:.3f} s" if theirs else "packlab missing"), flush=True)
 
     head = ("| case | box side | target | code | spheres | fraction reached | attempts "
-            "| wall time (s) | CPU time (s) | outside the kernel (s, wall) | spheres/s (wall) | overlaps "
-            "| speed-up (wall, CPU) |")
-    lines = [head, "|" + "---|" * 13]
+            "| wall time (s) | CPU time (s) | CPU per attempt (ns) | outside the kernel (s, wall) "
+            "| spheres/s (wall) | overlaps | speed-up (wall, CPU) |")
+    lines = [head, "|" + "---|" * 14]
     for name, side, phi, ours, theirs in rows:
         for code, r in (("porosim rsa", ours), (f"packlab {PACKLAB}", theirs)):
             if r is None:
                 lines.append(f"| {name} | {side / units.mm:g} mm | {phi:g} | packlab | not installed "
-                             "| | | | | | | | |")
+                             "| | | | | | | | | |")
                 continue
             speed = (f"{theirs['wall'] / r['wall']:.1f}x, {theirs['cpu'] / r['cpu']:.1f}x"
                      if theirs and code.startswith("porosim") else "")
             lines.append(f"| {name} | {side / units.mm:g} mm | {phi:g} | {code} | {r['n']:.0f} "
                          f"| {r['phi']:.4f} | {r['attempts']:,.0f} | {r['wall']:.3f} "
-                         f"| {r['cpu']:.3f} | {'' if math.isnan(r['fixed']) else format(r['fixed'], '.3f')} "
+                         f"| {r['cpu']:.3f} | {r['cpu'] / max(r['attempts'], 1) * 1e9:.0f} "
+                         f"| {'' if math.isnan(r['fixed']) else format(r['fixed'], '.3f')} "
                          f"| {r['rate']:,.0f} | {r['overlaps']} | {speed} |")
     table = "\n".join(lines)
     print(table)
@@ -204,8 +205,9 @@ Both are single-threaded, so CPU time (`time.process_time`) is the fairer measur
 shared machine: wall time includes waiting for the cores other jobs hold. "outside the
 kernel" is porosim's wall time spent outside its numba attempt loop (`info["kernel_time"]`):
 drawing radii and centres, building and marking the exclusion bitmap, the index rebuilds,
-and building the `Packing` — the fixed costs. The issue's target: 10x packlab's rate in
-wall time on the first case.
+and building the `Packing` — the fixed costs. "CPU per attempt" is the CPU time over the
+attempts (placements tried): the cost of the attempt loop, which is where the time goes once
+the bed fills. The issue's target: 10x packlab's rate in wall time on the first case.
 
 {table}
 """
