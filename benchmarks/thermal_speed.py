@@ -251,8 +251,12 @@ def main():
               f"{e['cpu']:.1f} s CPU (target 10 s: {'met' if e['integration'] < 10 else 'missed'} in wall time, "
               f"{'met' if e['cpu'] < 10 else 'missed'} in CPU time); the bound is {e['bound']:.1f} s of "
               f"scipy CSR mat-vecs of the same matrix, measured in the same run, so the step runs at "
-              f"{e['bound'] / e['cpu']:.2f} of it. One thread: two threads on this shared 2-core machine were "
-              "slower (the other core is taken by other jobs)."]
+              f"{e['bound'] / e['cpu']:.2f} of it. One thread: the fused explicit kernel has no parallel "
+              "loop (threads were not tried). Wall time is CPU time plus the time waiting for a core "
+              f"on this shared machine (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end).",
+              "", "Implicit integrators: CPU per step against the explicit step in the column \"per step / "
+              "explicit's\"; they take steps 10 x longer (an explicit step is bound by stability, an "
+              "implicit one by accuracy), so per simulated second they cost the ratio divided by 10."]
     lines += [""]
     write_section("speed", "\n".join(lines))
     (OUT / "thermal_speed.json").write_text(json.dumps({"print": [(i, w) for i, w, _ in rows], "big": big}, indent=1))
