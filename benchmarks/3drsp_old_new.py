@@ -1,0 +1,166 @@
+"""CPU time of 3drsp packs of the paper's examples: this checkout against another one
+(an older commit in its own worktree and venv), interleaved in one run.
+
+Two worker processes, one per checkout's interpreter, each warmed up (kernels compiled or
+loaded from numba's cache), take the same packs in turn -- old, new, old, new, ... -- so
+both see the same load on a shared machine; each pack is timed by ``time.process_time``
+in its worker (the pack alone, no process start). The table gives the median CPU time per
+example and the ratio new / old, and whether the two packings are the same bit for bit
+(a SHA-1 of positions and radii): a speed comparison of the same numbers.
+
+    .venv/bin/python benchmarks/3drsp_old_new.py --other ../old/.venv/bin/python \\
+        --other-label a63c136 [--repeats 5] [--method 2]
+
+Writes ``docs/benchmarks/3drsp_old_new.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve()
+
+#: (label, method, law, brick side factors x std_length, std_length / r̄, bricks, eps) of
+#: benchmarks/3drsp_examples.py (face and body goals: Method 1 0.8 / 0.55, Method 2 1 / 0.9)
+CASES = [
+    ("2, 15 r (Table 2)", 2, "gamma", (1, 1, 1), 15, (2, 2, 1), 0.1),
+    ("Method 2 Weibull 15 r (Table 3)", 2, "weibull", (1, 1, 1), 15, (2, 2, 1), 0.1),
+    ("2 (Table 2)", 2, "gamma", (1, 1, 1), 30, (2, 2, 1), 0.1),
+    ("Method 2 Weibull 30 r (Table 3)", 2, "weibull", (1, 1, 1), 30, (2, 2, 1), 0.1),
+    ("5.2 powder bed", 2, "weibull", (1, 1, 0.12), 30, (6, 6, 1), 0.1),
+    ("1A (Table 1)", 1, "weibull", (1, 1, 1), 15, (2, 2, 1), 0.2),
+    ("1B, eps 0.2 (Table 1)", 1, "weibull", (1, 1, 1), 30, (2, 2, 1), 0.2),
+]
+
+
+def worker():
+    """Read case indices from stdin, pack them, answer one JSON line each."""
+    import warnings
+
+    import numpy as np
+    import scipy.stats
+
+    import porosim
+    warnings.simplefilter("ignore")
+    laws = {"weibull": porosim.distribution(scipy.stats.weibull_min(3.55, scale=15.7e-6)),
+            "gamma": porosim.distribution(scipy.stats.gamma(2.0, scale=7e-6))}
+
+    def pack(k):
+        label, method, lawname, factors, std, bricks, eps = CASES[k]
+        law = laws[lawname]
+        unit = np.array(factors) * std * law.mean
+        dom = porosim.domain("box", lengths=(unit * np.array(bricks)).tolist())
+        goals = dict(face_goal=0.8, body_goal=0.55) if method == 1 else dict(face_goal=1.0, body_goal=0.9)
+        packer = porosim.packer(f"3drsp-method{method}", contact=eps, parent=0.5, bricks=bricks,
+                                **goals)
+        c = time.process_time()
+        p = packer.pack(dom, law, seed=0)
+        cpu = time.process_time() - c
+        digest = hashlib.sha1(p.positions.tobytes() + p.radii.tobytes()).hexdigest()[:12]
+        return {"cpu": cpu, "n": int(p.info["unit_brick_spheres"]), "total": len(p), "sha": digest}
+
+    for line in sys.stdin:
+        k = int(line)
+        if k < 0:     # warm-up: every case once
+            for j in range(len(CASES)):
+                pack(j)
+            print(json.dumps({"porosim": porosim.__file__}), flush=True)
+            continue
+        print(json.dumps(pack(k)), flush=True)
+
+
+class Worker:
+    def __init__(self, python):
+        env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1")
+        self.proc = subprocess.Popen([python, str(HERE), "--worker"], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True, env=env)
+
+    def ask(self, k):
+        self.proc.stdin.write(f"{k}\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"worker {self.proc.args[0]} died")
+        return json.loads(line)
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait()
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--other", required=True, help="python of the other checkout's venv")
+    ap.add_argument("--other-label", default="other", help="its name in the table (a commit)")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--method", type=int, default=None, help="only this method's cases")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "benchmarks" / "3drsp_old_new.md")
+    args = ap.parse_args(argv)
+    cases = [k for k, c in enumerate(CASES) if args.method in (None, c[1])]
+    old, new = Worker(args.other), Worker(sys.executable)
+    for w in (old, new):
+        print("worker", w.proc.args[0], "uses", w.ask(-1)["porosim"], flush=True)
+    res = {k: {"old": [], "new": []} for k in cases}
+    for rep in range(args.repeats):
+        for k in cases:
+            first, second = ((old, "old"), (new, "new")) if rep % 2 == 0 else ((new, "new"), (old, "old"))
+            for w, tag in (first, second):
+                res[k][tag].append(w.ask(k))
+        print(f"repeat {rep + 1}/{args.repeats} done", flush=True)
+    old.close()
+    new.close()
+    new_label = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                               text=True).stdout.strip() or "this checkout"
+    lines = ["# 3DRSP: CPU time against an older commit", "",
+             f"Generated by `benchmarks/3drsp_old_new.py --other-label {args.other_label}` on "
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} ({platform.machine()}, "
+             f"{os.cpu_count()} logical cores shared with other jobs, Python {platform.python_version()}). "
+             "Do not edit by hand: re-run the script.", "",
+             f"The paper's examples (seed 0, `parent=0.5`, Method 1 goals 0.8 / 0.55, Method 2 1 / 0.9) "
+             f"packed by commit {args.other_label} and by {new_label} (this checkout), each in its own "
+             "warmed-up worker process, interleaved (old, new, new, old, ...), "
+             f"{args.repeats} times each; median CPU time of the pack (`time.process_time`, one thread). "
+             "\"same packing\": positions and radii identical bit for bit in both.", "",
+             f"| example | method | N (unit brick) | total | CPU {args.other_label} (s) | CPU {new_label} (s) "
+             "| new / old | same packing |",
+             "|---|---|---|---|---|---|---|---|"]
+    ratios = []
+    for k in cases:
+        label, method = CASES[k][:2]
+        o, n = res[k]["old"], res[k]["new"]
+        to = statistics.median(r["cpu"] for r in o)
+        tn = statistics.median(r["cpu"] for r in n)
+        same = len({r["sha"] for r in o + n}) == 1
+        ratios.append(tn / to)
+        lines.append(f"| {label} | {method} | {n[0]['n']} | {n[0]['total']} | {to:.3f} | {tn:.3f} | "
+                     f"{tn / to:.2f} | {'yes' if same else 'no'} |")
+    lines += ["", f"Geometric mean of new / old: {statistics.geometric_mean(ratios):.2f}.", ""]
+    if any(len({r["sha"] for r in res[k]["old"] + res[k]["new"]}) > 1 for k in cases):
+        lines += ["A \"no\" is a packing the commits in between changed on purpose (their log says "
+                  "which: e.g. against a63c136, b87a098 makes a Method 2 radius wider than a period "
+                  "of the brick -- the 5.2 bed's is 3.6 r̄ -- fit nowhere before any attempt, which "
+                  "changes the random stream from the first such radius on); its times compare "
+                  "packs of about the same size, not the same pack.", ""]
+    text = "\n".join(lines)
+    print(text)
+    tmp = args.out.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(args.out)
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    if "--worker" in sys.argv:
+        worker()
+    else:
+        sys.exit(main())
