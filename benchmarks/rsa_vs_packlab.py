@@ -151,31 +151,34 @@ def main(argv=None) -> None:
 
     rows = []
     for name, side, periodic, law, phi in cases:
-        ours = summarise([run_porosim(side, periodic, law, phi, s) for s in range(args.repeats)],
-                         side, periodic)
-        theirs = None
-        if PACKLAB is not None:
-            theirs = summarise([run_packlab(side, periodic, law, phi, s)
-                                for s in range(args.repeats)], side, periodic)
+        # interleaved, seed by seed, so that both codes see the same load on a shared machine
+        mine, peer = [], []
+        for s in range(args.repeats):
+            mine.append(run_porosim(side, periodic, law, phi, s))
+            if PACKLAB is not None:
+                peer.append(run_packlab(side, periodic, law, phi, s))
+        ours = summarise(mine, side, periodic)
+        theirs = summarise(peer, side, periodic) if peer else None
         rows.append((name, side, phi, ours, theirs))
         print(f"{name}: porosim {ours['wall']:.3f} s, "
               + (f"packlab {theirs['wall']:.3f} s" if theirs else "packlab missing"), flush=True)
 
     head = ("| case | box side | target | code | spheres | fraction reached | attempts "
-            "| wall time (s) | CPU time (s) | outside the kernel (s, wall) | spheres/s (wall) | overlaps "
-            "| speed-up (wall, CPU) |")
-    lines = [head, "|" + "---|" * 13]
+            "| wall time (s) | CPU time (s) | CPU per attempt (ns) | outside the kernel (s, wall) "
+            "| spheres/s (wall) | overlaps | speed-up (wall, CPU) |")
+    lines = [head, "|" + "---|" * 14]
     for name, side, phi, ours, theirs in rows:
         for code, r in (("porosim rsa", ours), (f"packlab {PACKLAB}", theirs)):
             if r is None:
                 lines.append(f"| {name} | {side / units.mm:g} mm | {phi:g} | packlab | not installed "
-                             "| | | | | | | | |")
+                             "| | | | | | | | | |")
                 continue
             speed = (f"{theirs['wall'] / r['wall']:.1f}x, {theirs['cpu'] / r['cpu']:.1f}x"
                      if theirs and code.startswith("porosim") else "")
             lines.append(f"| {name} | {side / units.mm:g} mm | {phi:g} | {code} | {r['n']:.0f} "
                          f"| {r['phi']:.4f} | {r['attempts']:,.0f} | {r['wall']:.3f} "
-                         f"| {r['cpu']:.3f} | {'' if math.isnan(r['fixed']) else format(r['fixed'], '.3f')} "
+                         f"| {r['cpu']:.3f} | {r['cpu'] / max(r['attempts'], 1) * 1e9:.0f} "
+                         f"| {'' if math.isnan(r['fixed']) else format(r['fixed'], '.3f')} "
                          f"| {r['rate']:,.0f} | {r['overlaps']} | {speed} |")
     table = "\n".join(lines)
     print(table)
@@ -189,7 +192,8 @@ jobs, Python {platform.python_version()}, numba {__import__('numba').__version__
 Do not edit by hand: re-run the script.
 
 Same box, same radius law, same target volume fraction, same budget of
-{MAX_FAILURES:,} consecutive failed insertions; the median of {args.repeats} seeds.
+{MAX_FAILURES:,} consecutive failed insertions; the median of {args.repeats} seeds, the two codes interleaved
+seed by seed (porosim, packlab, porosim, ...) so that both see the same load.
 Wall and CPU time are of the packing call alone (porosim: `Packer.pack`, including drawing the random
 numbers and building the `Packing`; its numba kernels were compiled or loaded from the
 cache beforehand, {warm:.2f} s). "overlaps" counts interpenetrating pairs over all runs
@@ -201,8 +205,9 @@ Both are single-threaded, so CPU time (`time.process_time`) is the fairer measur
 shared machine: wall time includes waiting for the cores other jobs hold. "outside the
 kernel" is porosim's wall time spent outside its numba attempt loop (`info["kernel_time"]`):
 drawing radii and centres, building and marking the exclusion bitmap, the index rebuilds,
-and building the `Packing` — the fixed costs. The issue's target: 10x packlab's rate in
-wall time on the first case.
+and building the `Packing` — the fixed costs. "CPU per attempt" is the CPU time over the
+attempts (placements tried): the cost of the attempt loop, which is where the time goes once
+the bed fills. The issue's target: 10x packlab's rate in wall time on the first case.
 
 {table}
 """
