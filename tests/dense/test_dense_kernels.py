@@ -37,9 +37,14 @@ def build(x, r, L, per, skin):
 
 @given(seed=st.integers(0, 10_000), n=st.integers(2, 35),
        per=st.tuples(st.booleans(), st.booleans(), st.booleans()),
-       skin=st.floats(0.0, 0.5))
-def test_verlet_list_is_every_close_pair(seed, n, per, skin):
+       skin=st.floats(0.0, 0.5), ordered=st.booleans())
+def test_verlet_list_is_every_close_pair(seed, n, per, skin, ordered):
     x, r, L, per = random_state(seed, n, per)
+    if ordered:                 # centres in cell order, as the driver keeps them: fast path
+        ncell = np.maximum(1, np.floor(L / (2 * r.max() + skin))).astype(np.int64)
+        _, order = K.cell_sort(x, ncell, L / ncell)
+        x, r = K.gather_rows(x, order), r[order]
+        assert np.array_equal(K.cell_sort(x, ncell, L / ncell)[1], np.arange(n))
     start, nbr = build(x, r, L, per, skin)
     got = {(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]}
     assert all(i < j for i, j in got)

@@ -143,10 +143,12 @@ def test_radii_follow_the_law_at_jamming():
     law = porosim.distribution(scipy.stats.lognorm(0.25, scale=25 * UM), low=10 * UM,
                                high=60 * UM)
     dom = box(500, periodic=(True, True, True))
-    p = porosim.packer("dense").pack(dom, law, seed=3)
-    assert_valid(p)
-    assert p.info["removed"] > 0          # the estimate was above jamming: some were removed
-    assert scipy.stats.kstest(p.radii, law.cdf).pvalue > 0.01
+    # a shallow quench jams below the fraction drawn for: spheres are removed at random
+    for kw, removed in (({}, False), ({"quench_fraction": 0.66}, True)):
+        p = porosim.packer("dense", **kw).pack(dom, law, seed=3)
+        assert_valid(p)
+        assert (p.info["removed"] > 0) == removed
+        assert scipy.stats.kstest(p.radii, law.cdf).pvalue > 0.01
 
 
 # --- targets ----------------------------------------------------------------------------
@@ -246,6 +248,7 @@ def test_progress_bar(capsys):
     ({"growth_step": 0.5}, "growth_step"), ({"jamming_resolution": -1}, "jamming_resolution"),
     ({"max_stage_iterations": 5}, "max_stage_iterations"),
     ({"contact_tolerance": -1.0}, "contact_tolerance"), ({"allow_partial": 1}, "allow_partial"),
+    ({"quench_fraction": 1.5}, "quench_fraction"),
 ])
 def test_bad_parameters(kw, name):
     with pytest.raises(ParameterError, match=re.escape(name)):

@@ -35,8 +35,9 @@ JAM_RATIO = 1e-2
 SDF_STEP = 1e-5
 #: Tangent planes of a generic boundary are refreshed every this many iterations.
 PLANE_REFRESH = 10
-#: Spheres are re-sorted by cell every this many list builds (memory locality).
-SORT_EVERY = 8
+#: The last growth stage relaxes at ``s (1 + END_MARGIN tol_end)`` to overlaps below
+#: ``tol_end`` (relative): overlap-free at ``s`` whenever ``END_MARGIN >= 1 / (1 - tol_end)``.
+END_MARGIN = 1.25
 
 
 @dataclasses.dataclass
@@ -62,7 +63,7 @@ class Engine:
 
     def __init__(self, x, r, L, periodic, walls, sdf: Callable | None = None,
                  skin: float = SKIN):
-        self.x = np.ascontiguousarray(x, dtype=float)
+        self.x = np.array(x, dtype=float, order="C")
         self.r = np.ascontiguousarray(r, dtype=float)
         self.ids = np.arange(len(self.r))
         self.L = np.ascontiguousarray(L, dtype=float)
@@ -133,7 +134,7 @@ class Engine:
 
     # --- neighbour lists ------------------------------------------------------------
     def rebuild(self) -> None:
-        self.x = np.ascontiguousarray(self.wrap(self.x))
+        K.wrap_into(self.x, self.L, self.per)
         rs = self.rs
         h = 2.0 * float(rs.max()) + self.skin if self.n else 1.0
         ncell = np.maximum(1, np.floor(self.L / h)).astype(np.int64)
@@ -141,10 +142,11 @@ class Engine:
             h *= 1.25
             ncell = np.maximum(1, np.floor(self.L / h)).astype(np.int64)
         hc = self.L / ncell
-        if self.builds % SORT_EVERY == 0 and self.n > 1:
+        if self.n > 1:
+            # spheres in cell order: memory locality, and the list builder's fast path
             _, order = K.cell_sort(self.x, ncell, hc)
-            for name in ("x", "r", "ids", "v"):
-                setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+            self.x, self.v = K.gather_rows(self.x, order), K.gather_rows(self.v, order)
+            self.r, self.ids = self.r[order], self.ids[order]
             self._set_mass()
             rs = self.rs
         while True:
@@ -254,13 +256,18 @@ class Protocol:
 
     tol_stage: float = 1e-3       # overlap tolerance of intermediate states
     tol_final: float = 2e-7       # of the final state (relative to the radii sum)
-    tol_end: float = 2e-4         # of the last growth stage (at 1 + 2.5 tol_end)
+    tol_end: float = 2e-4         # of the last growth stage (at 1 + END_MARGIN tol_end)
     ds_start: float = 0.02        # first growth step of the volume fraction (relative)
     ds_min: float = 2e-4          # jamming is resolved to this relative step
     max_stage_iter: int = 5_000   # a stage not done by then counts as jammed
     phi_start: float = 0.5        # quench from random centres at most at this fraction
-    jam_ratio: float = JAM_RATIO  # balanced: rms net force / rms contact force below this
-    jam_ratio_first: float = JAM_RATIO  # the same, for the first quench (random start)
+    phi_quench: float = 0.62      # targets up to this: one minimisation at the target
+    jam_ratio: float = 3e-2       # balanced: rms net force / rms contact force below this
+    jam_ratio_first: float = JAM_RATIO  # the same, for the first quench (random start):
+    # the better that quench is relaxed, the denser the bed jams (measured: 1e-2 -> 0.6423,
+    # 3e-2 -> 0.6402, 1e-1 -> 0.6384; N = 10^4 monodisperse quenched at 0.70), while the
+    # decompression steps after it need less (3e-2 instead of 1e-2: 0.6420, 26 % fewer
+    # iterations)
     jam_goal: float = 3e-4        # jammed once the balanced overlaps are below this
     jam_relax: float = 0.8        # decompress by this times the mean relative overlap
     jam_stage_iter: int = 3_000   # FIRE iterations per decompression step at most
@@ -285,8 +292,8 @@ def grow(eng: Engine, s_from: float, s_to: float, prm: Protocol,
     """
     # relaxing to overlaps below tol at s_to (1 + 2.5 tol) leaves none at s_to: no slow
     # tail of the minimisation towards zero overlap is needed
-    s_to = s_to * (1.0 + 2.5 * prm.tol_end)
-    s_from = min(s_from, s_to)
+    s_to = s_to * (1.0 + END_MARGIN * prm.tol_end)
+    s_from = s_to if s_from >= s_to / (1.0 + END_MARGIN * prm.tol_end) else s_from
     s = s_from
     s_ok = None
     snap = None

@@ -119,6 +119,104 @@ def _delta(xi, xj, L, per, a):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def gather_rows(a, order):
+    """``a[order]`` for a 2-D float array (a copy, C order)."""
+    out = np.empty((order.shape[0], a.shape[1]), a.dtype)
+    for q in range(order.shape[0]):
+        for k in range(a.shape[1]):
+            out[q, k] = a[order[q], k]
+    return out
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def wrap_into(x, L, per):
+    """Fold the centres ``x`` into ``[0, L)`` along the periodic axes, in place."""
+    for i in range(x.shape[0]):
+        for a in range(3):
+            if per[a]:
+                v = x[i, a] % L[a]
+                x[i, a] = v if v < L[a] else 0.0
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def _build_sorted(x, rs, L, per, ncell, cstart, skin, nbr):
+    """:func:`verlet_build` for centres already in cell order (``cstart`` the cells'
+    offsets): cell by cell, the 27 neighbour cells found once per cell (runs of cells
+    adjacent in memory merged into one range), and of every range only the tail of
+    spheres ``j > i`` visited."""
+    n = x.shape[0]
+    start = np.zeros(n + 1, np.int64)
+    ax = np.empty(3, np.int64)
+    ay = np.empty(3, np.int64)
+    az = np.empty(3, np.int64)
+    nb_lo = np.empty(27, np.int64)
+    nb_hi = np.empty(27, np.int64)
+    cap = nbr.shape[0]
+    m = 0
+    Lx, Ly, Lz = L[0], L[1], L[2]
+    hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
+    px, py, pz = per[0], per[1], per[2]
+    for cz in range(ncell[2]):
+        nz = _axis_cells(cz, ncell[2], per[2], az)
+        for cy in range(ncell[1]):
+            ny = _axis_cells(cy, ncell[1], per[1], ay)
+            for cx in range(ncell[0]):
+                c = cx + ncell[0] * (cy + ncell[1] * cz)
+                if cstart[c] == cstart[c + 1]:
+                    continue
+                nx = _axis_cells(cx, ncell[0], per[0], ax)
+                k = 0
+                for kz in range(nz):
+                    for ky in range(ny):
+                        for kx in range(nx):
+                            cc = ax[kx] + ncell[0] * (ay[ky] + ncell[1] * az[kz])
+                            if k > 0 and nb_hi[k - 1] == cstart[cc]:
+                                nb_hi[k - 1] = cstart[cc + 1]   # adjacent in memory: merge
+                            else:
+                                nb_lo[k] = cstart[cc]
+                                nb_hi[k] = cstart[cc + 1]
+                                k += 1
+                for i in range(cstart[c], cstart[c + 1]):
+                    start[i] = m
+                    xi0 = x[i, 0]
+                    xi1 = x[i, 1]
+                    xi2 = x[i, 2]
+                    ri = rs[i] + skin
+                    for t in range(k):
+                        lo = nb_lo[t]
+                        if lo <= i:
+                            lo = i + 1
+                        for j in range(lo, nb_hi[t]):
+                            dx = x[j, 0] - xi0
+                            dy = x[j, 1] - xi1
+                            dz = x[j, 2] - xi2
+                            if px:
+                                if dx > hx:
+                                    dx -= Lx
+                                elif dx < -hx:
+                                    dx += Lx
+                            if py:
+                                if dy > hy:
+                                    dy -= Ly
+                                elif dy < -hy:
+                                    dy += Ly
+                            if pz:
+                                if dz > hz:
+                                    dz -= Lz
+                                elif dz < -hz:
+                                    dz += Lz
+                            cut = ri + rs[j]
+                            if dx * dx + dy * dy + dz * dz < cut * cut:
+                                if m >= cap:
+                                    start[n] = m
+                                    return start, -1
+                                nbr[m] = j
+                                m += 1
+    start[n] = m
+    return start, m
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
 def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
     """Half Verlet list: for each ``i`` the ``j > i`` with ``d_ij < rs_i + rs_j + skin``.
 
@@ -128,6 +226,13 @@ def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
     """
     n = x.shape[0]
     cstart, order = cell_sort(x, ncell, h)
+    ordered = True
+    for q in range(n):
+        if order[q] != q:
+            ordered = False
+            break
+    if ordered:
+        return _build_sorted(x, rs, L, per, ncell, cstart, skin, nbr)
     start = np.zeros(n + 1, np.int64)
     ax = np.empty(3, np.int64)
     ay = np.empty(3, np.int64)
@@ -203,12 +308,14 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
     bidx, bg0, bn, bx0 = planes
     n = x.shape[0]
     U = 0.0
+    Uw = 0.0
     worst = 0.0
-    fc2 = 0.0
     nc = 0
+    f2 = 0.0
     Lx, Ly, Lz = L[0], L[1], L[2]
     hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
     px, py, pz = per[0], per[1], per[2]
+    walls = wall[0] or wall[1] or wall[2]
     F[:, :] = 0.0
     for i in range(n):
         xi0 = x[i, 0]
@@ -262,31 +369,40 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
                 F[j, 0] += ex
                 F[j, 1] += ey
                 F[j, 2] += ez
-        F[i, 0] += fx
-        F[i, 1] += fy
-        F[i, 2] += fz
-    fc2 = 2.0 * U
-    if wall[0] or wall[1] or wall[2]:
-        for i in range(n):
-            ri = rs[i]
+        if walls:
             for a in range(3):
                 if wall[a]:
+                    fa = 0.0
                     dep = ri - x[i, a]
                     if dep > 0.0:
-                        U += 0.5 * dep * dep
-                        F[i, a] += dep
-                        fc2 += dep * dep
+                        Uw += 0.5 * dep * dep
+                        fa += dep
                         nc += 1
                         if dep > worst * ri:
                             worst = dep / ri
                     dep = ri - (L[a] - x[i, a])
                     if dep > 0.0:
-                        U += 0.5 * dep * dep
-                        F[i, a] -= dep
-                        fc2 += dep * dep
+                        Uw += 0.5 * dep * dep
+                        fa -= dep
                         nc += 1
                         if dep > worst * ri:
                             worst = dep / ri
+                    if a == 0:
+                        fx += fa
+                    elif a == 1:
+                        fy += fa
+                    else:
+                        fz += fa
+        # pairs (j > i) and walls are all in: F[i] is final (but for planes, below)
+        fx += F[i, 0]
+        fy += F[i, 1]
+        fz += F[i, 2]
+        F[i, 0] = fx
+        F[i, 1] = fy
+        F[i, 2] = fz
+        f2 += fx * fx + fy * fy + fz * fz
+    fc2 = 2.0 * U + 2.0 * Uw
+    U += Uw
     for k in range(bidx.shape[0]):
         i = bidx[k]
         g = bg0[k]
@@ -297,18 +413,17 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
             U += 0.5 * dep * dep
             fc2 += dep * dep
             nc += 1
+            f2 -= F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
             for a in range(3):
                 F[i, a] -= dep * bn[k, a]
+            f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
             if dep > worst * rs[i]:
                 worst = dep / rs[i]
     stats[0] = U
     stats[1] = worst
     stats[2] = fc2
     stats[3] = nc
-    f2 = 0.0
-    for i in range(n):
-        f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
-    stats[4] = f2
+    stats[4] = max(f2, 0.0)
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)

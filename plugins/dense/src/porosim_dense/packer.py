@@ -23,6 +23,13 @@ FRACTION_TOLERANCE = 0.002
 MAX_ROUNDS = 8
 #: Compression (relative, in volume fraction) that re-jams a bed after a removal.
 REJAM_COMPRESSION = 0.01
+#: Jammed beds (volume_fraction=None) draw radii for this much above the jamming fraction
+#: of Desmond & Weeks (2014): the quench from QUENCH_FRACTION jams above it (measured:
+#: +0.008 monodisperse, +0.005 log-normal sigma 0.2, N = 10^4), so the bed jams at s >= 1
+#: at once and needs no removal round (which jams lower: the rigid backbone keeps the holes).
+DRAW_ABOVE = 0.004
+#: Volume fraction of the quench from random centres that jams a bed from above.
+QUENCH_FRACTION = 0.70
 #: Extra volume (relative) removed when un-jamming, so that the next jam is at s >= 1.
 UNJAM_MARGIN = 1e-3
 
@@ -105,6 +112,7 @@ class DensePacker(porosim.Packer):
 
     def __init__(self, *, volume_fraction: float | None = None, growth_step: float = 0.02,
                  jamming_resolution: float = 2e-4, max_stage_iterations: int = 5_000,
+                 quench_fraction: float = QUENCH_FRACTION,
                  contact_tolerance: float | None = None, allow_partial: bool = False) -> None:
         self.volume_fraction = (None if volume_fraction is None else
                                 check_fraction("volume_fraction", volume_fraction))
@@ -116,6 +124,7 @@ class DensePacker(porosim.Packer):
                                   check_positive("contact_tolerance", contact_tolerance,
                                                  allow_zero=True))
         self.allow_partial = check_bool("allow_partial", allow_partial)
+        self.quench_fraction = check_fraction("quench_fraction", quench_fraction)
 
     # --- the packing ----------------------------------------------------------------
     def _pack(self, domain, radii, rng, progress):
@@ -135,7 +144,7 @@ class DensePacker(porosim.Packer):
                 f"domain={domain!r} is smaller than one sphere: the largest sphere it holds "
                 f"has radius {r_in:.4g} m, and the law {radii!r} draws radii >= {r_low:.4g} m")
         target = self.volume_fraction
-        phi_draw = target if target is not None else jamming_estimate(radii, rng) + 0.01
+        phi_draw = target if target is not None else jamming_estimate(radii, rng) + DRAW_ABOVE
         r = draw_radii(radii, rng, phi_draw * V)
         big = r > r_in
         if big.any():
@@ -183,7 +192,8 @@ class DensePacker(porosim.Packer):
         eps = 5.0 * prm.tol_final
         try:
             if target is None:
-                s_jam, s_press, removed = self._jam(eng, prm, stages, report, eps, rng)
+                s_q = max(1.0 + eps, (self.quench_fraction / phi_drawn) ** (1.0 / 3.0))
+                s_jam, s_press, removed = self._jam(eng, prm, stages, report, eps, rng, s_q)
             else:
                 s_jam, s_press, removed = self._target(eng, prm, stages, report, eps, rng,
                                                        target, phi_drawn, V / unit**3)
@@ -243,7 +253,9 @@ class DensePacker(porosim.Packer):
     def _target(self, eng, prm, stages, report, eps, rng, target, phi_drawn, volume):
         """Grow from a random start to the drawn radii; returns (jamming scale or None,
         scale relaxed at, removed)."""
-        s_from = min(1.0 + eps, (prm.phi_start / phi_drawn) ** (1.0 / 3.0))
+        # sub-jamming targets: one quench at the target from the random centres
+        s_from = (1.0 + eps if phi_drawn <= prm.phi_quench else
+                  min(1.0 + eps, (prm.phi_start / phi_drawn) ** (1.0 / 3.0)))
         res = D.grow(eng, s_from, 1.0 + eps, prm, stages, report)
         if res.ok:
             return None, 1.0 + eps, 0
