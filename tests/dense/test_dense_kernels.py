@@ -60,14 +60,16 @@ def test_forces_match_all_pairs(seed, n, per, phi):
     wall = ~per
     start, nbr = build(x, r, L, per, 0.1)
     F = np.zeros((n, 3))
-    stats = np.zeros(5)
-    K.forces(x, r, start, nbr, K.Cell(L, per, wall), K.Planes(*NO_PLANES), F, stats)
+    stats = np.zeros(6)
+    v = np.random.default_rng(seed).normal(size=(n, 3))
+    K.forces(x, v, r, start, nbr, K.Cell(L, per, wall), K.Planes(*NO_PLANES), F, stats)
     F2, U2, worst2, nc2 = naive.forces(x, r, L, per, wall)
     np.testing.assert_allclose(F, F2, rtol=1e-10, atol=1e-12)
     assert stats[0] == pytest.approx(U2, rel=1e-10, abs=1e-14)
     assert stats[1] == pytest.approx(worst2, rel=1e-10, abs=1e-14)
     assert stats[3] == nc2
     assert stats[4] == pytest.approx(np.sum(F2 * F2), rel=1e-9, abs=1e-14)
+    assert stats[5] == pytest.approx(np.sum(F2 * v), rel=1e-9, abs=1e-12)
 
 
 @given(seed=st.integers(0, 10_000), n=st.integers(1, 30))
@@ -83,12 +85,16 @@ def test_plane_boundary_matches_twin(seed, n):
     bg0 = -r[bidx] + 0.2 * rng.normal(size=k)
     start, nbr = np.zeros(n + 1, np.int64), np.zeros(0, np.int64)      # no pairs
     F = np.zeros((n, 3))
-    stats = np.zeros(5)
-    K.forces(x, r, start, nbr, K.Cell(L, per, np.zeros(3, bool)), K.Planes(bidx, bg0, bn, bx0), F, stats)
+    stats = np.zeros(6)
+    v = rng.normal(size=(n, 3))
+    K.forces(x, v, r, start, nbr, K.Cell(L, per, np.zeros(3, bool)),
+             K.Planes(bidx, bg0, bn, bx0), F, stats)
     F2, U2, worst2, nc2 = naive.plane_forces(x, r, bidx, bg0, bn, bx0)
     np.testing.assert_allclose(F, F2, rtol=1e-12, atol=1e-14)
     assert stats[0] == pytest.approx(U2, abs=1e-14) and stats[3] == nc2
     assert stats[1] == pytest.approx(worst2, abs=1e-14)
+    assert stats[4] == pytest.approx(np.sum(F2 * F2), abs=1e-12)
+    assert stats[5] == pytest.approx(np.sum(F2 * v), abs=1e-12)
 
 
 def test_forces_are_minus_the_energy_gradient():

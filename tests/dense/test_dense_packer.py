@@ -143,8 +143,8 @@ def test_radii_follow_the_law_at_jamming():
     law = porosim.distribution(scipy.stats.lognorm(0.25, scale=25 * UM), low=10 * UM,
                                high=60 * UM)
     dom = box(500, periodic=(True, True, True))
-    # a shallow quench jams below the fraction drawn for: spheres are removed at random
-    for kw, removed in (({}, False), ({"quench_fraction": 0.66}, True)):
+    # a quench at the drawn fraction (no deeper) jams below it: spheres are removed at random
+    for kw, removed in (({}, False), ({"quench_fraction": 0.6}, True)):
         p = porosim.packer("dense", **kw).pack(dom, law, seed=3)
         assert_valid(p)
         assert (p.info["removed"] > 0) == removed

@@ -76,7 +76,7 @@ class Engine:
         self.v = np.zeros((n, 3))
         self.F = np.zeros((n, 3))
         self._no_planes()
-        self.stats = np.zeros(5)
+        self.stats = np.zeros(6)
         self.fire = np.array([DT_START, K.FIRE_ALPHA0])
         self.fire_n = np.zeros(1, np.int64)
         self.nbr = np.empty(max(16, 16 * n), np.int64)

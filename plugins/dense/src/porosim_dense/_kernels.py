@@ -292,17 +292,17 @@ def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def forces(x, rs, start, nbr, cell, planes, F, stats):
+def forces(x, v, rs, start, nbr, cell, planes, F, stats):
     """Harmonic soft-sphere forces into ``F`` (N, 3) (overwritten).
 
     ``cell`` is a :data:`Cell`, ``planes`` :data:`Planes` (``idx, g0, normal, x0``:
     ``bidx, bg0, bn, bx0`` below). ``wall[a]`` puts plane walls at 0 and ``L[a]`` on axis ``a``. A generic boundary is
     given by its tangent planes near the spheres ``bidx``: the signed distance of sphere
     ``bidx[k]`` is taken as ``bg0[k] + bn[k] . (x - bx0[k])`` (its value and unit
-    gradient at ``bx0[k]``; the driver refreshes them). ``stats`` (5,) gets
+    gradient at ``bx0[k]``; the driver refreshes them). ``stats`` (6,) gets
     ``U`` (energy), the largest relative overlap (pair depth / (rs_i + rs_j), wall depth /
-    rs_i), the sum of squared contact forces, the number of contacts and the sum of
-    squared net forces.
+    rs_i), the sum of squared contact forces, the number of contacts, the sum of
+    squared net forces and FIRE's power ``P = F . v`` with the velocities ``v``.
     """
     L, per, wall = cell
     bidx, bg0, bn, bx0 = planes
@@ -312,6 +312,7 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
     worst = 0.0
     nc = 0
     f2 = 0.0
+    P = 0.0
     Lx, Ly, Lz = L[0], L[1], L[2]
     hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
     px, py, pz = per[0], per[1], per[2]
@@ -401,6 +402,7 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
         F[i, 1] = fy
         F[i, 2] = fz
         f2 += fx * fx + fy * fy + fz * fz
+        P += fx * v[i, 0] + fy * v[i, 1] + fz * v[i, 2]
     fc2 = 2.0 * U + 2.0 * Uw
     U += Uw
     for k in range(bidx.shape[0]):
@@ -416,6 +418,7 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
             f2 -= F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
             for a in range(3):
                 F[i, a] -= dep * bn[k, a]
+                P -= dep * bn[k, a] * v[i, a]
             f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
             if dep > worst * rs[i]:
                 worst = dep / rs[i]
@@ -424,6 +427,7 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
     stats[2] = fc2
     stats[3] = nc
     stats[4] = max(f2, 0.0)
+    stats[5] = P
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
@@ -431,14 +435,26 @@ def fire_step(x, v, F, inv_m, fire, fire_n, dt_max):
     """One FIRE 2.0 step (Guénolé et al. 2020, Algorithm 2) with forces ``F`` at ``x``.
 
     ``fire`` (2,) holds ``dt, alpha`` and ``fire_n`` (1,) the count of steps since the
-    power ``P = F . v`` was last negative; all three are updated in place.
+    power ``P = F . v`` was last negative; all three are updated in place. (The relaxation
+    loop calls :func:`fire_move` with ``P`` and ``|F|^2`` from :func:`forces`.)
     """
+    P = 0.0
+    f2 = 0.0
+    for i in range(x.shape[0]):
+        for a in range(3):
+            P += F[i, a] * v[i, a]
+            f2 += F[i, a] * F[i, a]
+    fire_move(x, v, F, inv_m, fire, fire_n, dt_max, P, f2, x.copy(),
+              np.ones(3), np.zeros(3, np.bool_))
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def fire_move(x, v, F, inv_m, fire, fire_n, dt_max, P, f2, xref, L, per):
+    """:func:`fire_step` given the power ``P`` and ``f2 = |F|^2``; returns the largest
+    squared displacement (minimum image) of the new ``x`` since ``xref``."""
     n = x.shape[0]
     dt = fire[0]
     alpha = fire[1]
-    P = 0.0
-    for i in range(n):
-        P += F[i, 0] * v[i, 0] + F[i, 1] * v[i, 1] + F[i, 2] * v[i, 2]
     if P > 0.0:
         fire_n[0] += 1
         if fire_n[0] > FIRE_NDELAY:
@@ -448,55 +464,33 @@ def fire_step(x, v, F, inv_m, fire, fire_n, dt_max):
         fire_n[0] = 0
         dt *= FIRE_FDEC
         alpha = FIRE_ALPHA0
-        for i in range(n):      # correction of the overshoot: half a step back
-            for a in range(3):
-                x[i, a] -= 0.5 * dt * v[i, a]
-                v[i, a] = 0.0
+    back = P <= 0.0
     v2 = 0.0
-    f2 = 0.0
     for i in range(n):
         for a in range(3):
+            if back:            # correction of the overshoot: half a step back
+                x[i, a] -= 0.5 * dt * v[i, a]
+                v[i, a] = 0.0
             v[i, a] += dt * F[i, a] * inv_m[i]
             v2 += v[i, a] * v[i, a]
-            f2 += F[i, a] * F[i, a]
     mix = alpha * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
+    worst = 0.0
     for i in range(n):
+        d2 = 0.0
         for a in range(3):
             v[i, a] = (1.0 - alpha) * v[i, a] + mix * F[i, a]
             x[i, a] += dt * v[i, a]
+            d = x[i, a] - xref[i, a]
+            if per[a]:
+                if d > 0.5 * L[a]:
+                    d -= L[a]
+                elif d < -0.5 * L[a]:
+                    d += L[a]
+            d2 += d * d
+        if d2 > worst:
+            worst = d2
     fire[0] = dt
     fire[1] = alpha
-
-
-@nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def max_disp2(x, xref, L, per):
-    """Largest squared displacement (minimum image) since ``xref``."""
-    worst = 0.0
-    Lx, Ly, Lz = L[0], L[1], L[2]
-    hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
-    px, py, pz = per[0], per[1], per[2]
-    for i in range(x.shape[0]):
-        dx = x[i, 0] - xref[i, 0]
-        dy = x[i, 1] - xref[i, 1]
-        dz = x[i, 2] - xref[i, 2]
-        if px:
-            if dx > hx:
-                dx -= Lx
-            elif dx < -hx:
-                dx += Lx
-        if py:
-            if dy > hy:
-                dy -= Ly
-            elif dy < -hy:
-                dy += Ly
-        if pz:
-            if dz > hz:
-                dz -= Lz
-            elif dz < -hz:
-                dz += Lz
-        s = dx * dx + dy * dy + dz * dz
-        if s > worst:
-            worst = s
     return worst
 
 
@@ -517,14 +511,14 @@ def relax(motion, rs, verlet, cell, planes, fire, max_iter, tol, jam_ratio, stat
     fire_state, fire_n, dt_max = fire
     n = x.shape[0]
     for it in range(max_iter + 1):
-        forces(x, rs, start, nbr, cell, planes, F, stats)
+        forces(x, v, rs, start, nbr, cell, planes, F, stats)
         if stats[1] < tol:
             return CONVERGED, it
         if stats[3] > 0 and stats[4] / n < jam_ratio * jam_ratio * stats[2] / stats[3]:
             return JAMMED, it
         if it == max_iter:
             break
-        fire_step(x, v, F, inv_m, fire_state, fire_n, dt_max)
-        if max_disp2(x, xref, L, per) > budget2:
+        if fire_move(x, v, F, inv_m, fire_state, fire_n, dt_max, stats[5], stats[4],
+                     xref, L, per) > budget2:
             return REBUILD, it + 1
     return MAX_ITER, max_iter

@@ -13,7 +13,7 @@ from porosim.validate import check_bool, check_fraction, check_int, check_positi
 
 from . import _driver as D
 from . import _kernels as K
-from ._fit import draw_radii, inradius, jamming_estimate
+from ._fit import draw_radii, inradius, quench_jamming_estimate
 
 #: Relative overlap tolerance of the returned bed (pairs: of the radii sum; walls: of r).
 OVERLAP_LIMIT = 1e-6
@@ -23,11 +23,11 @@ FRACTION_TOLERANCE = 0.002
 MAX_ROUNDS = 8
 #: Compression (relative, in volume fraction) that re-jams a bed after a removal.
 REJAM_COMPRESSION = 0.01
-#: Jammed beds (volume_fraction=None) draw radii for this much above the jamming fraction
-#: of Desmond & Weeks (2014): the quench from QUENCH_FRACTION jams above it (measured:
-#: +0.008 monodisperse, +0.005 log-normal sigma 0.2, N = 10^4), so the bed jams at s >= 1
-#: at once and needs no removal round (which jams lower: the rigid backbone keeps the holes).
-DRAW_ABOVE = 0.004
+#: Jammed beds (volume_fraction=None) draw radii for this much below where the quench is
+#: expected to jam (``quench_jamming_estimate``, good to about 0.0015): the bed then jams
+#: at s >= 1 at once and needs no removal round, which jams lower (the rigid backbone of
+#: the jammed bed keeps the holes: measured, a removal of 0.3 % of the spheres loses 0.002).
+DRAW_BELOW = 0.002
 #: Volume fraction of the quench from random centres that jams a bed from above.
 QUENCH_FRACTION = 0.70
 #: Extra volume (relative) removed when un-jamming, so that the next jam is at s >= 1.
@@ -144,7 +144,7 @@ class DensePacker(porosim.Packer):
                 f"domain={domain!r} is smaller than one sphere: the largest sphere it holds "
                 f"has radius {r_in:.4g} m, and the law {radii!r} draws radii >= {r_low:.4g} m")
         target = self.volume_fraction
-        phi_draw = target if target is not None else jamming_estimate(radii, rng) + DRAW_ABOVE
+        phi_draw = target if target is not None else quench_jamming_estimate(radii) - DRAW_BELOW
         r = draw_radii(radii, rng, phi_draw * V)
         big = r > r_in
         if big.any():
