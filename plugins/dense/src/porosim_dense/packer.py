@@ -207,12 +207,13 @@ class DensePacker(porosim.Packer):
         order = np.argsort(eng.ids, kind="stable")
         positions, out_r = positions[order], out_r[order]
         packing = porosim.Packing(positions=positions, radii=out_r, domain=domain)
-        worst = self._check(packing)
         reached = float(np.sum(4.0 / 3.0 * math.pi * out_r**3)) / V
         tol = ((s_rel * (1.0 + 2.0 * prm.tol_final) - 1.0) * 2.0 * float(out_r.max())
                if self.contact_tolerance is None else self.contact_tolerance)
         tol = max(tol, 1e-9 * unit)
-        coord, rattlers = _coordination(packing, tol, planes)
+        pairs = packing.contact_pairs(tol)      # one search for the check and the contacts
+        worst = self._check(packing, pairs)
+        coord, rattlers = _coordination(packing, pairs, tol, planes)
         target_reached = (target is None) or abs(reached - target) <= FRACTION_TOLERANCE
         packing.info.update({
             "volume_fraction_target": target,
@@ -259,9 +260,12 @@ class DensePacker(porosim.Packer):
         res = D.grow(eng, s_from, 1.0 + eps, prm, stages, report)
         if res.ok:
             return None, 1.0 + eps, 0
-        # jammed on the way up: jam from above, as volume_fraction=None does
-        jr = D.jam(eng, (1.0 + eps) * (1.0 + prm.over_compression) ** (1 / 3), prm, stages,
-                   report)
+        # jammed on the way up: jam from above after a deep quench, as volume_fraction=None
+        # does (a bed of 1000 spheres with walls jams at 0.588 from 1 % above, at 0.60x
+        # from 0.70)
+        s_deep = max((1.0 + eps) * (1.0 + prm.over_compression) ** (1 / 3),
+                     (self.quench_fraction / phi_drawn) ** (1.0 / 3.0))
+        jr = D.jam(eng, s_deep, prm, stages, report)
         if jr.scale >= 1.0 + eps:
             return None, jr.pressure_scale, 0
         reached = eng.volume(jr.scale) / volume
@@ -318,14 +322,15 @@ class DensePacker(porosim.Packer):
         return 1.0 + eps
 
     @staticmethod
-    def _check(packing) -> float:
-        """Exact final check: inside the domain, pair overlaps <= OVERLAP_LIMIT."""
+    def _check(packing, pairs) -> float:
+        """Exact final check: inside the domain, pair overlaps <= OVERLAP_LIMIT (``pairs``:
+        ``contact_pairs`` of some tolerance >= 0)."""
         inside = packing.domain.contains(packing.positions, packing.radii)
         if not np.all(inside):
             raise PackingError(f"dense left {int((~inside).sum())} spheres outside the domain "
                                "(a bug: please report it)")
-        i, j, gap = packing.contact_pairs(0.0)
-        if len(gap) == 0:
+        i, j, gap = pairs
+        if not np.any(gap < 0.0):
             return 0.0
         rel = -gap / (packing.radii[i] + packing.radii[j])
         worst = max(0.0, float(rel.max()))
@@ -349,13 +354,14 @@ def _check_step(name: str, value, high: float) -> float:
     return x
 
 
-def _coordination(packing, tol: float, planes: bool) -> tuple[float, int]:
-    """Mean contacts (spheres and walls within ``tol``) of the non-rattlers, and the
-    number of rattlers (fewer than 4 contacts, removed recursively)."""
+def _coordination(packing, pairs, tol: float, planes: bool) -> tuple[float, int]:
+    """Mean contacts (spheres and walls within ``tol``; ``pairs`` the packing's
+    ``contact_pairs(tol)``) of the non-rattlers, and the number of rattlers (fewer than 4
+    contacts, removed recursively)."""
     n = len(packing)
     if n == 0:
         return 0.0, 0
-    i, j, _ = packing.contact_pairs(tol)
+    i, j, _ = pairs
     dom = packing.domain
     pos, rad = packing.positions, packing.radii
     walls = np.zeros(n, np.int64)
