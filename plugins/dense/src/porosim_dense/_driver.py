@@ -11,7 +11,11 @@ The protocol (O'Hern et al. 2003, Phys. Rev. E 68, 011306, Sec. II): minimise th
 energy (FIRE) at a scale; if the minimum has no overlap, grow ``s`` by a step in volume
 fraction; if it stays overlapped (forces balanced: jammed), go back to the last overlap-
 free scale and halve the step; the jamming scale is known once the step is below
-``ds_min``.
+``ds_min`` (:func:`grow`). Jamming from above (:func:`jam`): minimise where the spheres
+overlap (forces balance at a finite pressure), decompress by the mean overlap and
+minimise again until the balanced overlaps vanish; started from random centres quenched
+deep above jamming, this jams denser than growth (O'Hern et al. 2003, Sec. II, and
+measured: see the packer).
 """
 
 from __future__ import annotations

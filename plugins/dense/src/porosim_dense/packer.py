@@ -26,7 +26,8 @@ REJAM_COMPRESSION = 0.01
 #: Jammed beds (volume_fraction=None) draw radii for this much below where the quench is
 #: expected to jam (``quench_jamming_estimate``, good to about 0.0015): the bed then jams
 #: at s >= 1 at once and needs no removal round, which jams lower (the rigid backbone of
-#: the jammed bed keeps the holes: measured, a removal of 0.3 % of the spheres loses 0.002).
+#: the jammed bed keeps the holes: measured, removing 0.2-1.4 % of the spheres at random
+#: and jamming again lost 0.0011-0.0017).
 DRAW_BELOW = 0.002
 #: Volume fraction of the quench from random centres that jams a bed from above.
 QUENCH_FRACTION = 0.70
@@ -47,18 +48,31 @@ class DensePacker(porosim.Packer):
 
     (``g`` the domain's signed distance, planes for a domain that fills its bounds) with
     FIRE (Bitzek et al. 2006, Phys. Rev. Lett. 97, 170201; FIRE 2.0, Guénolé et al. 2020,
-    Comput. Mater. Sci. 175, 109584). Dense targets are reached by growth: every radius is
+    Comput. Mater. Sci. 175, 109584). A target up to 0.62 is one minimisation at the
+    target from the random centres, at radii inflated by ``1 + 1.25 tau`` until no overlap
+    exceeds ``tau = 2e-4`` (then none is left at the drawn radii, without the minimiser's
+    slow tail towards zero energy). Denser targets are reached by growth: every radius is
     scaled by a common factor ``s``, relaxed at ``s`` from a random start at a fraction of
-    at most 0.5, and ``s`` grows by steps of ``growth_step`` in volume fraction; a step
-    after which the overlaps do not relax (the forces balance with overlaps left: jammed)
-    is undone and halved (the jamming protocol of O'Hern et al. 2003, Sec. II). Reaching
-    ``s = 1`` relaxed is success. Spheres are never moved out of the domain.
+    0.5, and ``s`` grows by steps of ``growth_step`` in volume fraction; a step after which
+    the overlaps do not relax (the forces balance with overlaps left: jammed) is undone
+    and halved (O'Hern et al. 2003, Sec. II). Reaching ``s = 1`` relaxed is success; a
+    target the growth misses is jammed as below and met if that jams at ``s >= 1``.
+    Spheres are never moved out of the domain.
 
-    With ``volume_fraction=None`` the bed is as dense as it jams: the packer draws radii
-    for a little more than the jamming fraction (Desmond & Weeks 2014, Phys. Rev. E 90,
-    022204, eq. 5, from the radii's polydispersity and skewness), grows until jammed at
-    some ``s_J``, and while ``s_J < 1`` removes spheres picked at random (so the radii
-    that stay are still draws from the law) until their volume fits, and grows again.
+    With ``volume_fraction=None`` the bed is as dense as it jams: the centres are quenched
+    deep, relaxed at ``s`` where the spheres fill ``quench_fraction`` (0.70, above any
+    jamming fraction of most laws: the minimum has balanced forces and overlaps; if the
+    radii drawn fill more, they are quenched at that), then decompressed
+    (``s`` lowered by 0.8 of the mean relative overlap and relaxed again) until the
+    balanced overlaps are below 3e-4; the largest overlap-free scale ``s_J`` is where the
+    bed jams. The deeper the quench, the denser the jam (measured, N = 10^4
+    monodisperse: 0.636 quenched at the jamming estimate, 0.6423 at 0.70, 0.6435 at 0.75;
+    crystal-like spheres stay below 1 %, ten Wolde q6 criterion). Radii are drawn for a
+    little less than where that quench jams (Desmond & Weeks 2014, Phys. Rev. E 90,
+    022204, eq. 5, plus the offset measured for this protocol, see
+    ``_fit.quench_jamming_estimate``), so that ``s_J >= 1`` at once; when ``s_J < 1``,
+    spheres picked at random (so the radii that stay are still draws from the law) are
+    removed until their volume fits, and the bed is jammed again.
 
     Parameters
     ----------
@@ -71,6 +85,9 @@ class DensePacker(porosim.Packer):
         and costs more).
     max_stage_iterations : int >= 100
         FIRE iterations at one scale after which the state counts as jammed.
+    quench_fraction : float in (0, 1)
+        Volume fraction of the deep quench that jams a bed from above (a larger one jams
+        denser; the radii drawn for ``None`` assume 0.70).
     contact_tolerance : float >= 0, optional
         Gap (m) below which two spheres touch in ``Packing.contacts()``; by default the
         gap that the bed's contacts have at the drawn radii (see Notes).
