@@ -266,12 +266,16 @@ class Protocol:
     max_stage_iter: int = 5_000   # a stage not done by then counts as jammed
     phi_start: float = 0.5        # quench from random centres at most at this fraction
     phi_quench: float = 0.62      # targets up to this: one minimisation at the target
-    jam_ratio: float = 3e-2       # balanced: rms net force / rms contact force below this
+    jam_ratio: float = 5e-2       # balanced: rms net force / rms contact force below this
     jam_ratio_first: float = JAM_RATIO  # the same, for the first quench (random start):
     # the better that quench is relaxed, the denser the bed jams (measured: 1e-2 -> 0.6423,
     # 3e-2 -> 0.6402, 1e-1 -> 0.6384; N = 10^4 monodisperse quenched at 0.70), while the
-    # decompression steps after it need less (3e-2 instead of 1e-2: 0.6420, 26 % fewer
-    # iterations)
+    # decompression steps after it need less (quenched at 0.75: 1e-2 -> 0.6435 in 3305
+    # iterations, 5e-2 -> 0.6427 in 1928)
+    jam_ratio_last: float = 2e-2  # and for the last one (its force network is the bed's
+    # contact graph: balanced to 5e-2 only, the mean coordination of 10^4 monodisperse
+    # spheres is 5.60 with 8.6 % rattlers; to 2e-2, 5.81 with 4.3 %, for 730 iterations
+    # more; to 1e-2, 5.81 too, for 3000 more)
     jam_goal: float = 3e-4        # jammed once the balanced overlaps are below this
     jam_relax: float = 0.8        # decompress by this times the mean relative overlap
     jam_stage_iter: int = 3_000   # FIRE iterations per decompression step at most
@@ -342,15 +346,18 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
     mean relative overlap and minimise again, until the largest relative overlap of the
     balanced state is below ``prm.jam_goal``. A step that does not balance within
     ``prm.jam_stage_iter`` iterations is taken as it is (the overlap-free scale below is
-    exact for any centres). The engine then holds the centres at the largest
+    exact for any centres); the last state is balanced again to ``prm.jam_ratio_last``.
+    The engine then holds the centres at the largest
     overlap-free scale ``s (1 - max overlap)`` of the last balanced state (O'Hern et al.
     2003, Sec. II: the jamming point is where the energy of the minimum vanishes).
     """
     s = s_from
     best = None
     first = True
+    last = False
     while True:
-        ratio = prm.jam_ratio_first if first else prm.jam_ratio
+        ratio = (prm.jam_ratio_first if first else
+                 prm.jam_ratio_last if last else prm.jam_ratio)
         first = False
         st = eng.minimise(s, prm.tol_final, prm.jam_stage_iter, ratio)
         stages.append(st)
@@ -371,7 +378,10 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
         if progress is not None:
             progress(s_in)
         if worst < prm.jam_goal:
-            break
+            if last or ratio <= prm.jam_ratio_last:
+                break
+            last = True         # balance the last state better, at the same scale
+            continue
         mean_rel = mean / (2.0 * float(np.mean(eng.rs)))
         s *= 1.0 - prm.jam_relax * mean_rel
     s_in, snap = best

@@ -52,15 +52,17 @@ def jamming_estimate(law, rng=None) -> float:
 
 def quench_jamming_estimate(law) -> float:
     """Where the packer's deep quench (random centres relaxed at a volume fraction of
-    0.70, then decompressed) jams: Desmond & Weeks (2014) plus the offset measured for
-    that protocol, ``0.004 + 0.0046 exp(-delta / 0.03) - 0.008 S delta``.
+    0.75, then decompressed) jams: Desmond & Weeks (2014) plus the offset measured for
+    that protocol, ``0.0045 + 0.0049 exp(-delta / 0.03) - 0.008 S delta - 0.01 delta^2``.
 
-    Measured (N = 3000, periodic, one seed; ``benchmarks/dense_dw.py`` laws): +0.0086
-    monodisperse; uniform delta 0.1-0.4: +0.0041, +0.0050, +0.0061, +0.0028; log-normal
-    delta 0.1-0.4: +0.0038, +0.0030, +0.0024, +0.0008 (the fit is within 0.0015 of each).
+    Measured (N = 3000, periodic, one seed; ``benchmarks/dense_dw.py`` laws): +0.0094
+    monodisperse; uniform delta 0.1-0.4: +0.0045, +0.0059, +0.0069, +0.0025; log-normal
+    delta 0.1-0.4: +0.0047, +0.0050, +0.0039, +0.0004. The fit is below every one of them
+    (by 0.0000-0.0033) but the uniform delta 0.4 (0.0004 above).
     """
     delta, skew = law_moments(law)
-    offset = 0.004 + 0.0046 * math.exp(-delta / 0.03) - 0.008 * skew * delta
+    offset = (0.0045 + 0.0049 * math.exp(-delta / 0.03) - 0.008 * skew * delta
+              - 0.01 * delta**2)
     return jamming_estimate(law) + offset
 
 

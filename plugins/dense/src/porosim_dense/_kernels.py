@@ -37,6 +37,10 @@ JAMMED = 1      # forces balanced while overlaps remain (a jammed, mechanically 
 REBUILD = 2     # some sphere moved by half the skin: rebuild the Verlet list
 MAX_ITER = 3    # iteration budget of the call used up
 
+#: Floating-point licences of the force kernel: reassociation, contraction and
+#: reciprocals, never "no NaN / no inf" (measured: 10^4 spheres at 0.70, 0.56 -> 0.49 ms)
+FAST = {"reassoc", "contract", "arcp", "nsz", "afn"}
+
 # FIRE parameters (Bitzek et al. 2006; Guénolé et al. 2020, Table 1)
 FIRE_NDELAY = 5
 FIRE_FINC = 1.1
@@ -291,7 +295,7 @@ def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
     return start, m
 
 
-@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+@nb.njit(cache=True, error_model="numpy", boundscheck=False, fastmath=FAST)
 def forces(x, v, rs, start, nbr, cell, planes, F, stats):
     """Harmonic soft-sphere forces into ``F`` (N, 3) (overwritten).
 
@@ -346,30 +350,27 @@ def forces(x, v, rs, start, nbr, cell, planes, F, stats):
                     dz -= Lz
                 elif dz < -hz:
                     dz += Lz
+            # branch-free on contact / no contact (about half the listed pairs touch: a
+            # branch would be mispredicted often); zero force for pairs that do not touch
             sig = ri + rs[j]
             d2 = dx * dx + dy * dy + dz * dz
-            if d2 < sig * sig:
-                d = math.sqrt(d2)
-                dep = sig - d
-                U += 0.5 * dep * dep
-                nc += 1
-                if dep > worst * sig:
-                    worst = dep / sig
-                if d > 0.0:
-                    f = dep / d
-                    ex = f * dx
-                    ey = f * dy
-                    ez = f * dz
-                else:   # coincident centres: push apart along x, deterministically
-                    ex = dep
-                    ey = 0.0
-                    ez = 0.0
-                fx -= ex
-                fy -= ey
-                fz -= ez
-                F[j, 0] += ex
-                F[j, 1] += ey
-                F[j, 2] += ez
+            d = math.sqrt(d2)
+            dep = max(sig - d, 0.0)
+            U += 0.5 * dep * dep
+            nc += dep > 0.0
+            worst = max(worst, dep / sig)
+            f = dep / max(d, 1e-300)
+            ex = f * dx
+            ey = f * dy
+            ez = f * dz
+            # coincident centres: push apart along x, deterministically (a select, no branch)
+            ex = dep if d2 == 0.0 else ex
+            fx -= ex
+            fy -= ey
+            fz -= ez
+            F[j, 0] += ex
+            F[j, 1] += ey
+            F[j, 2] += ez
         if walls:
             for a in range(3):
                 if wall[a]:

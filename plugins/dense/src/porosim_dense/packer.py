@@ -30,7 +30,7 @@ REJAM_COMPRESSION = 0.01
 #: and jamming again lost 0.0011-0.0017).
 DRAW_BELOW = 0.002
 #: Volume fraction of the quench from random centres that jams a bed from above.
-QUENCH_FRACTION = 0.70
+QUENCH_FRACTION = 0.75
 #: Extra volume (relative) removed when un-jamming, so that the next jam is at s >= 1.
 UNJAM_MARGIN = 1e-3
 
@@ -60,7 +60,7 @@ class DensePacker(porosim.Packer):
     Spheres are never moved out of the domain.
 
     With ``volume_fraction=None`` the bed is as dense as it jams: the centres are quenched
-    deep, relaxed at ``s`` where the spheres fill ``quench_fraction`` (0.70, above any
+    deep, relaxed at ``s`` where the spheres fill ``quench_fraction`` (0.75, above the
     jamming fraction of most laws: the minimum has balanced forces and overlaps; if the
     radii drawn fill more, they are quenched at that), then decompressed
     (``s`` lowered by 0.8 of the mean relative overlap and relaxed again) until the
@@ -87,7 +87,7 @@ class DensePacker(porosim.Packer):
         FIRE iterations at one scale after which the state counts as jammed.
     quench_fraction : float in (0, 1)
         Volume fraction of the deep quench that jams a bed from above (a larger one jams
-        denser; the radii drawn for ``None`` assume 0.70).
+        denser; the radii drawn for ``None`` assume 0.75).
     contact_tolerance : float >= 0, optional
         Gap (m) below which two spheres touch in ``Packing.contacts()``; by default the
         gap that the bed's contacts have at the drawn radii (see Notes).
@@ -278,7 +278,7 @@ class DensePacker(porosim.Packer):
         if res.ok:
             return None, 1.0 + eps, 0
         # jammed on the way up: jam from above after a deep quench, as volume_fraction=None
-        # does (a bed of 1000 spheres with walls jams at 0.588 from 1 % above, at 0.60x
+        # does (a bed of 1000 spheres with walls jams at 0.5883 from 1 % above, at 0.5935
         # from 0.70)
         s_deep = max((1.0 + eps) * (1.0 + prm.over_compression) ** (1 / 3),
                      (self.quench_fraction / phi_drawn) ** (1.0 / 3.0))
