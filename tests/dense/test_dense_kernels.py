@@ -26,8 +26,8 @@ def random_state(seed, n, per, phi=0.5, spread=0.3):
     return x, r, L, np.array(per, dtype=np.bool_)
 
 
-def build(x, r, L, per, skin):
-    h = 2 * r.max() + skin
+def build(x, r, L, per, skin, quantile=1.0):
+    h = 2 * np.quantile(r, quantile) + skin     # below 1: the larger spheres are 'big'
     ncell = np.maximum(1, np.floor(L / h)).astype(np.int64)
     nbr = np.empty(64 * len(r) + 16, np.int64)
     start, m = K.verlet_build(x, r, L, per, ncell, L / ncell, skin, nbr)
@@ -37,18 +37,21 @@ def build(x, r, L, per, skin):
 
 @given(seed=st.integers(0, 10_000), n=st.integers(2, 35),
        per=st.tuples(st.booleans(), st.booleans(), st.booleans()),
-       skin=st.floats(0.0, 0.5), ordered=st.booleans())
-def test_verlet_list_is_every_close_pair(seed, n, per, skin, ordered):
-    x, r, L, per = random_state(seed, n, per)
-    if ordered:                 # centres in cell order, as the driver keeps them: fast path
-        ncell = np.maximum(1, np.floor(L / (2 * r.max() + skin))).astype(np.int64)
+       skin=st.floats(0.0, 0.5), ordered=st.booleans(),
+       quantile=st.sampled_from([1.0, 0.9, 0.3]), spread=st.sampled_from([0.3, 1.6]))
+def test_verlet_list_is_every_close_pair(seed, n, per, skin, ordered, quantile, spread):
+    x, r, L, per = random_state(seed, n, per, spread=spread)
+    if ordered:                 # centres in cell order, as the driver keeps them
+        h = 2 * np.quantile(r, quantile) + skin
+        ncell = np.maximum(1, np.floor(L / h)).astype(np.int64)
         _, order = K.cell_sort(x, ncell, L / ncell)
         x, r = K.gather_rows(x, order), r[order]
         assert np.array_equal(K.cell_sort(x, ncell, L / ncell)[1], np.arange(n))
-    start, nbr = build(x, r, L, per, skin)
-    got = {(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]}
-    assert all(i < j for i, j in got)
-    assert len(got) == len(nbr)              # no pair twice
+    start, nbr = build(x, r, L, per, skin, quantile)
+    listed = [(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]]
+    got = {(min(i, j), max(i, j)) for i, j in listed}
+    assert all(i != j for i, j in listed)
+    assert len(got) == len(listed)           # no pair twice
     assert got == naive.pairs_within(x, r, L, per, skin)
 
 

@@ -30,6 +30,10 @@ from . import _kernels as K
 
 #: Verlet skin (mean diameters).
 SKIN = 0.25
+#: Cells are sized for pairs of spheres up to this quantile of the radii (a log-normal
+#: sigma 0.2 bed at 0.75: list build 11 -> 6.4 ms for 8500 spheres, against cells for the
+#: largest)
+CELL_QUANTILE = 0.9
 #: FIRE time steps (units with unit contact stiffness and unit mass of a mean sphere).
 DT_START = 0.1
 DT_MAX = 0.6
@@ -140,7 +144,8 @@ class Engine:
     def rebuild(self) -> None:
         K.wrap_into(self.x, self.L, self.per)
         rs = self.rs
-        h = 2.0 * float(rs.max()) + self.skin if self.n else 1.0
+        # cells for the bulk of the radii; the few larger spheres search wider stencils
+        h = 2.0 * float(np.quantile(rs, CELL_QUANTILE)) + self.skin if self.n else 1.0
         ncell = np.maximum(1, np.floor(self.L / h)).astype(np.int64)
         while int(np.prod(ncell)) > 4 * self.n + 27:     # memory: a few cells per sphere
             h *= 1.25

@@ -87,14 +87,15 @@ def cell_sort(x, ncell, h):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def _axis_cells(c, n, periodic, out):
-    """The distinct neighbour cells of cell ``c`` along one axis (into ``out``); count."""
-    if periodic and n < 3:
+def _axis_cells(c, n, periodic, out, reach=1):
+    """The distinct cells within ``reach`` of cell ``c`` along one axis, in increasing
+    order of offset (into ``out``, of size ``2 reach + 1`` at least); their count."""
+    if periodic and n < 2 * reach + 1:
         for k in range(n):
             out[k] = k
         return n
     m = 0
-    for d in range(-1, 2):
+    for d in range(-reach, reach + 1):
         k = c + d
         if periodic:
             if k < 0:
@@ -143,54 +144,88 @@ def wrap_into(x, L, per):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def _build_sorted(x, rs, L, per, ncell, cstart, skin, nbr):
-    """:func:`verlet_build` for centres already in cell order (``cstart`` the cells'
-    offsets): cell by cell, the 27 neighbour cells found once per cell (runs of cells
-    adjacent in memory merged into one range), and of every range only the tail of
-    spheres ``j > i`` visited."""
+def _stencil(cx, cy, cz, ncell, per, reach, cstart, ax, ay, az, lo, hi):
+    """Index ranges (into cell-sorted spheres) of the cells within ``reach`` (3,) cells of
+    cell ``(cx, cy, cz)``, runs of cells adjacent in memory merged; their count."""
+    nx = _axis_cells(cx, ncell[0], per[0], ax, reach[0])
+    ny = _axis_cells(cy, ncell[1], per[1], ay, reach[1])
+    nz = _axis_cells(cz, ncell[2], per[2], az, reach[2])
+    k = 0
+    for kz in range(nz):
+        for ky in range(ny):
+            for kx in range(nx):
+                cc = ax[kx] + ncell[0] * (ay[ky] + ncell[1] * az[kz])
+                if k > 0 and hi[k - 1] == cstart[cc]:
+                    hi[k - 1] = cstart[cc + 1]        # adjacent in memory: merge
+                else:
+                    lo[k] = cstart[cc]
+                    hi[k] = cstart[cc + 1]
+                    k += 1
+    return k
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def _build_sorted(x, rs, L, per, ncell, h, cstart, skin, nbr):
+    """:func:`verlet_build` for centres in cell order (``cstart`` the cells' offsets).
+
+    Cells may be narrower than the largest pair's reach: a sphere is *small* when
+    ``2 rs + skin <= min(h)`` (any two small ones within reach are in adjacent cells) and
+    *big* otherwise. A small ``i`` lists the small ``j > i`` of the 27 cells around it (of
+    every run of cells adjacent in memory only the tail ``j > i``); a big ``i`` lists every
+    small ``j`` and every big ``j > i`` within its own, wider stencil. Each pair once.
+    """
     n = x.shape[0]
     start = np.zeros(n + 1, np.int64)
-    ax = np.empty(3, np.int64)
-    ay = np.empty(3, np.int64)
-    az = np.empty(3, np.int64)
-    nb_lo = np.empty(27, np.int64)
-    nb_hi = np.empty(27, np.int64)
+    hmin = min(h[0], min(h[1], h[2]))
+    big = np.empty(n, np.bool_)
+    rmax = 0.0
+    for i in range(n):
+        big[i] = 2.0 * rs[i] + skin > hmin
+        rmax = max(rmax, rs[i])
+    wide = np.empty(3, np.int64)
+    for a in range(3):
+        wide[a] = int(math.ceil((2.0 * rmax + skin) / h[a]))
+    size = 2 * max(wide[0], max(wide[1], wide[2])) + 1
+    ax = np.empty(max(size, 3), np.int64)
+    ay = np.empty(max(size, 3), np.int64)
+    az = np.empty(max(size, 3), np.int64)
+    one = np.ones(3, np.int64)
+    lo27 = np.empty(27, np.int64)
+    hi27 = np.empty(27, np.int64)
+    low = np.empty(size**3, np.int64)
+    hiw = np.empty(size**3, np.int64)
     cap = nbr.shape[0]
     m = 0
     Lx, Ly, Lz = L[0], L[1], L[2]
     hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
     px, py, pz = per[0], per[1], per[2]
     for cz in range(ncell[2]):
-        nz = _axis_cells(cz, ncell[2], per[2], az)
         for cy in range(ncell[1]):
-            ny = _axis_cells(cy, ncell[1], per[1], ay)
             for cx in range(ncell[0]):
                 c = cx + ncell[0] * (cy + ncell[1] * cz)
                 if cstart[c] == cstart[c + 1]:
                     continue
-                nx = _axis_cells(cx, ncell[0], per[0], ax)
-                k = 0
-                for kz in range(nz):
-                    for ky in range(ny):
-                        for kx in range(nx):
-                            cc = ax[kx] + ncell[0] * (ay[ky] + ncell[1] * az[kz])
-                            if k > 0 and nb_hi[k - 1] == cstart[cc]:
-                                nb_hi[k - 1] = cstart[cc + 1]   # adjacent in memory: merge
-                            else:
-                                nb_lo[k] = cstart[cc]
-                                nb_hi[k] = cstart[cc + 1]
-                                k += 1
+                k27 = _stencil(cx, cy, cz, ncell, per, one, cstart, ax, ay, az, lo27, hi27)
+                kw = -1
                 for i in range(cstart[c], cstart[c + 1]):
                     start[i] = m
                     xi0 = x[i, 0]
                     xi1 = x[i, 1]
                     xi2 = x[i, 2]
                     ri = rs[i] + skin
-                    for t in range(k):
-                        lo = nb_lo[t]
-                        if lo <= i:
-                            lo = i + 1
-                        for j in range(lo, nb_hi[t]):
+                    bi = big[i]
+                    if bi and kw < 0:
+                        kw = _stencil(cx, cy, cz, ncell, per, wide, cstart, ax, ay, az,
+                                      low, hiw)
+                    nk = kw if bi else k27
+                    for t in range(nk):
+                        a0 = low[t] if bi else lo27[t]
+                        a1 = hiw[t] if bi else hi27[t]
+                        if not bi and a0 <= i:
+                            a0 = i + 1
+                        for j in range(a0, a1):
+                            if big[j] and (not bi or j <= i):
+                                continue        # listed by the big one (the lower of two)
                             dx = x[j, 0] - xi0
                             dy = x[j, 1] - xi1
                             dz = x[j, 2] - xi2
@@ -222,11 +257,15 @@ def _build_sorted(x, rs, L, per, ncell, cstart, skin, nbr):
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
 def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
-    """Half Verlet list: for each ``i`` the ``j > i`` with ``d_ij < rs_i + rs_j + skin``.
+    """Half Verlet list: every pair with ``d_ij < rs_i + rs_j + skin`` once, listed with
+    one of its two spheres (CSR: the partners of ``i`` are ``nbr[start[i]:start[i+1]]``).
 
     ``nbr`` is a preallocated int64 array of some capacity; returns ``(start, m)`` with
     ``start`` (N + 1,) the CSR offsets, or ``m = -1`` when ``nbr`` is too small (the
-    caller grows it and calls again). Cells must be at least ``2 max(rs) + skin`` wide.
+    caller grows it and calls again). Cells ``h`` (3,) of any width (a small sphere's
+    pairs are found in the 27 cells around it, a big one's in a wider stencil, see
+    :func:`_build_sorted`). Centres not in cell order are sorted into a copy first (the
+    driver keeps them sorted).
     """
     n = x.shape[0]
     cstart, order = cell_sort(x, ncell, h)
@@ -236,62 +275,27 @@ def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
             ordered = False
             break
     if ordered:
-        return _build_sorted(x, rs, L, per, ncell, cstart, skin, nbr)
+        return _build_sorted(x, rs, L, per, ncell, h, cstart, skin, nbr)
+    xs = gather_rows(x, order)
+    rsort = np.empty(n)
+    for q in range(n):
+        rsort[q] = rs[order[q]]
+    start_s, m = _build_sorted(xs, rsort, L, per, ncell, h, cstart, skin, nbr)
+    if m < 0:
+        return start_s, m
+    # back to the original numbering: sphere order[q]'s partners are the sorted segment q
     start = np.zeros(n + 1, np.int64)
-    ax = np.empty(3, np.int64)
-    ay = np.empty(3, np.int64)
-    az = np.empty(3, np.int64)
-    cap = nbr.shape[0]
-    m = 0
-    Lx, Ly, Lz = L[0], L[1], L[2]
-    hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
-    px, py, pz = per[0], per[1], per[2]
+    for q in range(n):
+        start[order[q] + 1] = start_s[q + 1] - start_s[q]
     for i in range(n):
-        start[i] = m
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        ri = rs[i]
-        cx = _cell_of(x[i, 0], ncell[0], h[0])
-        cy = _cell_of(x[i, 1], ncell[1], h[1])
-        cz = _cell_of(x[i, 2], ncell[2], h[2])
-        nx = _axis_cells(cx, ncell[0], per[0], ax)
-        ny = _axis_cells(cy, ncell[1], per[1], ay)
-        nz = _axis_cells(cz, ncell[2], per[2], az)
-        for kz in range(nz):
-            for ky in range(ny):
-                for kx in range(nx):
-                    c = ax[kx] + ncell[0] * (ay[ky] + ncell[1] * az[kz])
-                    for q in range(cstart[c], cstart[c + 1]):
-                        j = order[q]
-                        if j <= i:
-                            continue
-                        dx = x[j, 0] - xi0
-                        dy = x[j, 1] - xi1
-                        dz = x[j, 2] - xi2
-                        if px:
-                            if dx > hx:
-                                dx -= Lx
-                            elif dx < -hx:
-                                dx += Lx
-                        if py:
-                            if dy > hy:
-                                dy -= Ly
-                            elif dy < -hy:
-                                dy += Ly
-                        if pz:
-                            if dz > hz:
-                                dz -= Lz
-                            elif dz < -hz:
-                                dz += Lz
-                        cut = ri + rs[j] + skin
-                        if dx * dx + dy * dy + dz * dz < cut * cut:
-                            if m >= cap:
-                                start[n] = m
-                                return start, -1
-                            nbr[m] = j
-                            m += 1
-    start[n] = m
+        start[i + 1] += start[i]
+    out = np.empty(m, np.int64)
+    for q in range(n):
+        o = start[order[q]]
+        for t in range(start_s[q], start_s[q + 1]):
+            out[o] = order[nbr[t]]
+            o += 1
+    nbr[:m] = out
     return start, m
 
 
@@ -395,15 +399,9 @@ def forces(x, v, rs, start, nbr, cell, planes, F, stats):
                         fy += fa
                     else:
                         fz += fa
-        # pairs (j > i) and walls are all in: F[i] is final (but for planes, below)
-        fx += F[i, 0]
-        fy += F[i, 1]
-        fz += F[i, 2]
-        F[i, 0] = fx
-        F[i, 1] = fy
-        F[i, 2] = fz
-        f2 += fx * fx + fy * fy + fz * fz
-        P += fx * v[i, 0] + fy * v[i, 1] + fz * v[i, 2]
+        F[i, 0] += fx
+        F[i, 1] += fy
+        F[i, 2] += fz
     fc2 = 2.0 * U + 2.0 * Uw
     U += Uw
     for k in range(bidx.shape[0]):
@@ -416,18 +414,19 @@ def forces(x, v, rs, start, nbr, cell, planes, F, stats):
             U += 0.5 * dep * dep
             fc2 += dep * dep
             nc += 1
-            f2 -= F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
             for a in range(3):
                 F[i, a] -= dep * bn[k, a]
-                P -= dep * bn[k, a] * v[i, a]
-            f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
             if dep > worst * rs[i]:
                 worst = dep / rs[i]
     stats[0] = U
     stats[1] = worst
     stats[2] = fc2
     stats[3] = nc
-    stats[4] = max(f2, 0.0)
+    # (a big sphere's list holds partners of lower index too: F[i] is final only here)
+    for i in range(n):
+        f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
+        P += F[i, 0] * v[i, 0] + F[i, 1] * v[i, 1] + F[i, 2] * v[i, 2]
+    stats[4] = f2
     stats[5] = P
 
 
