@@ -128,7 +128,11 @@ Do not edit by hand: re-run the script.
 fraction" is `info["jamming_fraction"]` (the largest overlap-free scale of the jammed
 bed), "volume fraction" the bed returned at the drawn radii. Desmond & Weeks (2014, Phys.
 Rev. E 90, 022204, eq. 5): phi = 0.634 + 0.0658 delta + 0.0857 S delta^2; their fit is
-good to about ±0.003 over the laws they simulated.
+good to about ±0.003 over the laws they simulated. The jamming fraction depends on the
+protocol: `dense` quenches random centres deep (at `quench_fraction` = 0.75) before it
+decompresses to jamming, which jams denser than Desmond & Weeks' protocol, most for
+monodisperse and little-skewed laws (the packer draws its radii for that: see
+`quench_jamming_estimate` in the plugin's `_fit.py`); a shallower quench jams lower.
 
 {table}
 

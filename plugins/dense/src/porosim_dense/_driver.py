@@ -93,7 +93,7 @@ class Engine:
         self.list_scale = -1.0
         self.builds = 0
         self.iterations = 0
-        self._set_mass()
+        self._set_radii()
 
     # --- bookkeeping ---------------------------------------------------------------
     def _no_planes(self) -> None:
@@ -105,6 +105,11 @@ class Engine:
     @property
     def n(self) -> int:
         return len(self.r)
+
+    def _set_radii(self) -> None:
+        # the radius the cells are sized for (unscaled; sorting does not change it)
+        self.r_cell = float(np.quantile(self.r, CELL_QUANTILE)) if self.n else 0.0
+        self._set_mass()
 
     def _set_mass(self) -> None:
         # heavier large spheres: their many contacts would otherwise limit the time step
@@ -125,7 +130,7 @@ class Engine:
         for name in ("x", "r", "ids", "v", "F", "xref"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
         self.start = np.zeros(self.n + 1, np.int64)
-        self._set_mass()
+        self._set_radii()
         self._no_planes()
         self.list_scale = -1.0
 
@@ -136,7 +141,7 @@ class Engine:
         x, r, ids, scale = snap
         self.x, self.r, self.ids, self.scale = x.copy(), r.copy(), ids.copy(), scale
         self.v = np.zeros_like(self.x)
-        self._set_mass()
+        self._set_radii()
         self._no_planes()
         self.list_scale = -1.0
 
@@ -145,7 +150,7 @@ class Engine:
         K.wrap_into(self.x, self.L, self.per)
         rs = self.rs
         # cells for the bulk of the radii; the few larger spheres search wider stencils
-        h = 2.0 * float(np.quantile(rs, CELL_QUANTILE)) + self.skin if self.n else 1.0
+        h = 2.0 * self.scale * self.r_cell + self.skin if self.n else 1.0
         ncell = np.maximum(1, np.floor(self.L / h)).astype(np.int64)
         while int(np.prod(ncell)) > 4 * self.n + 27:     # memory: a few cells per sphere
             h *= 1.25
