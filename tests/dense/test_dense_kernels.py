@@ -26,8 +26,8 @@ def random_state(seed, n, per, phi=0.5, spread=0.3):
     return x, r, L, np.array(per, dtype=np.bool_)
 
 
-def build(x, r, L, per, skin):
-    h = 2 * r.max() + skin
+def build(x, r, L, per, skin, quantile=1.0):
+    h = 2 * np.quantile(r, quantile) + skin     # below 1: the larger spheres are 'big'
     ncell = np.maximum(1, np.floor(L / h)).astype(np.int64)
     nbr = np.empty(64 * len(r) + 16, np.int64)
     start, m = K.verlet_build(x, r, L, per, ncell, L / ncell, skin, nbr)
@@ -37,13 +37,21 @@ def build(x, r, L, per, skin):
 
 @given(seed=st.integers(0, 10_000), n=st.integers(2, 35),
        per=st.tuples(st.booleans(), st.booleans(), st.booleans()),
-       skin=st.floats(0.0, 0.5))
-def test_verlet_list_is_every_close_pair(seed, n, per, skin):
-    x, r, L, per = random_state(seed, n, per)
-    start, nbr = build(x, r, L, per, skin)
-    got = {(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]}
-    assert all(i < j for i, j in got)
-    assert len(got) == len(nbr)              # no pair twice
+       skin=st.floats(0.0, 0.5), ordered=st.booleans(),
+       quantile=st.sampled_from([1.0, 0.9, 0.3]), spread=st.sampled_from([0.3, 1.6]))
+def test_verlet_list_is_every_close_pair(seed, n, per, skin, ordered, quantile, spread):
+    x, r, L, per = random_state(seed, n, per, spread=spread)
+    if ordered:                 # centres in cell order, as the driver keeps them
+        h = 2 * np.quantile(r, quantile) + skin
+        ncell = np.maximum(1, np.floor(L / h)).astype(np.int64)
+        _, order = K.cell_sort(x, ncell, L / ncell)
+        x, r = K.gather_rows(x, order), r[order]
+        assert np.array_equal(K.cell_sort(x, ncell, L / ncell)[1], np.arange(n))
+    start, nbr = build(x, r, L, per, skin, quantile)
+    listed = [(i, int(j)) for i in range(n) for j in nbr[start[i]:start[i + 1]]]
+    got = {(min(i, j), max(i, j)) for i, j in listed}
+    assert all(i != j for i, j in listed)
+    assert len(got) == len(listed)           # no pair twice
     assert got == naive.pairs_within(x, r, L, per, skin)
 
 
@@ -55,14 +63,16 @@ def test_forces_match_all_pairs(seed, n, per, phi):
     wall = ~per
     start, nbr = build(x, r, L, per, 0.1)
     F = np.zeros((n, 3))
-    stats = np.zeros(5)
-    K.forces(x, r, start, nbr, K.Cell(L, per, wall), K.Planes(*NO_PLANES), F, stats)
+    stats = np.zeros(6)
+    v = np.random.default_rng(seed).normal(size=(n, 3))
+    K.forces(x, v, r, start, nbr, K.Cell(L, per, wall), K.Planes(*NO_PLANES), F, stats)
     F2, U2, worst2, nc2 = naive.forces(x, r, L, per, wall)
     np.testing.assert_allclose(F, F2, rtol=1e-10, atol=1e-12)
     assert stats[0] == pytest.approx(U2, rel=1e-10, abs=1e-14)
     assert stats[1] == pytest.approx(worst2, rel=1e-10, abs=1e-14)
     assert stats[3] == nc2
     assert stats[4] == pytest.approx(np.sum(F2 * F2), rel=1e-9, abs=1e-14)
+    assert stats[5] == pytest.approx(np.sum(F2 * v), rel=1e-9, abs=1e-12)
 
 
 @given(seed=st.integers(0, 10_000), n=st.integers(1, 30))
@@ -78,12 +88,16 @@ def test_plane_boundary_matches_twin(seed, n):
     bg0 = -r[bidx] + 0.2 * rng.normal(size=k)
     start, nbr = np.zeros(n + 1, np.int64), np.zeros(0, np.int64)      # no pairs
     F = np.zeros((n, 3))
-    stats = np.zeros(5)
-    K.forces(x, r, start, nbr, K.Cell(L, per, np.zeros(3, bool)), K.Planes(bidx, bg0, bn, bx0), F, stats)
+    stats = np.zeros(6)
+    v = rng.normal(size=(n, 3))
+    K.forces(x, v, r, start, nbr, K.Cell(L, per, np.zeros(3, bool)),
+             K.Planes(bidx, bg0, bn, bx0), F, stats)
     F2, U2, worst2, nc2 = naive.plane_forces(x, r, bidx, bg0, bn, bx0)
     np.testing.assert_allclose(F, F2, rtol=1e-12, atol=1e-14)
     assert stats[0] == pytest.approx(U2, abs=1e-14) and stats[3] == nc2
     assert stats[1] == pytest.approx(worst2, abs=1e-14)
+    assert stats[4] == pytest.approx(np.sum(F2 * F2), abs=1e-12)
+    assert stats[5] == pytest.approx(np.sum(F2 * v), abs=1e-12)
 
 
 def test_forces_are_minus_the_energy_gradient():

@@ -11,7 +11,11 @@ The protocol (O'Hern et al. 2003, Phys. Rev. E 68, 011306, Sec. II): minimise th
 energy (FIRE) at a scale; if the minimum has no overlap, grow ``s`` by a step in volume
 fraction; if it stays overlapped (forces balanced: jammed), go back to the last overlap-
 free scale and halve the step; the jamming scale is known once the step is below
-``ds_min``.
+``ds_min`` (:func:`grow`). Jamming from above (:func:`jam`): minimise where the spheres
+overlap (forces balance at a finite pressure), decompress by the mean overlap and
+minimise again until the balanced overlaps vanish; started from random centres quenched
+deep above jamming, this jams denser than growth (O'Hern et al. 2003, Sec. II, and
+measured: see the packer).
 """
 
 from __future__ import annotations
@@ -26,6 +30,10 @@ from . import _kernels as K
 
 #: Verlet skin (mean diameters).
 SKIN = 0.25
+#: Cells are sized for pairs of spheres up to this quantile of the radii (a log-normal
+#: sigma 0.2 bed at 0.75: list build 11 -> 6.4 ms for 8500 spheres, against cells for the
+#: largest)
+CELL_QUANTILE = 0.9
 #: FIRE time steps (units with unit contact stiffness and unit mass of a mean sphere).
 DT_START = 0.1
 DT_MAX = 0.6
@@ -35,8 +43,9 @@ JAM_RATIO = 1e-2
 SDF_STEP = 1e-5
 #: Tangent planes of a generic boundary are refreshed every this many iterations.
 PLANE_REFRESH = 10
-#: Spheres are re-sorted by cell every this many list builds (memory locality).
-SORT_EVERY = 8
+#: The last growth stage relaxes at ``s (1 + END_MARGIN tol_end)`` to overlaps below
+#: ``tol_end`` (relative): overlap-free at ``s`` whenever ``END_MARGIN >= 1 / (1 - tol_end)``.
+END_MARGIN = 1.25
 
 
 @dataclasses.dataclass
@@ -62,7 +71,7 @@ class Engine:
 
     def __init__(self, x, r, L, periodic, walls, sdf: Callable | None = None,
                  skin: float = SKIN):
-        self.x = np.ascontiguousarray(x, dtype=float)
+        self.x = np.array(x, dtype=float, order="C")
         self.r = np.ascontiguousarray(r, dtype=float)
         self.ids = np.arange(len(self.r))
         self.L = np.ascontiguousarray(L, dtype=float)
@@ -75,7 +84,7 @@ class Engine:
         self.v = np.zeros((n, 3))
         self.F = np.zeros((n, 3))
         self._no_planes()
-        self.stats = np.zeros(5)
+        self.stats = np.zeros(6)
         self.fire = np.array([DT_START, K.FIRE_ALPHA0])
         self.fire_n = np.zeros(1, np.int64)
         self.nbr = np.empty(max(16, 16 * n), np.int64)
@@ -84,7 +93,7 @@ class Engine:
         self.list_scale = -1.0
         self.builds = 0
         self.iterations = 0
-        self._set_mass()
+        self._set_radii()
 
     # --- bookkeeping ---------------------------------------------------------------
     def _no_planes(self) -> None:
@@ -96,6 +105,11 @@ class Engine:
     @property
     def n(self) -> int:
         return len(self.r)
+
+    def _set_radii(self) -> None:
+        # the radius the cells are sized for (unscaled; sorting does not change it)
+        self.r_cell = float(np.quantile(self.r, CELL_QUANTILE)) if self.n else 0.0
+        self._set_mass()
 
     def _set_mass(self) -> None:
         # heavier large spheres: their many contacts would otherwise limit the time step
@@ -116,7 +130,7 @@ class Engine:
         for name in ("x", "r", "ids", "v", "F", "xref"):
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[keep]))
         self.start = np.zeros(self.n + 1, np.int64)
-        self._set_mass()
+        self._set_radii()
         self._no_planes()
         self.list_scale = -1.0
 
@@ -127,24 +141,26 @@ class Engine:
         x, r, ids, scale = snap
         self.x, self.r, self.ids, self.scale = x.copy(), r.copy(), ids.copy(), scale
         self.v = np.zeros_like(self.x)
-        self._set_mass()
+        self._set_radii()
         self._no_planes()
         self.list_scale = -1.0
 
     # --- neighbour lists ------------------------------------------------------------
     def rebuild(self) -> None:
-        self.x = np.ascontiguousarray(self.wrap(self.x))
+        K.wrap_into(self.x, self.L, self.per)
         rs = self.rs
-        h = 2.0 * float(rs.max()) + self.skin if self.n else 1.0
+        # cells for the bulk of the radii; the few larger spheres search wider stencils
+        h = 2.0 * self.scale * self.r_cell + self.skin if self.n else 1.0
         ncell = np.maximum(1, np.floor(self.L / h)).astype(np.int64)
         while int(np.prod(ncell)) > 4 * self.n + 27:     # memory: a few cells per sphere
             h *= 1.25
             ncell = np.maximum(1, np.floor(self.L / h)).astype(np.int64)
         hc = self.L / ncell
-        if self.builds % SORT_EVERY == 0 and self.n > 1:
+        if self.n > 1:
+            # spheres in cell order: memory locality, and the list builder's fast path
             _, order = K.cell_sort(self.x, ncell, hc)
-            for name in ("x", "r", "ids", "v"):
-                setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+            self.x, self.v = K.gather_rows(self.x, order), K.gather_rows(self.v, order)
+            self.r, self.ids = self.r[order], self.ids[order]
             self._set_mass()
             rs = self.rs
         while True:
@@ -254,13 +270,22 @@ class Protocol:
 
     tol_stage: float = 1e-3       # overlap tolerance of intermediate states
     tol_final: float = 2e-7       # of the final state (relative to the radii sum)
-    tol_end: float = 2e-4         # of the last growth stage (at 1 + 2.5 tol_end)
+    tol_end: float = 2e-4         # of the last growth stage (at 1 + END_MARGIN tol_end)
     ds_start: float = 0.02        # first growth step of the volume fraction (relative)
     ds_min: float = 2e-4          # jamming is resolved to this relative step
     max_stage_iter: int = 5_000   # a stage not done by then counts as jammed
     phi_start: float = 0.5        # quench from random centres at most at this fraction
-    jam_ratio: float = JAM_RATIO  # balanced: rms net force / rms contact force below this
-    jam_ratio_first: float = JAM_RATIO  # the same, for the first quench (random start)
+    phi_quench: float = 0.62      # targets up to this: one minimisation at the target
+    jam_ratio: float = 5e-2       # balanced: rms net force / rms contact force below this
+    jam_ratio_first: float = JAM_RATIO  # the same, for the first quench (random start):
+    # the better that quench is relaxed, the denser the bed jams (measured: 1e-2 -> 0.6423,
+    # 3e-2 -> 0.6402, 1e-1 -> 0.6384; N = 10^4 monodisperse quenched at 0.70), while the
+    # decompression steps after it need less (quenched at 0.75: 1e-2 -> 0.6435 in 3305
+    # iterations, 5e-2 -> 0.6427 in 1928)
+    jam_ratio_last: float = 2e-2  # and for the last one (its force network is the bed's
+    # contact graph: balanced to 5e-2 only, the mean coordination of 10^4 monodisperse
+    # spheres is 5.60 with 8.6 % rattlers; to 2e-2, 5.81 with 4.3 %, for 730 iterations
+    # more; to 1e-2, 5.81 too, for 3000 more)
     jam_goal: float = 3e-4        # jammed once the balanced overlaps are below this
     jam_relax: float = 0.8        # decompress by this times the mean relative overlap
     jam_stage_iter: int = 3_000   # FIRE iterations per decompression step at most
@@ -285,8 +310,8 @@ def grow(eng: Engine, s_from: float, s_to: float, prm: Protocol,
     """
     # relaxing to overlaps below tol at s_to (1 + 2.5 tol) leaves none at s_to: no slow
     # tail of the minimisation towards zero overlap is needed
-    s_to = s_to * (1.0 + 2.5 * prm.tol_end)
-    s_from = min(s_from, s_to)
+    s_to = s_to * (1.0 + END_MARGIN * prm.tol_end)
+    s_from = s_to if s_from >= s_to / (1.0 + END_MARGIN * prm.tol_end) else s_from
     s = s_from
     s_ok = None
     snap = None
@@ -331,15 +356,18 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
     mean relative overlap and minimise again, until the largest relative overlap of the
     balanced state is below ``prm.jam_goal``. A step that does not balance within
     ``prm.jam_stage_iter`` iterations is taken as it is (the overlap-free scale below is
-    exact for any centres). The engine then holds the centres at the largest
+    exact for any centres); the last state is balanced again to ``prm.jam_ratio_last``.
+    The engine then holds the centres at the largest
     overlap-free scale ``s (1 - max overlap)`` of the last balanced state (O'Hern et al.
     2003, Sec. II: the jamming point is where the energy of the minimum vanishes).
     """
     s = s_from
     best = None
     first = True
+    last = False
     while True:
-        ratio = prm.jam_ratio_first if first else prm.jam_ratio
+        ratio = (prm.jam_ratio_first if first else
+                 prm.jam_ratio_last if last else prm.jam_ratio)
         first = False
         st = eng.minimise(s, prm.tol_final, prm.jam_stage_iter, ratio)
         stages.append(st)
@@ -360,7 +388,10 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
         if progress is not None:
             progress(s_in)
         if worst < prm.jam_goal:
-            break
+            if last or ratio <= prm.jam_ratio_last:
+                break
+            last = True         # balance the last state better, at the same scale
+            continue
         mean_rel = mean / (2.0 * float(np.mean(eng.rs)))
         s *= 1.0 - prm.jam_relax * mean_rel
     s_in, snap = best

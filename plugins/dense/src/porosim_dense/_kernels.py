@@ -37,6 +37,10 @@ JAMMED = 1      # forces balanced while overlaps remain (a jammed, mechanically 
 REBUILD = 2     # some sphere moved by half the skin: rebuild the Verlet list
 MAX_ITER = 3    # iteration budget of the call used up
 
+#: Floating-point licences of the force kernel: reassociation, contraction and
+#: reciprocals, never "no NaN / no inf" (measured: 10^4 spheres at 0.70, 0.56 -> 0.49 ms)
+FAST = {"reassoc", "contract", "arcp", "nsz", "afn"}
+
 # FIRE parameters (Bitzek et al. 2006; Guénolé et al. 2020, Table 1)
 FIRE_NDELAY = 5
 FIRE_FINC = 1.1
@@ -83,14 +87,15 @@ def cell_sort(x, ncell, h):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def _axis_cells(c, n, periodic, out):
-    """The distinct neighbour cells of cell ``c`` along one axis (into ``out``); count."""
-    if periodic and n < 3:
+def _axis_cells(c, n, periodic, out, reach=1):
+    """The distinct cells within ``reach`` of cell ``c`` along one axis, in increasing
+    order of offset (into ``out``, of size ``2 reach + 1`` at least); their count."""
+    if periodic and n < 2 * reach + 1:
         for k in range(n):
             out[k] = k
         return n
     m = 0
-    for d in range(-1, 2):
+    for d in range(-reach, reach + 1):
         k = c + d
         if periodic:
             if k < 0:
@@ -119,96 +124,207 @@ def _delta(xi, xj, L, per, a):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
-    """Half Verlet list: for each ``i`` the ``j > i`` with ``d_ij < rs_i + rs_j + skin``.
+def gather_rows(a, order):
+    """``a[order]`` for a 2-D float array (a copy, C order)."""
+    out = np.empty((order.shape[0], a.shape[1]), a.dtype)
+    for q in range(order.shape[0]):
+        for k in range(a.shape[1]):
+            out[q, k] = a[order[q], k]
+    return out
 
-    ``nbr`` is a preallocated int64 array of some capacity; returns ``(start, m)`` with
-    ``start`` (N + 1,) the CSR offsets, or ``m = -1`` when ``nbr`` is too small (the
-    caller grows it and calls again). Cells must be at least ``2 max(rs) + skin`` wide.
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def wrap_into(x, L, per):
+    """Fold the centres ``x`` into ``[0, L)`` along the periodic axes, in place."""
+    for i in range(x.shape[0]):
+        for a in range(3):
+            if per[a]:
+                v = x[i, a] % L[a]
+                x[i, a] = v if v < L[a] else 0.0
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def _stencil(cx, cy, cz, ncell, per, reach, cstart, ax, ay, az, lo, hi):
+    """Index ranges (into cell-sorted spheres) of the cells within ``reach`` (3,) cells of
+    cell ``(cx, cy, cz)``, runs of cells adjacent in memory merged; their count."""
+    nx = _axis_cells(cx, ncell[0], per[0], ax, reach[0])
+    ny = _axis_cells(cy, ncell[1], per[1], ay, reach[1])
+    nz = _axis_cells(cz, ncell[2], per[2], az, reach[2])
+    k = 0
+    for kz in range(nz):
+        for ky in range(ny):
+            for kx in range(nx):
+                cc = ax[kx] + ncell[0] * (ay[ky] + ncell[1] * az[kz])
+                if k > 0 and hi[k - 1] == cstart[cc]:
+                    hi[k - 1] = cstart[cc + 1]        # adjacent in memory: merge
+                else:
+                    lo[k] = cstart[cc]
+                    hi[k] = cstart[cc + 1]
+                    k += 1
+    return k
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def _build_sorted(x, rs, L, per, ncell, h, cstart, skin, nbr):
+    """:func:`verlet_build` for centres in cell order (``cstart`` the cells' offsets).
+
+    Cells may be narrower than the largest pair's reach: a sphere is *small* when
+    ``2 rs + skin <= min(h)`` (any two small ones within reach are in adjacent cells) and
+    *big* otherwise. A small ``i`` lists the small ``j > i`` of the 27 cells around it (of
+    every run of cells adjacent in memory only the tail ``j > i``); a big ``i`` lists every
+    small ``j`` and every big ``j > i`` within its own, wider stencil. Each pair once.
     """
     n = x.shape[0]
-    cstart, order = cell_sort(x, ncell, h)
     start = np.zeros(n + 1, np.int64)
-    ax = np.empty(3, np.int64)
-    ay = np.empty(3, np.int64)
-    az = np.empty(3, np.int64)
+    hmin = min(h[0], min(h[1], h[2]))
+    big = np.empty(n, np.bool_)
+    rmax = 0.0
+    for i in range(n):
+        big[i] = 2.0 * rs[i] + skin > hmin
+        rmax = max(rmax, rs[i])
+    wide = np.empty(3, np.int64)
+    for a in range(3):
+        wide[a] = int(math.ceil((2.0 * rmax + skin) / h[a]))
+    size = 2 * max(wide[0], max(wide[1], wide[2])) + 1
+    ax = np.empty(max(size, 3), np.int64)
+    ay = np.empty(max(size, 3), np.int64)
+    az = np.empty(max(size, 3), np.int64)
+    one = np.ones(3, np.int64)
+    lo27 = np.empty(27, np.int64)
+    hi27 = np.empty(27, np.int64)
+    low = np.empty(size**3, np.int64)
+    hiw = np.empty(size**3, np.int64)
     cap = nbr.shape[0]
     m = 0
     Lx, Ly, Lz = L[0], L[1], L[2]
     hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
     px, py, pz = per[0], per[1], per[2]
-    for i in range(n):
-        start[i] = m
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        ri = rs[i]
-        cx = _cell_of(x[i, 0], ncell[0], h[0])
-        cy = _cell_of(x[i, 1], ncell[1], h[1])
-        cz = _cell_of(x[i, 2], ncell[2], h[2])
-        nx = _axis_cells(cx, ncell[0], per[0], ax)
-        ny = _axis_cells(cy, ncell[1], per[1], ay)
-        nz = _axis_cells(cz, ncell[2], per[2], az)
-        for kz in range(nz):
-            for ky in range(ny):
-                for kx in range(nx):
-                    c = ax[kx] + ncell[0] * (ay[ky] + ncell[1] * az[kz])
-                    for q in range(cstart[c], cstart[c + 1]):
-                        j = order[q]
-                        if j <= i:
-                            continue
-                        dx = x[j, 0] - xi0
-                        dy = x[j, 1] - xi1
-                        dz = x[j, 2] - xi2
-                        if px:
-                            if dx > hx:
-                                dx -= Lx
-                            elif dx < -hx:
-                                dx += Lx
-                        if py:
-                            if dy > hy:
-                                dy -= Ly
-                            elif dy < -hy:
-                                dy += Ly
-                        if pz:
-                            if dz > hz:
-                                dz -= Lz
-                            elif dz < -hz:
-                                dz += Lz
-                        cut = ri + rs[j] + skin
-                        if dx * dx + dy * dy + dz * dz < cut * cut:
-                            if m >= cap:
-                                start[n] = m
-                                return start, -1
-                            nbr[m] = j
-                            m += 1
+    for cz in range(ncell[2]):
+        for cy in range(ncell[1]):
+            for cx in range(ncell[0]):
+                c = cx + ncell[0] * (cy + ncell[1] * cz)
+                if cstart[c] == cstart[c + 1]:
+                    continue
+                k27 = _stencil(cx, cy, cz, ncell, per, one, cstart, ax, ay, az, lo27, hi27)
+                kw = -1
+                for i in range(cstart[c], cstart[c + 1]):
+                    start[i] = m
+                    xi0 = x[i, 0]
+                    xi1 = x[i, 1]
+                    xi2 = x[i, 2]
+                    ri = rs[i] + skin
+                    bi = big[i]
+                    if bi and kw < 0:
+                        kw = _stencil(cx, cy, cz, ncell, per, wide, cstart, ax, ay, az,
+                                      low, hiw)
+                    nk = kw if bi else k27
+                    for t in range(nk):
+                        a0 = low[t] if bi else lo27[t]
+                        a1 = hiw[t] if bi else hi27[t]
+                        if not bi and a0 <= i:
+                            a0 = i + 1
+                        for j in range(a0, a1):
+                            if big[j] and (not bi or j <= i):
+                                continue        # listed by the big one (the lower of two)
+                            dx = x[j, 0] - xi0
+                            dy = x[j, 1] - xi1
+                            dz = x[j, 2] - xi2
+                            if px:
+                                if dx > hx:
+                                    dx -= Lx
+                                elif dx < -hx:
+                                    dx += Lx
+                            if py:
+                                if dy > hy:
+                                    dy -= Ly
+                                elif dy < -hy:
+                                    dy += Ly
+                            if pz:
+                                if dz > hz:
+                                    dz -= Lz
+                                elif dz < -hz:
+                                    dz += Lz
+                            cut = ri + rs[j]
+                            if dx * dx + dy * dy + dz * dz < cut * cut:
+                                if m >= cap:
+                                    start[n] = m
+                                    return start, -1
+                                nbr[m] = j
+                                m += 1
     start[n] = m
     return start, m
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def forces(x, rs, start, nbr, cell, planes, F, stats):
+def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
+    """Half Verlet list: every pair with ``d_ij < rs_i + rs_j + skin`` once, listed with
+    one of its two spheres (CSR: the partners of ``i`` are ``nbr[start[i]:start[i+1]]``).
+
+    ``nbr`` is a preallocated int64 array of some capacity; returns ``(start, m)`` with
+    ``start`` (N + 1,) the CSR offsets, or ``m = -1`` when ``nbr`` is too small (the
+    caller grows it and calls again). Cells ``h`` (3,) of any width (a small sphere's
+    pairs are found in the 27 cells around it, a big one's in a wider stencil, see
+    :func:`_build_sorted`). Centres not in cell order are sorted into a copy first (the
+    driver keeps them sorted).
+    """
+    n = x.shape[0]
+    cstart, order = cell_sort(x, ncell, h)
+    ordered = True
+    for q in range(n):
+        if order[q] != q:
+            ordered = False
+            break
+    if ordered:
+        return _build_sorted(x, rs, L, per, ncell, h, cstart, skin, nbr)
+    xs = gather_rows(x, order)
+    rsort = np.empty(n)
+    for q in range(n):
+        rsort[q] = rs[order[q]]
+    start_s, m = _build_sorted(xs, rsort, L, per, ncell, h, cstart, skin, nbr)
+    if m < 0:
+        return start_s, m
+    # back to the original numbering: sphere order[q]'s partners are the sorted segment q
+    start = np.zeros(n + 1, np.int64)
+    for q in range(n):
+        start[order[q] + 1] = start_s[q + 1] - start_s[q]
+    for i in range(n):
+        start[i + 1] += start[i]
+    out = np.empty(m, np.int64)
+    for q in range(n):
+        o = start[order[q]]
+        for t in range(start_s[q], start_s[q + 1]):
+            out[o] = order[nbr[t]]
+            o += 1
+    nbr[:m] = out
+    return start, m
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False, fastmath=FAST)
+def forces(x, v, rs, start, nbr, cell, planes, F, stats):
     """Harmonic soft-sphere forces into ``F`` (N, 3) (overwritten).
 
     ``cell`` is a :data:`Cell`, ``planes`` :data:`Planes` (``idx, g0, normal, x0``:
     ``bidx, bg0, bn, bx0`` below). ``wall[a]`` puts plane walls at 0 and ``L[a]`` on axis ``a``. A generic boundary is
     given by its tangent planes near the spheres ``bidx``: the signed distance of sphere
     ``bidx[k]`` is taken as ``bg0[k] + bn[k] . (x - bx0[k])`` (its value and unit
-    gradient at ``bx0[k]``; the driver refreshes them). ``stats`` (5,) gets
+    gradient at ``bx0[k]``; the driver refreshes them). ``stats`` (6,) gets
     ``U`` (energy), the largest relative overlap (pair depth / (rs_i + rs_j), wall depth /
-    rs_i), the sum of squared contact forces, the number of contacts and the sum of
-    squared net forces.
+    rs_i), the sum of squared contact forces, the number of contacts, the sum of
+    squared net forces and FIRE's power ``P = F . v`` with the velocities ``v``.
     """
     L, per, wall = cell
     bidx, bg0, bn, bx0 = planes
     n = x.shape[0]
     U = 0.0
+    Uw = 0.0
     worst = 0.0
-    fc2 = 0.0
     nc = 0
+    f2 = 0.0
+    P = 0.0
     Lx, Ly, Lz = L[0], L[1], L[2]
     hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
     px, py, pz = per[0], per[1], per[2]
+    walls = wall[0] or wall[1] or wall[2]
     F[:, :] = 0.0
     for i in range(n):
         xi0 = x[i, 0]
@@ -238,55 +354,56 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
                     dz -= Lz
                 elif dz < -hz:
                     dz += Lz
+            # branch-free on contact / no contact (about half the listed pairs touch: a
+            # branch would be mispredicted often); zero force for pairs that do not touch
             sig = ri + rs[j]
             d2 = dx * dx + dy * dy + dz * dz
-            if d2 < sig * sig:
-                d = math.sqrt(d2)
-                dep = sig - d
-                U += 0.5 * dep * dep
-                nc += 1
-                if dep > worst * sig:
-                    worst = dep / sig
-                if d > 0.0:
-                    f = dep / d
-                    ex = f * dx
-                    ey = f * dy
-                    ez = f * dz
-                else:   # coincident centres: push apart along x, deterministically
-                    ex = dep
-                    ey = 0.0
-                    ez = 0.0
-                fx -= ex
-                fy -= ey
-                fz -= ez
-                F[j, 0] += ex
-                F[j, 1] += ey
-                F[j, 2] += ez
-        F[i, 0] += fx
-        F[i, 1] += fy
-        F[i, 2] += fz
-    fc2 = 2.0 * U
-    if wall[0] or wall[1] or wall[2]:
-        for i in range(n):
-            ri = rs[i]
+            d = math.sqrt(d2)
+            dep = max(sig - d, 0.0)
+            U += 0.5 * dep * dep
+            nc += dep > 0.0
+            worst = max(worst, dep / sig)
+            f = dep / max(d, 1e-300)
+            ex = f * dx
+            ey = f * dy
+            ez = f * dz
+            # coincident centres: push apart along x, deterministically (a select, no branch)
+            ex = dep if d2 == 0.0 else ex
+            fx -= ex
+            fy -= ey
+            fz -= ez
+            F[j, 0] += ex
+            F[j, 1] += ey
+            F[j, 2] += ez
+        if walls:
             for a in range(3):
                 if wall[a]:
+                    fa = 0.0
                     dep = ri - x[i, a]
                     if dep > 0.0:
-                        U += 0.5 * dep * dep
-                        F[i, a] += dep
-                        fc2 += dep * dep
+                        Uw += 0.5 * dep * dep
+                        fa += dep
                         nc += 1
                         if dep > worst * ri:
                             worst = dep / ri
                     dep = ri - (L[a] - x[i, a])
                     if dep > 0.0:
-                        U += 0.5 * dep * dep
-                        F[i, a] -= dep
-                        fc2 += dep * dep
+                        Uw += 0.5 * dep * dep
+                        fa -= dep
                         nc += 1
                         if dep > worst * ri:
                             worst = dep / ri
+                    if a == 0:
+                        fx += fa
+                    elif a == 1:
+                        fy += fa
+                    else:
+                        fz += fa
+        F[i, 0] += fx
+        F[i, 1] += fy
+        F[i, 2] += fz
+    fc2 = 2.0 * U + 2.0 * Uw
+    U += Uw
     for k in range(bidx.shape[0]):
         i = bidx[k]
         g = bg0[k]
@@ -305,10 +422,12 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
     stats[1] = worst
     stats[2] = fc2
     stats[3] = nc
-    f2 = 0.0
+    # (a big sphere's list holds partners of lower index too: F[i] is final only here)
     for i in range(n):
         f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
+        P += F[i, 0] * v[i, 0] + F[i, 1] * v[i, 1] + F[i, 2] * v[i, 2]
     stats[4] = f2
+    stats[5] = P
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
@@ -316,14 +435,26 @@ def fire_step(x, v, F, inv_m, fire, fire_n, dt_max):
     """One FIRE 2.0 step (Guénolé et al. 2020, Algorithm 2) with forces ``F`` at ``x``.
 
     ``fire`` (2,) holds ``dt, alpha`` and ``fire_n`` (1,) the count of steps since the
-    power ``P = F . v`` was last negative; all three are updated in place.
+    power ``P = F . v`` was last negative; all three are updated in place. (The relaxation
+    loop calls :func:`fire_move` with ``P`` and ``|F|^2`` from :func:`forces`.)
     """
+    P = 0.0
+    f2 = 0.0
+    for i in range(x.shape[0]):
+        for a in range(3):
+            P += F[i, a] * v[i, a]
+            f2 += F[i, a] * F[i, a]
+    fire_move(x, v, F, inv_m, fire, fire_n, dt_max, P, f2, x.copy(),
+              np.ones(3), np.zeros(3, np.bool_))
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def fire_move(x, v, F, inv_m, fire, fire_n, dt_max, P, f2, xref, L, per):
+    """:func:`fire_step` given the power ``P`` and ``f2 = |F|^2``; returns the largest
+    squared displacement (minimum image) of the new ``x`` since ``xref``."""
     n = x.shape[0]
     dt = fire[0]
     alpha = fire[1]
-    P = 0.0
-    for i in range(n):
-        P += F[i, 0] * v[i, 0] + F[i, 1] * v[i, 1] + F[i, 2] * v[i, 2]
     if P > 0.0:
         fire_n[0] += 1
         if fire_n[0] > FIRE_NDELAY:
@@ -333,55 +464,33 @@ def fire_step(x, v, F, inv_m, fire, fire_n, dt_max):
         fire_n[0] = 0
         dt *= FIRE_FDEC
         alpha = FIRE_ALPHA0
-        for i in range(n):      # correction of the overshoot: half a step back
-            for a in range(3):
-                x[i, a] -= 0.5 * dt * v[i, a]
-                v[i, a] = 0.0
+    back = P <= 0.0
     v2 = 0.0
-    f2 = 0.0
     for i in range(n):
         for a in range(3):
+            if back:            # correction of the overshoot: half a step back
+                x[i, a] -= 0.5 * dt * v[i, a]
+                v[i, a] = 0.0
             v[i, a] += dt * F[i, a] * inv_m[i]
             v2 += v[i, a] * v[i, a]
-            f2 += F[i, a] * F[i, a]
     mix = alpha * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
+    worst = 0.0
     for i in range(n):
+        d2 = 0.0
         for a in range(3):
             v[i, a] = (1.0 - alpha) * v[i, a] + mix * F[i, a]
             x[i, a] += dt * v[i, a]
+            d = x[i, a] - xref[i, a]
+            if per[a]:
+                if d > 0.5 * L[a]:
+                    d -= L[a]
+                elif d < -0.5 * L[a]:
+                    d += L[a]
+            d2 += d * d
+        if d2 > worst:
+            worst = d2
     fire[0] = dt
     fire[1] = alpha
-
-
-@nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def max_disp2(x, xref, L, per):
-    """Largest squared displacement (minimum image) since ``xref``."""
-    worst = 0.0
-    Lx, Ly, Lz = L[0], L[1], L[2]
-    hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
-    px, py, pz = per[0], per[1], per[2]
-    for i in range(x.shape[0]):
-        dx = x[i, 0] - xref[i, 0]
-        dy = x[i, 1] - xref[i, 1]
-        dz = x[i, 2] - xref[i, 2]
-        if px:
-            if dx > hx:
-                dx -= Lx
-            elif dx < -hx:
-                dx += Lx
-        if py:
-            if dy > hy:
-                dy -= Ly
-            elif dy < -hy:
-                dy += Ly
-        if pz:
-            if dz > hz:
-                dz -= Lz
-            elif dz < -hz:
-                dz += Lz
-        s = dx * dx + dy * dy + dz * dz
-        if s > worst:
-            worst = s
     return worst
 
 
@@ -402,14 +511,14 @@ def relax(motion, rs, verlet, cell, planes, fire, max_iter, tol, jam_ratio, stat
     fire_state, fire_n, dt_max = fire
     n = x.shape[0]
     for it in range(max_iter + 1):
-        forces(x, rs, start, nbr, cell, planes, F, stats)
+        forces(x, v, rs, start, nbr, cell, planes, F, stats)
         if stats[1] < tol:
             return CONVERGED, it
         if stats[3] > 0 and stats[4] / n < jam_ratio * jam_ratio * stats[2] / stats[3]:
             return JAMMED, it
         if it == max_iter:
             break
-        fire_step(x, v, F, inv_m, fire_state, fire_n, dt_max)
-        if max_disp2(x, xref, L, per) > budget2:
+        if fire_move(x, v, F, inv_m, fire_state, fire_n, dt_max, stats[5], stats[4],
+                     xref, L, per) > budget2:
             return REBUILD, it + 1
     return MAX_ITER, max_iter

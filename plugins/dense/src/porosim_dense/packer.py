@@ -13,7 +13,7 @@ from porosim.validate import check_bool, check_fraction, check_int, check_positi
 
 from . import _driver as D
 from . import _kernels as K
-from ._fit import draw_radii, inradius, jamming_estimate
+from ._fit import draw_radii, inradius, quench_jamming_estimate
 
 #: Relative overlap tolerance of the returned bed (pairs: of the radii sum; walls: of r).
 OVERLAP_LIMIT = 1e-6
@@ -23,6 +23,14 @@ FRACTION_TOLERANCE = 0.002
 MAX_ROUNDS = 8
 #: Compression (relative, in volume fraction) that re-jams a bed after a removal.
 REJAM_COMPRESSION = 0.01
+#: Jammed beds (volume_fraction=None) draw radii for this much below where the quench is
+#: expected to jam (``quench_jamming_estimate``, good to about 0.0015): the bed then jams
+#: at s >= 1 at once and needs no removal round, which jams lower (the rigid backbone of
+#: the jammed bed keeps the holes: measured, removing 0.2-1.4 % of the spheres at random
+#: and jamming again lost 0.0011-0.0017).
+DRAW_BELOW = 0.002
+#: Volume fraction of the quench from random centres that jams a bed from above.
+QUENCH_FRACTION = 0.75
 #: Extra volume (relative) removed when un-jamming, so that the next jam is at s >= 1.
 UNJAM_MARGIN = 1e-3
 
@@ -40,18 +48,31 @@ class DensePacker(porosim.Packer):
 
     (``g`` the domain's signed distance, planes for a domain that fills its bounds) with
     FIRE (Bitzek et al. 2006, Phys. Rev. Lett. 97, 170201; FIRE 2.0, Guénolé et al. 2020,
-    Comput. Mater. Sci. 175, 109584). Dense targets are reached by growth: every radius is
+    Comput. Mater. Sci. 175, 109584). A target up to 0.62 is one minimisation at the
+    target from the random centres, at radii inflated by ``1 + 1.25 tau`` until no overlap
+    exceeds ``tau = 2e-4`` (then none is left at the drawn radii, without the minimiser's
+    slow tail towards zero energy). Denser targets are reached by growth: every radius is
     scaled by a common factor ``s``, relaxed at ``s`` from a random start at a fraction of
-    at most 0.5, and ``s`` grows by steps of ``growth_step`` in volume fraction; a step
-    after which the overlaps do not relax (the forces balance with overlaps left: jammed)
-    is undone and halved (the jamming protocol of O'Hern et al. 2003, Sec. II). Reaching
-    ``s = 1`` relaxed is success. Spheres are never moved out of the domain.
+    0.5, and ``s`` grows by steps of ``growth_step`` in volume fraction; a step after which
+    the overlaps do not relax (the forces balance with overlaps left: jammed) is undone
+    and halved (O'Hern et al. 2003, Sec. II). Reaching ``s = 1`` relaxed is success; a
+    target the growth misses is jammed as below and met if that jams at ``s >= 1``.
+    Spheres are never moved out of the domain.
 
-    With ``volume_fraction=None`` the bed is as dense as it jams: the packer draws radii
-    for a little more than the jamming fraction (Desmond & Weeks 2014, Phys. Rev. E 90,
-    022204, eq. 5, from the radii's polydispersity and skewness), grows until jammed at
-    some ``s_J``, and while ``s_J < 1`` removes spheres picked at random (so the radii
-    that stay are still draws from the law) until their volume fits, and grows again.
+    With ``volume_fraction=None`` the bed is as dense as it jams: the centres are quenched
+    deep, relaxed at ``s`` where the spheres fill ``quench_fraction`` (0.75, above the
+    jamming fraction of most laws: the minimum has balanced forces and overlaps; if the
+    radii drawn fill more, they are quenched at that), then decompressed
+    (``s`` lowered by 0.8 of the mean relative overlap and relaxed again) until the
+    balanced overlaps are below 3e-4; the largest overlap-free scale ``s_J`` is where the
+    bed jams. The deeper the quench, the denser the jam (measured, N = 10^4
+    monodisperse: 0.636 quenched at the jamming estimate, 0.6423 at 0.70, 0.6435 at 0.75;
+    crystal-like spheres stay below 1 %, ten Wolde q6 criterion). Radii are drawn for a
+    little less than where that quench jams (Desmond & Weeks 2014, Phys. Rev. E 90,
+    022204, eq. 5, plus the offset measured for this protocol, see
+    ``_fit.quench_jamming_estimate``), so that ``s_J >= 1`` at once; when ``s_J < 1``,
+    spheres picked at random (so the radii that stay are still draws from the law) are
+    removed until their volume fits, and the bed is jammed again.
 
     Parameters
     ----------
@@ -64,6 +85,9 @@ class DensePacker(porosim.Packer):
         and costs more).
     max_stage_iterations : int >= 100
         FIRE iterations at one scale after which the state counts as jammed.
+    quench_fraction : float in (0, 1)
+        Volume fraction of the deep quench that jams a bed from above (a larger one jams
+        denser; the radii drawn for ``None`` assume 0.75).
     contact_tolerance : float >= 0, optional
         Gap (m) below which two spheres touch in ``Packing.contacts()``; by default the
         gap that the bed's contacts have at the drawn radii (see Notes).
@@ -105,6 +129,7 @@ class DensePacker(porosim.Packer):
 
     def __init__(self, *, volume_fraction: float | None = None, growth_step: float = 0.02,
                  jamming_resolution: float = 2e-4, max_stage_iterations: int = 5_000,
+                 quench_fraction: float = QUENCH_FRACTION,
                  contact_tolerance: float | None = None, allow_partial: bool = False) -> None:
         self.volume_fraction = (None if volume_fraction is None else
                                 check_fraction("volume_fraction", volume_fraction))
@@ -116,6 +141,7 @@ class DensePacker(porosim.Packer):
                                   check_positive("contact_tolerance", contact_tolerance,
                                                  allow_zero=True))
         self.allow_partial = check_bool("allow_partial", allow_partial)
+        self.quench_fraction = check_fraction("quench_fraction", quench_fraction)
 
     # --- the packing ----------------------------------------------------------------
     def _pack(self, domain, radii, rng, progress):
@@ -135,7 +161,7 @@ class DensePacker(porosim.Packer):
                 f"domain={domain!r} is smaller than one sphere: the largest sphere it holds "
                 f"has radius {r_in:.4g} m, and the law {radii!r} draws radii >= {r_low:.4g} m")
         target = self.volume_fraction
-        phi_draw = target if target is not None else jamming_estimate(radii, rng) + 0.01
+        phi_draw = target if target is not None else quench_jamming_estimate(radii) - DRAW_BELOW
         r = draw_radii(radii, rng, phi_draw * V)
         big = r > r_in
         if big.any():
@@ -183,7 +209,8 @@ class DensePacker(porosim.Packer):
         eps = 5.0 * prm.tol_final
         try:
             if target is None:
-                s_jam, s_press, removed = self._jam(eng, prm, stages, report, eps, rng)
+                s_q = max(1.0 + eps, (self.quench_fraction / phi_drawn) ** (1.0 / 3.0))
+                s_jam, s_press, removed = self._jam(eng, prm, stages, report, eps, rng, s_q)
             else:
                 s_jam, s_press, removed = self._target(eng, prm, stages, report, eps, rng,
                                                        target, phi_drawn, V / unit**3)
@@ -197,12 +224,13 @@ class DensePacker(porosim.Packer):
         order = np.argsort(eng.ids, kind="stable")
         positions, out_r = positions[order], out_r[order]
         packing = porosim.Packing(positions=positions, radii=out_r, domain=domain)
-        worst = self._check(packing)
         reached = float(np.sum(4.0 / 3.0 * math.pi * out_r**3)) / V
         tol = ((s_rel * (1.0 + 2.0 * prm.tol_final) - 1.0) * 2.0 * float(out_r.max())
                if self.contact_tolerance is None else self.contact_tolerance)
         tol = max(tol, 1e-9 * unit)
-        coord, rattlers = _coordination(packing, tol, planes)
+        pairs = packing.contact_pairs(tol)      # one search for the check and the contacts
+        worst = self._check(packing, pairs)
+        coord, rattlers = _coordination(packing, pairs, tol, planes)
         target_reached = (target is None) or abs(reached - target) <= FRACTION_TOLERANCE
         packing.info.update({
             "volume_fraction_target": target,
@@ -243,13 +271,18 @@ class DensePacker(porosim.Packer):
     def _target(self, eng, prm, stages, report, eps, rng, target, phi_drawn, volume):
         """Grow from a random start to the drawn radii; returns (jamming scale or None,
         scale relaxed at, removed)."""
-        s_from = min(1.0 + eps, (prm.phi_start / phi_drawn) ** (1.0 / 3.0))
+        # sub-jamming targets: one quench at the target from the random centres
+        s_from = (1.0 + eps if phi_drawn <= prm.phi_quench else
+                  min(1.0 + eps, (prm.phi_start / phi_drawn) ** (1.0 / 3.0)))
         res = D.grow(eng, s_from, 1.0 + eps, prm, stages, report)
         if res.ok:
             return None, 1.0 + eps, 0
-        # jammed on the way up: jam from above, as volume_fraction=None does
-        jr = D.jam(eng, (1.0 + eps) * (1.0 + prm.over_compression) ** (1 / 3), prm, stages,
-                   report)
+        # jammed on the way up: jam from above after a deep quench, as volume_fraction=None
+        # does (a bed of 1000 spheres with walls jams at 0.5883 from 1 % above, at 0.5935
+        # from 0.70)
+        s_deep = max((1.0 + eps) * (1.0 + prm.over_compression) ** (1 / 3),
+                     (self.quench_fraction / phi_drawn) ** (1.0 / 3.0))
+        jr = D.jam(eng, s_deep, prm, stages, report)
         if jr.scale >= 1.0 + eps:
             return None, jr.pressure_scale, 0
         reached = eng.volume(jr.scale) / volume
@@ -306,14 +339,15 @@ class DensePacker(porosim.Packer):
         return 1.0 + eps
 
     @staticmethod
-    def _check(packing) -> float:
-        """Exact final check: inside the domain, pair overlaps <= OVERLAP_LIMIT."""
+    def _check(packing, pairs) -> float:
+        """Exact final check: inside the domain, pair overlaps <= OVERLAP_LIMIT (``pairs``:
+        ``contact_pairs`` of some tolerance >= 0)."""
         inside = packing.domain.contains(packing.positions, packing.radii)
         if not np.all(inside):
             raise PackingError(f"dense left {int((~inside).sum())} spheres outside the domain "
                                "(a bug: please report it)")
-        i, j, gap = packing.contact_pairs(0.0)
-        if len(gap) == 0:
+        i, j, gap = pairs
+        if not np.any(gap < 0.0):
             return 0.0
         rel = -gap / (packing.radii[i] + packing.radii[j])
         worst = max(0.0, float(rel.max()))
@@ -337,13 +371,14 @@ def _check_step(name: str, value, high: float) -> float:
     return x
 
 
-def _coordination(packing, tol: float, planes: bool) -> tuple[float, int]:
-    """Mean contacts (spheres and walls within ``tol``) of the non-rattlers, and the
-    number of rattlers (fewer than 4 contacts, removed recursively)."""
+def _coordination(packing, pairs, tol: float, planes: bool) -> tuple[float, int]:
+    """Mean contacts (spheres and walls within ``tol``; ``pairs`` the packing's
+    ``contact_pairs(tol)``) of the non-rattlers, and the number of rattlers (fewer than 4
+    contacts, removed recursively)."""
     n = len(packing)
     if n == 0:
         return 0.0, 0
-    i, j, _ = packing.contact_pairs(tol)
+    i, j, _ = pairs
     dom = packing.domain
     pos, rad = packing.positions, packing.radii
     walls = np.zeros(n, np.int64)
