@@ -76,10 +76,15 @@ def _wname(q: int) -> str:
     return "WR" if q == 0 else ("WA" if abs(C[q]).sum() == 1 else "WE")
 
 
-def _cell_body(indent: str, load, store, p: str = "") -> list[str]:
-    """Straight-line code for one cell; ``i`` is the padded flat index, ``load(q)`` and
-    ``store(q)`` the literal offsets (from ``i``) where population q is read and written;
-    ``p`` the suffix of the constants' precision."""
+def _at(where, array: str = "f") -> str:
+    """``f[...]`` of an int offset from ``i`` (a literal) or of an index expression (str)."""
+    return f"{array}[{where}]" if isinstance(where, str) else f"{array}[i + {_u(where)}]"
+
+
+def _cell_body(indent: str, load, store, p: str = "", array: str = "f") -> list[str]:
+    """Straight-line code for one cell of ``array``; ``load(q)`` and ``store(q)`` say where
+    population q is read and written: an int is a literal offset from the flat index
+    ``i``, a str an index expression; ``p`` the suffix of the constants' precision."""
     L = []
 
     def a(line):
@@ -88,7 +93,7 @@ def _cell_body(indent: str, load, store, p: str = "") -> list[str]:
         L.append(line)
 
     for q in range(19):
-        a(f"g{q} = f[i + {_u(load(q))}]")
+        a(f"g{q} = {_at(load(q), array)}")
     a("drho = " + " + ".join(f"g{q}" for q in range(19)))
     for d, name in enumerate("xyz"):
         plus = [f"g{q}" for q in range(19) if C[q, d] == 1]
@@ -102,7 +107,7 @@ def _cell_body(indent: str, load, store, p: str = "") -> list[str]:
     a("cp = {ONE} - {H} * wp")
     a("cm = {ONE} - {H} * wm")
     # rest population
-    a(f"f[i + {_u(store(0))}] = g0 - wp * (g0 - {{WR}} * (drho - jj)) - cp * {{WR}} * uF")
+    a(f"{_at(store(0), array)} = g0 - wp * (g0 - {{WR}} * (drho - jj)) - cp * {{WR}} * uF")
     for q, qb in PAIRS:
         cx, cy, cz = C[q]
         w = "{" + _wname(q) + "}"
@@ -126,8 +131,8 @@ def _cell_body(indent: str, load, store, p: str = "") -> list[str]:
         a(f"gm = {{H}} * (g{q} - g{qb})")
         a("rp = wp * (gp - ep) - sp")
         a("rm = wm * (gm - em) - sm")
-        a(f"f[i + {_u(store(q))}] = g{q} - rp - rm")
-        a(f"f[i + {_u(store(qb))}] = g{qb} - rp + rm")
+        a(f"{_at(store(q), array)} = g{q} - rp - rm")
+        a(f"{_at(store(qb), array)} = g{qb} - rp + rm")
     return [indent + line for line in L]
 
 
@@ -187,16 +192,10 @@ def source(nx: int, ny: int, nz: int) -> str:
     return "\n".join(lines) + "\n"
 
 
-def kernel_module(nx: int, ny: int, nz: int):
-    """Import (generating it first if needed) the kernel module for an interior grid."""
-    key = (nx, ny, nz)
-    if key in _loaded:
-        return _loaded[key]
-    text = source(nx, ny, nz)
-    digest = hashlib.sha1(text.encode()).hexdigest()[:10]
+def _import(name: str, text: str):
+    """Write ``text`` as module ``name`` in the cache directory (atomically) and import it."""
     d = cache_dir()
     d.mkdir(parents=True, exist_ok=True)
-    name = f"d3q19_{nx}x{ny}x{nz}_{digest}"
     path = d / f"{name}.py"
     if not path.exists() or path.read_text() != text:
         tmp = path.with_suffix(f".tmp{os.getpid()}")
@@ -206,5 +205,14 @@ def kernel_module(nx: int, ny: int, nz: int):
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod
     spec.loader.exec_module(mod)
-    _loaded[key] = mod
     return mod
+
+
+def kernel_module(nx: int, ny: int, nz: int):
+    """Import (generating it first if needed) the kernel module for an interior grid."""
+    key = (nx, ny, nz)
+    if key not in _loaded:
+        text = source(nx, ny, nz)
+        digest = hashlib.sha1(text.encode()).hexdigest()[:10]
+        _loaded[key] = _import(f"d3q19_{nx}x{ny}x{nz}_{digest}", text)
+    return _loaded[key]

@@ -109,7 +109,7 @@ class FlowProblem:
         self.dtype = np.dtype(precision)
         self.nl = 0.0 if equilibrium == "stokes" else 1.0
         self.threads = int(threads)
-        self.mod = _codegen.kernel_module(nx, ny, nz)
+        self._mod = None
         self.sy = nx + 2
         self.sz = (ny + 2) * self.sy
         self.np_ = (nz + 2) * self.sz
@@ -122,6 +122,13 @@ class FlowProblem:
         self.boundary = boundary
         self._build_links(spheres if boundary != "halfway" else None)
         self.f = None
+
+    @property
+    def mod(self):
+        """The generated dense kernel module of this grid size (imported on first use)."""
+        if self._mod is None:
+            self._mod = _codegen.kernel_module(*self.shape[::-1])
+        return self._mod
 
     # -- geometry -----------------------------------------------------------------------
     def _padded_solid(self):

@@ -1,0 +1,258 @@
+"""Pore-only storage: the lattice Boltzmann run on a list of the fluid cells.
+
+Only fluid cells are stored and updated (list-based LBM with indirect addressing;
+Wittmann, Zeiser, Hager & Wellein 2013, Comput. Math. Appl. 65, 924, and waLBerla's
+list-based kernels).  The cells are numbered in row order (x fastest, then y, then z), so
+the neighbours along x are the next entries and those along y and z a few rows away.
+
+State, per fluid cell (n cells):
+
+* ``f``: the 19 populations, in place with the AA pattern (Bailey, Myre, Walsh, Lilja &
+  Saar 2009, ICPP), in blocks of L cells (8 in float64, 16 in float32: a cache line per
+  population; :func:`slot`) - 152 B in float64, 76 B in float32;
+* ``nbr[c, q - 1]``, q = 1..18: where the odd step reads population q and writes
+  population opp(q) - slot opp(q) of the neighbour c - c_q when that is fluid, else slot q
+  of c itself, which *is* half-way bounce-back (a solid neighbour costs nothing) -
+  18 x 4 B = 72 B (uint32; uint64 above 2^32 / 19 cells).
+
+So 224 B per fluid cell in float64 (148 B in float32), against 160 B per *lattice* cell
+for the dense AA layout: at porosity 0.4 that is 90 B per lattice cell.  Per time step a
+cell moves 2 x 152 B of populations, plus the 72 B table every other step.
+
+Interpolated bounce-back (Bouzidi, CLI) corrects the half-way value in the list after
+each step (:func:`_links`); links with zero weights (half-way, or CLI links without a fluid
+cell behind) are not in the list.  Same numbers as the dense AA kernel (the same
+generated cell code, the same link formula).  Body-force drive only.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import prange
+
+from . import _pore_codegen
+from ._driver import FlowProblem
+from .lattice import C, OPPOSITE, W
+
+_C = C.copy()
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy", boundscheck=False)
+def _store_fix(f, n, lanes, chunk, links):
+    """The store-side link fix of the even step (:mod:`porosim_lbm._pore_codegen`) on a
+    state after an even step without it (the start of every :meth:`PoreProblem.steps`)."""
+    ptr, here, there, lb, lc, tmp = links
+    for ch in prange((n + chunk - 1) // chunk):
+        c0 = ch * chunk
+        base = (c0 // lanes) * 19 * lanes + c0 % lanes
+        for k in range(ptr[ch], ptr[ch + 1]):
+            a = base + (here[k] // chunk) * lanes + here[k] % chunk
+            v1 = f[a]
+            tmp[k] = v1 + lc[k] * (f[base + (there[k] // chunk) * lanes + there[k] % chunk] - v1) \
+                - lb[k] * v1
+        for k in range(ptr[ch], ptr[ch + 1]):
+            f[base + (here[k] // chunk) * lanes + here[k] % chunk] = tmp[k]
+
+
+def slot(q, c, lanes):
+    """Flat index of population q of fluid cell c in blocks of ``lanes`` cells."""
+    return (c // lanes) * (19 * lanes) + q * lanes + c % lanes
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def _monitor(f, n, lanes, fz):
+    """Sums over the fluid cells of j_z, |u_z| and drho after an even step (population q
+    in slot opp(q); j = sum c g - F/2), as :func:`_kernels._monitor`."""
+    sj = 0.0
+    su = 0.0
+    sr = 0.0
+    for i in prange(n):
+        drho = 0.0
+        jz = -0.5 * fz
+        base = (i // lanes) * 19 * lanes + i % lanes
+        for q in range(19):
+            g = f[base + q * lanes]
+            drho += g
+            jz += -1.0 * _C[q, 2] * g
+        sj += jz
+        su += abs(jz / (1.0 + drho))
+        sr += drho
+    return sj, su, sr
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def _moments(f, n, lanes, fx, fy, fz, rho, u):
+    """Density (n,) and velocity (3, n) of every fluid cell after an even step."""
+    for i in prange(n):
+        drho = 0.0
+        jx = -0.5 * fx
+        jy = -0.5 * fy
+        jz = -0.5 * fz
+        base = (i // lanes) * 19 * lanes + i % lanes
+        for q in range(19):
+            g = f[base + q * lanes]
+            drho += g
+            jx += -1.0 * _C[q, 0] * g
+            jy += -1.0 * _C[q, 1] * g
+            jz += -1.0 * _C[q, 2] * g
+        r = 1.0 + drho
+        rho[i] = r
+        u[0, i] = jx / r
+        u[1, i] = jy / r
+        u[2, i] = jz / r
+
+
+def neighbour_table(fluid: np.ndarray, periodic, lanes) -> tuple[np.ndarray, np.ndarray]:
+    """(cells, nbr): flat indices of the fluid cells of ``fluid`` [z, y, x] in row order,
+    and the odd step's table (module docstring), blocked like the populations: entry
+    (q, c) at ``(c // L) 18 L + (q - 1) L + c % L`` is slot(opp(q), j) for the fluid
+    neighbour j at c - c_q, else slot(q, c) (half-way bounce-back; a non-periodic face is
+    a wall)."""
+    nz, ny, nx = fluid.shape
+    cells = np.flatnonzero(fluid)
+    n = cells.size
+    dtype = np.uint32 if 19 * (n + lanes) < 2 ** 32 else np.uint64
+    index = np.full(fluid.size, -1, dtype=np.int64)
+    index[cells] = np.arange(n)
+    z, rem = np.divmod(cells, ny * nx)
+    y, x = np.divmod(rem, nx)
+    own = np.arange(n, dtype=np.int64)
+    nbr = np.zeros(18 * lanes * -(-n // lanes), dtype=dtype)
+    entry = (own // lanes) * (18 * lanes) + own % lanes
+    for q in range(1, 19):
+        j = np.full(n, -1, dtype=np.int64)
+        ok = np.ones(n, dtype=bool)
+        coords = []
+        for v, size, d, per in ((x, nx, 0, periodic[0]), (y, ny, 1, periodic[1]),
+                                (z, nz, 2, periodic[2])):
+            w = v - C[q, d]
+            if per:
+                w = w % size
+            else:
+                ok &= (w >= 0) & (w < size)
+            coords.append(w)
+        flat = (coords[2] * ny + coords[1]) * nx + coords[0]
+        j[ok] = index[flat[ok]]
+        nbr[entry + (q - 1) * lanes] = np.where(j >= 0, slot(int(OPPOSITE[q]), j, lanes), slot(q, own, lanes))
+    return cells, nbr
+
+
+class PoreProblem(FlowProblem):
+    """:class:`~porosim_lbm._driver.FlowProblem` on the fluid-cell list (module docstring).
+
+    Same parameters; ``drive`` must be ``"force"`` and ``streaming`` ``"aa"`` (the only
+    layout of the list).  The dense set-up runs once to find the links and their wall
+    fractions; afterwards only arrays proportional to the pore volume are kept.
+    """
+
+    def __init__(self, solid, periodic=(True, True, True), *, drive="force", streaming="aa",
+                 kernel="pores", **kw):
+        if drive != "force":
+            raise ValueError(f"kernel='pores' supports drive='force' only, got drive={drive!r}: "
+                             "use kernel='dense' for the pressure drive")
+        if streaming != "aa":
+            raise ValueError(f"kernel='pores' streams in place (AA pattern), got "
+                             f"streaming={streaming!r}: use streaming='aa' or 'auto'")
+        super().__init__(solid, periodic, drive=drive, streaming="aa", kernel="dense", **kw)
+        self.kernel = "pores"
+        self.lanes = _pore_codegen.LANES[self.dtype.name]
+        self.cells, self.nbr = neighbour_table(self.fluid, self.periodic, self.lanes)
+        self.n_cells = self.cells.size
+        self.n_slots = 19 * self.lanes * -(-self.n_cells // self.lanes)
+        self._list_links()
+        self.rows = self.fluid_rows = None  # the dense kernel's row tables: not used
+        self.fluid_padded = None
+
+    def _list_links(self):
+        """The interpolated links of the dense set-up (those with a weight), per block of
+        the list: ``(ptr, here, there, b, c, tmp)`` (:mod:`porosim_lbm._pore_codegen`)."""
+        S = _pore_codegen.CHUNK
+        q_ptr, cell, b, c = self.links
+        q = np.repeat(np.arange(19), np.diff(q_ptr))
+        x = np.searchsorted(self.fluid_padded, cell.astype(np.int64) + self.shifts[q])
+        keep = np.flatnonzero((b != 0) | (c != 0))
+        keep = keep[np.lexsort((q[keep], x[keep]))]
+        q, x = q[keep], x[keep]
+        nch = -(-self.n_cells // S)
+        ptr = np.searchsorted(x // S, np.arange(nch + 1)).astype(np.int64)
+        lane = x % S
+        self.list_links = (ptr, (q * S + lane).astype(np.int32),
+                           (OPPOSITE[q] * S + lane).astype(np.int32), b[keep], c[keep],
+                           np.empty(keep.size, dtype=self.dtype))
+        self.links = None
+
+    @property
+    def bytes_per_cell(self) -> float:
+        """Bytes of state per fluid cell: populations, neighbour table and links."""
+        total = self.n_slots * self.dtype.itemsize
+        total += self.nbr.nbytes + sum(a.nbytes for a in self.list_links)
+        return total / max(self.n_cells, 1)
+
+    def initialise(self, force=0.0, start=None):
+        """The forced rest state (or ``start`` = (drho, j)) as after an even step: population q
+        in slot opp(q) (:meth:`FlowProblem.initialise`)."""
+        f = np.zeros(self.n_slots, dtype=self.dtype)
+        at = slot(0, np.arange(self.n_cells), self.lanes)
+        for q in range(19):
+            g = 1.5 * W[q] * C[q, 2] * force
+            if start is not None:
+                drho, j = start
+                fl = self.fluid
+                g = g + W[q] * (drho[fl] + 3.0 * (C[q, 0] * j[0][fl] + C[q, 1] * j[1][fl]
+                                                  + C[q, 2] * j[2][fl]))
+            f[at + int(OPPOSITE[q]) * self.lanes] = g
+        self.f = f
+        self.step_count = 0
+
+    def _step_functions(self):
+        mod = _pore_codegen.module()
+        suffix = ("_f32" if self.dtype == np.float32 else "") + ("" if self.threads > 1 else "_serial")
+        return getattr(mod, "pore_odd" + suffix), getattr(mod, "pore_even" + suffix)
+
+    def steps(self, n, force=0.0, rho_in=1.0, rho_out=1.0):
+        """Advance ``n`` time steps (``n`` even: the AA pattern advances in pairs).  The
+        state in between is as after an even step, without the link fix."""
+        if n % 2:
+            raise ValueError(f"the AA layout advances in pairs of steps, got n={n}")
+        if n == 0:
+            return
+        f, nbr, N, links = self.f, self.nbr, self.n_cells, self.list_links
+        t = self.dtype.type
+        rates = (t(0.0), t(0.0), t(force), t(self.wp), t(self.wm), t(self.nl))
+        odd, even = self._step_functions()
+        _store_fix(f, N, self.lanes, _pore_codegen.CHUNK, links)
+        for k in range(n // 2):
+            odd(f, nbr, N, links, rates)
+            even(f, N, links, rates, k < n // 2 - 1)
+            self.step_count += 2
+
+    @property
+    def offset(self):
+        return 0
+
+    def monitor(self, force=0.0):
+        """(sum j_z, sum |u_z|, sum drho) over fluid cells."""
+        return _monitor(self.f, self.n_cells, self.lanes, force)
+
+    def fields(self, force=0.0):
+        """(rho [z, y, x], u [3, z, y, x]) in lattice units; 1 and 0 in solids."""
+        n = self.n_cells
+        r, v = np.empty(n), np.empty((3, n))
+        _moments(self.f, n, self.lanes, 0.0, 0.0, force, r, v)
+        rho = np.ones(self.fluid.size)
+        u = np.zeros((3, self.fluid.size))
+        rho[self.cells] = r
+        u[:, self.cells] = v
+        return rho.reshape(self.shape), u.reshape((3,) + self.shape)
+
+    def populations(self):
+        """Post-collision deviations g[q, z, y, x] (zero in solids)."""
+        g = np.zeros((19, self.fluid.size), dtype=self.dtype)
+        at = slot(0, np.arange(self.n_cells), self.lanes)
+        for q in range(19):
+            g[q, self.cells] = self.f[at + int(OPPOSITE[q]) * self.lanes]
+        return g.reshape((19,) + self.shape)
+
+    def plane_drho(self, z: int) -> float:
+        raise NotImplementedError("kernel='pores' has no pressure drive")
