@@ -17,7 +17,7 @@ L = 1.0e-3
 COMMON = {"resolution": 16, "tolerance": 1e-6, "max_steps": 4000, "balance": "volume"}
 
 #: name -> (drive, solver options); every boundary scheme with each drive, the three axes,
-#: the sparse kernel, float32, balance by fluid cells and a one-plane slab among 3 ranks
+#: float32, balance by fluid cells and a one-plane slab among 3 ranks
 CASES = {
     "force-cli": ("force", {"boundary": "cli"}),
     "force-bouzidi-x": ("force", {"boundary": "bouzidi", "axis": "x"}),
@@ -25,7 +25,7 @@ CASES = {
     "pressure-cli": ("pressure", {"boundary": "cli"}),
     "pressure-bouzidi-y": ("pressure", {"boundary": "bouzidi", "axis": "y"}),
     "pressure-halfway-x": ("pressure", {"boundary": "halfway", "axis": "x"}),
-    "force-sparse-f32": ("force", {"boundary": "cli", "kernel": "sparse", "precision": "float32"}),
+    "force-f32": ("force", {"boundary": "cli", "precision": "float32"}),
     "pressure-fluid-balance": ("pressure", {"boundary": "cli", "balance": "fluid"}),
     "force-walls-xy": ("walls", {"boundary": "cli"}),
     "pressure-sealed": ("sealed", {"boundary": "cli"}),
@@ -80,7 +80,8 @@ def main(argv):
         return
     if fault == "refusals":  # options a parallel run refuses, before any work
         from porosim.errors import ParameterError
-        for opts in ({"warm_start": True}, {"streaming": "aa"}, {"decomposition": [16, 0]},
+        for opts in ({"warm_start": True}, {"streaming": "aa"}, {"kernel": "pores"},
+                     {"decomposition": [16, 0]},
                      {"decomposition": [3, 3, 10]}):
             try:
                 solve("force-cli", **opts)

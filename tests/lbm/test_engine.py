@@ -9,6 +9,7 @@ import pytest
 
 from porosim_lbm import voxel
 from porosim_lbm._driver import Diverged, FlowProblem, fluid_runs, solve
+from porosim_lbm._pores import PoreProblem
 from porosim_lbm.lattice import C, OPPOSITE, W
 
 from . import naive
@@ -80,29 +81,18 @@ def test_square_duct_against_series():
     assert abs(errs[12, 1.5] - errs[12, 1.0]) < 1e-7
 
 
-def test_engine_matches_numpy_twin_step_by_step():
+@pytest.mark.parametrize("cls", [FlowProblem, PoreProblem])
+def test_engine_matches_numpy_twin_step_by_step(cls):
     rng = np.random.default_rng(3)
     solid = rng.random((6, 5, 4)) < 0.25
     force, tau = 1e-3, 0.9
-    p = FlowProblem(solid, (True, True, True), tau=tau, kernel="sparse")
+    p = cls(solid, (True, True, True), tau=tau)
     p.initialise(force)
-    p.steps(7, force)
-    g = naive.periodic_run(solid, 7, force, tau)
+    p.steps(8, force)
+    g = naive.periodic_run(solid, 8, force, tau)
     fluid = ~solid
     for q in range(19):
         assert np.allclose(interior(p, q)[fluid], g[q][fluid], rtol=1e-12, atol=1e-15)
-
-
-def test_dense_and_sparse_kernels_agree_exactly():
-    rng = np.random.default_rng(4)
-    solid = rng.random((6, 5, 4)) < 0.3
-    out = []
-    for kernel in ("dense", "sparse"):
-        p = FlowProblem(solid, (True, True, True), kernel=kernel)
-        p.initialise(1e-4)
-        p.steps(20, 1e-4)
-        out.append(np.array([interior(p, q)[~solid] for q in range(19)]))
-    assert np.array_equal(out[0], out[1])
 
 
 def test_mass_conserved_and_linear_in_force():
@@ -165,15 +155,14 @@ def test_fluid_runs():
 
 
 @pytest.mark.parametrize("periodic", [(True, True, True), (False, True, True)])
-@pytest.mark.parametrize("kernel", ["dense", "sparse"])
-def test_aa_in_place_equals_two_lattices(periodic, kernel):
+def test_aa_in_place_equals_two_lattices(periodic):
     # The AA layout (one lattice, in place, ghost fill and fold, links in two phases)
     # must give the two-lattice numbers: interpolated links on a sphere, walls on x.
     centre, r = np.array([2.7, 2.4, 3.2]), 1.9
     solid = naive.voxelise([centre], [r], (6, 5, 4), periodic)
     out = []
     for streaming in ("two", "aa"):
-        p = FlowProblem(solid, periodic, kernel=kernel, boundary="cli", spheres=([centre], [r]),
+        p = FlowProblem(solid, periodic, boundary="cli", spheres=([centre], [r]),
                         streaming=streaming, tau=0.8)
         p.initialise(1e-4)
         p.steps(12, 1e-4)

@@ -127,6 +127,7 @@ def test_parallel_run_refuses_what_it_cannot_do(tmp_path):
     assert run.returncode == 0, run.stderr[-4000:]
     assert "warm_start=True is invalid with MPI (2 ranks)" in run.stdout
     assert "streaming='aa' is invalid with MPI (2 ranks)" in run.stdout
+    assert "kernel='pores' is invalid with MPI (2 ranks)" in run.stdout
     assert "slab 1 has 0 planes, thinner than the halo" in run.stdout
     assert "3 slabs for 2 MPI ranks" in run.stdout
 

@@ -32,8 +32,8 @@ BGK is TRT with omega_plus == omega_minus.
 
 Which cells: rows ``r = z * ny + y`` (interior coordinates) hold runs ``[x0[k], x1[k])`` of
 padded x indices, ``k`` in ``row_ptr[r]:row_ptr[r + 1]``.  The dense kernel has one run
-per row covering it all; the pore-only variant lists aligned chunks that hold fluid, so
-solid stretches are skipped (the inner loop stays contiguous and vectorised).
+per row covering it all (an MPI slab splits them into edge and inner planes).  The
+pore-only kernels, on a list of the fluid cells, are :mod:`porosim_lbm._pore_codegen`.
 """
 
 from __future__ import annotations

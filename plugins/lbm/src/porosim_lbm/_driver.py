@@ -31,20 +31,9 @@ class Diverged(RuntimeError):
     """The populations became non-finite (raised as porosim's ConvergenceError upstream)."""
 
 
-def fluid_runs(fluid: np.ndarray, chunk: int = 1):
-    """Runs of fluid cells per row: ``row_ptr`` (nz*ny + 1,), ``x0``, ``x1`` in padded x.
-
-    With ``chunk > 1`` each row is cut into aligned chunks of that many cells and a chunk
-    is kept whole when any of its cells is fluid: the runs are then multiples of the
-    vector width, so the vectorised loop never falls into its scalar remainder (computing
-    a few solid cells is harmless: nothing reads them).
-    """
+def fluid_runs(fluid: np.ndarray):
+    """Runs of fluid cells per row: ``row_ptr`` (nz*ny + 1,), ``x0``, ``x1`` in padded x."""
     nz, ny, nx = fluid.shape
-    if chunk > 1:
-        m = -(-nx // chunk) * chunk
-        padded = np.zeros((nz, ny, m), dtype=bool)
-        padded[..., :nx] = fluid
-        fluid = np.repeat(padded.reshape(nz, ny, m // chunk, chunk).any(-1), chunk, axis=-1)[..., :nx]
     rows = fluid.reshape(nz * ny, nx)
     pad = np.zeros((nz * ny, nx + 2), dtype=np.int8)
     pad[:, 1:-1] = rows
@@ -74,7 +63,8 @@ class FlowProblem:
     collision, tau, magic : the relaxation (see :func:`porosim_lbm.lattice.omegas`)
     precision : "float64" | "float32"
     equilibrium : "stokes" (linear, exactly linear in the drive) | "navier-stokes"
-    kernel : "dense" (every cell) | "sparse" (aligned row chunks holding fluid; same numbers)
+    kernel : "dense" (every cell of the box; the pore-only list is
+        :class:`porosim_lbm._pores.PoreProblem`)
     streaming : "two" (two lattices, pull) | "aa" (one lattice in place, AA pattern: half
         the memory, two thirds of the traffic; body-force drive only; same numbers)
     spheres : None or (centres (N, 3), radii (N,)) in cells (internal axes), for the
@@ -113,11 +103,11 @@ class FlowProblem:
         self.sy = nx + 2
         self.sz = (ny + 2) * self.sy
         self.np_ = (nz + 2) * self.sz
+        if kernel != "dense":
+            raise ValueError(f"FlowProblem runs kernel='dense' only, got kernel={kernel!r} "
+                             "(kernel='pores' is porosim_lbm._pores.PoreProblem)")
         self.fluid_rows = fluid_runs(self.fluid)
-        if kernel == "sparse":  # vector width: 4 doubles or 8 floats (256-bit)
-            self.rows = fluid_runs(self.fluid, chunk=4 if self.dtype.itemsize == 8 else 8)
-        else:
-            self.rows = dense_runs(nx, ny, nz)
+        self.rows = dense_runs(nx, ny, nz)
         self.kernel = kernel
         self.boundary = boundary
         self._build_links(spheres if boundary != "halfway" else None)

@@ -43,26 +43,63 @@ from .lattice import OPPOSITE
 LANES = {"float64": int(os.environ.get("POROSIM_PORE_LANES", 4096)), "float32": int(os.environ.get("POROSIM_PORE_LANES", 4096)) * 2}
 #: Cells per chunk of work (one prange item; the odd step's buffer is 19 chunk cells).
 CHUNK = int(os.environ.get("POROSIM_PORE_CHUNK", 128))
+#: Slot strides are padded by one cache line (64 B): with power-of-two strides the 38
+#: streams of a cell fall on the same cache set and 4 KB alias (measured: 2x slower).
+PAD = {"float64": 8, "float32": 16}
+NBR_PAD = 16
 
 
-def _fix(indent: str, at: str, post_i: str, post_q: str) -> list[str]:
-    """Store-side link fix on ``at`` (an array expression of a block-local index): P from
-    f*_i (at ``post_i``, where P goes) and f*_q (at ``post_q``)."""
+def stride(dtype: str) -> int:
+    """Distance between population q and q + 1 of a cell (cells)."""
+    return LANES[dtype] + PAD[dtype]
+
+
+def nbr_stride(dtype: str) -> int:
+    """Distance between the neighbour entries q and q + 1 of a cell."""
+    return LANES[dtype] + NBR_PAD
+
+
+def _decode(indent: str) -> list[str]:
+    """Unpack link k's record: kind, direction q (and opposite qo), lane in the chunk."""
     return [indent + x for x in (
-        "for k in range(k0, k1):",
-        f"    v1 = {at.format(post_i)}",
-        f"    tmp[k] = v1 + lc[k] * ({at.format(post_q)} - v1) - lb[k] * v1",
-        "for k in range(k0, k1):",
-        f"    {at.format(post_i)} = tmp[k]",
+        "code = lk[k]",
+        "kind = code >> 17",
+        f"q = (code & 131071) // {CHUNK}",
+        f"lane = (code & 131071) % {CHUNK}",
+        "qo = OPP[q]",
     )]
 
 
-def _load_fix(indent: str, at: str) -> list[str]:
-    """Load-side link fix: population q += b * population i, both as loaded."""
+def _load_fix(indent: str, at) -> list[str]:
+    """Load-side link fix (kinds 0 and 1): population q += b * population i, as loaded;
+    ``at(q, lane)`` is the index expression of a slot."""
+    return [indent + "for k in range(k0, k1):",
+            *_decode(indent + "    "),
+            indent + "    if kind < 2:",
+            indent + f"        {at('q', 'lane')} += lw[k] * {at('qo', 'lane')}"]
+
+
+def _store_fix(indent: str, at, post_i, post_q) -> list[str]:
+    """Store-side link fix: P from f*_i (at slot ``post_i`` of the lane, where P goes) and
+    f*_q (slot ``post_q``); a kind-3 record also does its partner, the next record."""
+    A, B = at(post_i, "lane"), at(post_q, "lane")
     return [indent + x for x in (
         "for k in range(k0, k1):",
-        "    if lb[k] != 0.0:",
-        f"        {at.format('here[k]')} += lb[k] * {at.format('there[k]')}",
+        *_decode("    "),
+        "    if kind == 4:",
+        "        continue",
+        "    w = lw[k]",
+        f"    v1 = {A}",
+        f"    v3 = {B}",
+        "    if kind == 0:",
+        f"        {A} = v1 - w * v3",
+        "    elif kind == 1:",
+        f"        {A} = v1 - w * v1",
+        "    elif kind == 2:",
+        f"        {A} = v1 + w * (v3 - v1)",
+        "    else:",
+        f"        {A} = v1 + w * (v3 - v1)",
+        f"        {B} = v3 + lw[k + 1] * (v1 - v3)",
     )]
 
 
@@ -72,18 +109,20 @@ def source() -> str:
              "import numpy as np", "from numba import prange"]
     for p, dt in _PRECISIONS.items():
         lines += [f"{name}{p} = np.{dt}({value!r})" for name, value in _CONSTANTS.items()]
+    lines.append(f"OPP = np.array({[int(o) for o in OPPOSITE]}, dtype=np.int64)")
     lines.append("")
     for p, dt in _PRECISIONS.items():
-        L = LANES[dt]
+        L, LP, NP = LANES[dt], stride(dt), nbr_stride(dt)
         S = CHUNK
-        B = 19 * L
+        SP = S + PAD[dt]
+        B = 19 * LP
         for parallel in (True, False):
             rng = "prange" if parallel else "range"
             suffix = p + ("" if parallel else "_serial")
             head = [f"@numba.njit(cache=True, parallel={parallel}, error_model='numpy', "
                     "boundscheck=False, nogil=True)"]
             start = ["    fx, fy, fz, wp, wm, nl = rates",
-                     "    ptr, here, there, lb, lc, tmp = links",
+                     "    ptr, lk, lw = links",
                      f"    m = ONE{p}",
                      f"    for ch in {rng}((n + {S - 1}) // {S}):",
                      f"        c0 = ch * {S}",
@@ -93,35 +132,44 @@ def source() -> str:
                      "        k1 = ptr[ch + 1]"]
             # even: in place on the block's own slots
             lines += head + [f"def pore_even{suffix}(f, n, links, rates, fix):"] + start
-            own = f"f[base + ({{0}} // {S}) * {L} + {{0}} % {S}]"
+            def own(q, lane):
+                return f"f[base + {q} * {LP} + {lane}]"
+
+            def buf(q, lane):
+                return f"buf[{q} * {SP} + {lane}]"
+
             lines += _load_fix(" " * 8, own)
             lines += [f"        if cnt == {S}:", f"            for lane in range({S}):",
                       "                i = np.uint64(base + lane)"]
-            body = _cell_body(" " * 16, lambda q: q * L, lambda q: int(OPPOSITE[q]) * L, p)
+            body = _cell_body(" " * 16, lambda q: q * LP, lambda q: int(OPPOSITE[q]) * LP, p)
             lines += body
             lines += ["        else:", "            for lane in range(cnt):",
                       "                i = np.uint64(base + lane)"]
             lines += body
-            lines += ["        if fix:"] + _fix(" " * 12, own, "here[k]", "there[k]") + [""]
+            lines += ["        if fix:"] + _store_fix(" " * 12, own, "q", "qo") + [""]
+            # the even step's store-side fix alone (on a state left without it)
+            lines += head + [f"def pore_fix{suffix}(f, n, links):",
+                             "    ptr, lk, lw = links"] + start[3:]
+            lines += _store_fix(" " * 8, own, "q", "qo") + [""]
             # odd: gather into the block buffer, collide there, scatter
             lines += head + [f"def pore_odd{suffix}(f, nbr, n, links, rates):"] + start
-            lines += [f"        buf = np.empty({19 * S}, dtype=np.{dt})",
-                      f"        nb = (c0 // {L}) * {18 * L} + c0 % {L}",
+            lines += [f"        buf = np.empty({19 * SP}, dtype=np.{dt})",
+                      f"        nb = (c0 // {L}) * {18 * NP} + c0 % {L}",
                       "        for lane in range(cnt):",
                       "            buf[lane] = f[base + lane]"]
             for q in range(1, 19):
                 lines += ["        for lane in range(cnt):",
-                          f"            buf[{q * S} + lane] = f[nbr[nb + {(q - 1) * L} + lane]]"]
-            lines += _load_fix(" " * 8, "buf[{0}]")
+                          f"            buf[{q * SP} + lane] = f[nbr[nb + {(q - 1) * NP} + lane]]"]
+            lines += _load_fix(" " * 8, buf)
             lines += ["        for lane in range(cnt):", "            i = np.uint64(lane)"]
-            lines += _cell_body(" " * 12, lambda q: q * S, lambda q: q * S, p, array="buf")
-            lines += _fix(" " * 8, "buf[{0}]", "there[k]", "here[k]")
+            lines += _cell_body(" " * 12, lambda q: q * SP, lambda q: q * SP, p, array="buf")
+            lines += _store_fix(" " * 8, buf, "qo", "q")
             lines += ["        for lane in range(cnt):",
                       "            f[base + lane] = buf[lane]"]
             for q in range(1, 19):
                 lines += ["        for lane in range(cnt):",
-                          f"            f[nbr[nb + {(int(OPPOSITE[q]) - 1) * L} + lane]] = "
-                          f"buf[{q * S} + lane]"]
+                          f"            f[nbr[nb + {(int(OPPOSITE[q]) - 1) * NP} + lane]] = "
+                          f"buf[{q * SP} + lane]"]
             lines.append("")
     return "\n".join(lines) + "\n"
 

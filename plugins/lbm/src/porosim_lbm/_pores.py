@@ -38,30 +38,14 @@ from .lattice import C, OPPOSITE, W
 _C = C.copy()
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy", boundscheck=False)
-def _store_fix(f, n, lanes, chunk, links):
-    """The store-side link fix of the even step (:mod:`porosim_lbm._pore_codegen`) on a
-    state after an even step without it (the start of every :meth:`PoreProblem.steps`)."""
-    ptr, here, there, lb, lc, tmp = links
-    for ch in prange((n + chunk - 1) // chunk):
-        c0 = ch * chunk
-        base = (c0 // lanes) * 19 * lanes + c0 % lanes
-        for k in range(ptr[ch], ptr[ch + 1]):
-            a = base + (here[k] // chunk) * lanes + here[k] % chunk
-            v1 = f[a]
-            tmp[k] = v1 + lc[k] * (f[base + (there[k] // chunk) * lanes + there[k] % chunk] - v1) \
-                - lb[k] * v1
-        for k in range(ptr[ch], ptr[ch + 1]):
-            f[base + (here[k] // chunk) * lanes + here[k] % chunk] = tmp[k]
-
-
-def slot(q, c, lanes):
-    """Flat index of population q of fluid cell c in blocks of ``lanes`` cells."""
-    return (c // lanes) * (19 * lanes) + q * lanes + c % lanes
+def slot(q, c, lanes, stride):
+    """Flat index of population q of fluid cell c in blocks of ``lanes`` cells, populations
+    ``stride`` apart."""
+    return (c // lanes) * (19 * stride) + q * stride + c % lanes
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def _monitor(f, n, lanes, fz):
+def _monitor(f, n, lanes, stride, fz):
     """Sums over the fluid cells of j_z, |u_z| and drho after an even step (population q
     in slot opp(q); j = sum c g - F/2), as :func:`_kernels._monitor`."""
     sj = 0.0
@@ -70,9 +54,9 @@ def _monitor(f, n, lanes, fz):
     for i in prange(n):
         drho = 0.0
         jz = -0.5 * fz
-        base = (i // lanes) * 19 * lanes + i % lanes
+        base = (i // lanes) * 19 * stride + i % lanes
         for q in range(19):
-            g = f[base + q * lanes]
+            g = f[base + q * stride]
             drho += g
             jz += -1.0 * _C[q, 2] * g
         sj += jz
@@ -82,16 +66,16 @@ def _monitor(f, n, lanes, fz):
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def _moments(f, n, lanes, fx, fy, fz, rho, u):
+def _moments(f, n, lanes, stride, fx, fy, fz, rho, u):
     """Density (n,) and velocity (3, n) of every fluid cell after an even step."""
     for i in prange(n):
         drho = 0.0
         jx = -0.5 * fx
         jy = -0.5 * fy
         jz = -0.5 * fz
-        base = (i // lanes) * 19 * lanes + i % lanes
+        base = (i // lanes) * 19 * stride + i % lanes
         for q in range(19):
-            g = f[base + q * lanes]
+            g = f[base + q * stride]
             drho += g
             jx += -1.0 * _C[q, 0] * g
             jy += -1.0 * _C[q, 1] * g
@@ -103,7 +87,7 @@ def _moments(f, n, lanes, fx, fy, fz, rho, u):
         u[2, i] = jz / r
 
 
-def neighbour_table(fluid: np.ndarray, periodic, lanes) -> tuple[np.ndarray, np.ndarray]:
+def neighbour_table(fluid: np.ndarray, periodic, lanes, stride, nstride):
     """(cells, nbr): flat indices of the fluid cells of ``fluid`` [z, y, x] in row order,
     and the odd step's table (module docstring), blocked like the populations: entry
     (q, c) at ``(c // L) 18 L + (q - 1) L + c % L`` is slot(opp(q), j) for the fluid
@@ -112,14 +96,14 @@ def neighbour_table(fluid: np.ndarray, periodic, lanes) -> tuple[np.ndarray, np.
     nz, ny, nx = fluid.shape
     cells = np.flatnonzero(fluid)
     n = cells.size
-    dtype = np.uint32 if 19 * (n + lanes) < 2 ** 32 else np.uint64
+    dtype = np.uint32 if 19 * stride * (n // lanes + 1) < 2 ** 32 else np.uint64
     index = np.full(fluid.size, -1, dtype=np.int64)
     index[cells] = np.arange(n)
     z, rem = np.divmod(cells, ny * nx)
     y, x = np.divmod(rem, nx)
     own = np.arange(n, dtype=np.int64)
-    nbr = np.zeros(18 * lanes * -(-n // lanes), dtype=dtype)
-    entry = (own // lanes) * (18 * lanes) + own % lanes
+    nbr = np.zeros(18 * nstride * -(-n // lanes), dtype=dtype)
+    entry = (own // lanes) * (18 * nstride) + own % lanes
     for q in range(1, 19):
         j = np.full(n, -1, dtype=np.int64)
         ok = np.ones(n, dtype=bool)
@@ -134,7 +118,8 @@ def neighbour_table(fluid: np.ndarray, periodic, lanes) -> tuple[np.ndarray, np.
             coords.append(w)
         flat = (coords[2] * ny + coords[1]) * nx + coords[0]
         j[ok] = index[flat[ok]]
-        nbr[entry + (q - 1) * lanes] = np.where(j >= 0, slot(int(OPPOSITE[q]), j, lanes), slot(q, own, lanes))
+        nbr[entry + (q - 1) * nstride] = np.where(j >= 0, slot(int(OPPOSITE[q]), j, lanes, stride),
+                                                  slot(q, own, lanes, stride))
     return cells, nbr
 
 
@@ -157,29 +142,43 @@ class PoreProblem(FlowProblem):
         super().__init__(solid, periodic, drive=drive, streaming="aa", kernel="dense", **kw)
         self.kernel = "pores"
         self.lanes = _pore_codegen.LANES[self.dtype.name]
-        self.cells, self.nbr = neighbour_table(self.fluid, self.periodic, self.lanes)
+        self.stride = _pore_codegen.stride(self.dtype.name)
+        self.cells, self.nbr = neighbour_table(self.fluid, self.periodic, self.lanes, self.stride,
+                                               _pore_codegen.nbr_stride(self.dtype.name))
         self.n_cells = self.cells.size
-        self.n_slots = 19 * self.lanes * -(-self.n_cells // self.lanes)
+        self.n_slots = 19 * self.stride * -(-self.n_cells // self.lanes)
         self._list_links()
         self.rows = self.fluid_rows = None  # the dense kernel's row tables: not used
         self.fluid_padded = None
 
     def _list_links(self):
-        """The interpolated links of the dense set-up (those with a weight), per block of
-        the list: ``(ptr, here, there, b, c, tmp)`` (:mod:`porosim_lbm._pore_codegen`)."""
+        """The interpolated links of the dense set-up (those with a weight), per chunk of
+        the list: ``(ptr, code, w)`` (:mod:`porosim_lbm._pore_codegen`)."""
         S = _pore_codegen.CHUNK
         q_ptr, cell, b, c = self.links
         q = np.repeat(np.arange(19), np.diff(q_ptr))
         x = np.searchsorted(self.fluid_padded, cell.astype(np.int64) + self.shifts[q])
         keep = np.flatnonzero((b != 0) | (c != 0))
-        keep = keep[np.lexsort((q[keep], x[keep]))]
-        q, x = q[keep], x[keep]
+        b, c, q, x = b[keep], c[keep], q[keep], x[keep]
+        kind = np.where((b != 0) & (c != 0), 0, np.where(b != 0, 1, 2))
+        if np.any((kind == 0) & (c != -b)):
+            raise AssertionError("a link with both weights must be CLI's (c = -b)")
+        w = np.where(kind == 2, c, b)
+        # a cell's two opposite links (x, q), (x, opp q), both kind 2 (Bouzidi in a
+        # one-cell gap), read each other's slot: adjacent records, the first (kind 3)
+        # does both, the second (kind 4) is skipped
+        qo = OPPOSITE[q]
+        order = np.lexsort((q, np.minimum(q, qo), x))
+        b, c, q, x, kind, w, qo = (a[order] for a in (b, c, q, x, kind, w, qo))
+        pair = np.zeros(q.size, dtype=bool)
+        if q.size > 1:
+            pair[:-1] = (x[1:] == x[:-1]) & (q[1:] == qo[:-1]) & (kind[1:] == 2) & (kind[:-1] == 2)
+        kind[pair] = 3
+        kind[np.flatnonzero(pair) + 1] = 4
         nch = -(-self.n_cells // S)
         ptr = np.searchsorted(x // S, np.arange(nch + 1)).astype(np.int64)
-        lane = x % S
-        self.list_links = (ptr, (q * S + lane).astype(np.int32),
-                           (OPPOSITE[q] * S + lane).astype(np.int32), b[keep], c[keep],
-                           np.empty(keep.size, dtype=self.dtype))
+        code = (kind << 17) | (q * S + x % S)
+        self.list_links = (ptr, code.astype(np.int32), w.astype(self.dtype))
         self.links = None
 
     @property
@@ -193,7 +192,7 @@ class PoreProblem(FlowProblem):
         """The forced rest state (or ``start`` = (drho, j)) as after an even step: population q
         in slot opp(q) (:meth:`FlowProblem.initialise`)."""
         f = np.zeros(self.n_slots, dtype=self.dtype)
-        at = slot(0, np.arange(self.n_cells), self.lanes)
+        at = slot(0, np.arange(self.n_cells), self.lanes, self.stride)
         for q in range(19):
             g = 1.5 * W[q] * C[q, 2] * force
             if start is not None:
@@ -201,14 +200,14 @@ class PoreProblem(FlowProblem):
                 fl = self.fluid
                 g = g + W[q] * (drho[fl] + 3.0 * (C[q, 0] * j[0][fl] + C[q, 1] * j[1][fl]
                                                   + C[q, 2] * j[2][fl]))
-            f[at + int(OPPOSITE[q]) * self.lanes] = g
+            f[at + int(OPPOSITE[q]) * self.stride] = g
         self.f = f
         self.step_count = 0
 
     def _step_functions(self):
         mod = _pore_codegen.module()
         suffix = ("_f32" if self.dtype == np.float32 else "") + ("" if self.threads > 1 else "_serial")
-        return getattr(mod, "pore_odd" + suffix), getattr(mod, "pore_even" + suffix)
+        return tuple(getattr(mod, name + suffix) for name in ("pore_odd", "pore_even", "pore_fix"))
 
     def steps(self, n, force=0.0, rho_in=1.0, rho_out=1.0):
         """Advance ``n`` time steps (``n`` even: the AA pattern advances in pairs).  The
@@ -220,8 +219,8 @@ class PoreProblem(FlowProblem):
         f, nbr, N, links = self.f, self.nbr, self.n_cells, self.list_links
         t = self.dtype.type
         rates = (t(0.0), t(0.0), t(force), t(self.wp), t(self.wm), t(self.nl))
-        odd, even = self._step_functions()
-        _store_fix(f, N, self.lanes, _pore_codegen.CHUNK, links)
+        odd, even, fix = self._step_functions()
+        fix(f, N, links)
         for k in range(n // 2):
             odd(f, nbr, N, links, rates)
             even(f, N, links, rates, k < n // 2 - 1)
@@ -233,13 +232,13 @@ class PoreProblem(FlowProblem):
 
     def monitor(self, force=0.0):
         """(sum j_z, sum |u_z|, sum drho) over fluid cells."""
-        return _monitor(self.f, self.n_cells, self.lanes, force)
+        return _monitor(self.f, self.n_cells, self.lanes, self.stride, force)
 
     def fields(self, force=0.0):
         """(rho [z, y, x], u [3, z, y, x]) in lattice units; 1 and 0 in solids."""
         n = self.n_cells
         r, v = np.empty(n), np.empty((3, n))
-        _moments(self.f, n, self.lanes, 0.0, 0.0, force, r, v)
+        _moments(self.f, n, self.lanes, self.stride, 0.0, 0.0, force, r, v)
         rho = np.ones(self.fluid.size)
         u = np.zeros((3, self.fluid.size))
         rho[self.cells] = r
@@ -249,9 +248,9 @@ class PoreProblem(FlowProblem):
     def populations(self):
         """Post-collision deviations g[q, z, y, x] (zero in solids)."""
         g = np.zeros((19, self.fluid.size), dtype=self.dtype)
-        at = slot(0, np.arange(self.n_cells), self.lanes)
+        at = slot(0, np.arange(self.n_cells), self.lanes, self.stride)
         for q in range(19):
-            g[q, self.cells] = self.f[at + int(OPPOSITE[q]) * self.lanes]
+            g[q, self.cells] = self.f[at + int(OPPOSITE[q]) * self.stride]
         return g.reshape((19,) + self.shape)
 
     def plane_drho(self, z: int) -> float:

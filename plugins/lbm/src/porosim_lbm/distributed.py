@@ -227,6 +227,10 @@ def run(solver, packing, progress, comm):
     if solver.streaming == "aa":
         raise ParameterError(f"streaming='aa' is invalid with MPI ({size} ranks): the parallel "
                              "run streams with two lattices; use streaming='auto' or 'two'")
+    if solver.kernel == "pores":
+        raise ParameterError(f"kernel='pores' is invalid with MPI ({size} ranks): the parallel "
+                             "run uses the dense kernel; use kernel='auto' or 'dense', or "
+                             "mpi='off'")
     axis = solver.axis
     ax = _AXES.index(axis)
     perm, order = _PERM[axis], _ORDER[axis]
@@ -296,7 +300,7 @@ def run(solver, packing, progress, comm):
         problem = SlabProblem(solid, halo, z0, nz, comm, (lower, upper), iper, timeout=T,
                               drive=drive, collision=solver.collision, tau=solver.tau,
                               magic=MAGIC, precision=solver.precision,
-                              equilibrium=solver.equilibrium, kernel=solver.kernel,
+                              equilibrium=solver.equilibrium, kernel="dense",
                               spheres=(icentres, radii), boundary=solver.boundary,
                               threads=threads, streaming="two")
         if drive == "pressure":
@@ -318,6 +322,7 @@ def run(solver, packing, progress, comm):
             from .solver import SlowConvergenceWarning
             warnings.warn(solver._not_converged(result, dx), SlowConvergenceWarning, stacklevel=3)
         result["streaming"] = "two"
+        result["kernel"] = "dense"
         rho, u = problem.fields(force if drive == "force" else 0.0)
         rate = result["steps"] * solid.size / result["wall_time"] / 1e6
         timing = (rate, problem.comm_time, result["wall_time"])

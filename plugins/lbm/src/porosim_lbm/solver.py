@@ -23,6 +23,7 @@ from porosim.errors import ConvergenceError, ParameterError
 
 from . import _comm, connectivity
 from ._driver import Diverged, FlowProblem, solve
+from ._pores import PoreProblem
 from .lattice import CS2, MAGIC, viscosity
 from .reference import kozeny_carman
 from .voxel import voxelise
@@ -43,6 +44,14 @@ ADVISED_CELLS = 18.0  # the resolution advised in the warning gives at least thi
 # in the pressure drive, tau = 2-4 in dilute sphere arrays.
 NEAR_HALF = 0.6
 FASTEST_TAU = 1.0
+
+# kernel="auto" takes the pore list up to this porosity.  Measured on a 128^3 bed of
+# 16-cell grains (one core): per pair of steps the list costs about 57 ns per fluid cell
+# (half-way) to 81 ns (CLI), the dense kernel 55-65 ns per cell of the box, so the list
+# pays below a porosity of about 0.8; 0.7 leaves a margin.
+PORES_UP_TO = 0.7
+_PORES_PRESSURE = ("kernel='pores' is invalid with the pressure drive (the pore list has "
+                   "the body-force drive only): use kernel='dense' or 'auto', or drive='force'")
 
 
 class ResolutionWarning(UserWarning):
@@ -122,10 +131,14 @@ class LBMSolver(porosim.Solver):
         number at ``reynolds`` (the Darcy regime) and the achieved value is reported.
     reynolds : float
         Target lattice pore Reynolds number (mean pore speed x mean sphere diameter / nu).
-    kernel : {"dense", "sparse"}
-        ``dense`` updates every cell; ``sparse`` only aligned chunks of each row that hold
-        fluid (same numbers; on this machine it saves no time in random beds: short runs
-        break the vectorised loop and the prefetch streams).
+    kernel : {"auto", "pores", "dense"}
+        ``pores`` stores and updates only the fluid cells (a list with a neighbour table,
+        in place, :mod:`porosim_lbm._pores`): memory per fluid cell instead of per cell of
+        the box, and 2-2.5x less time than ``dense`` on a porosity-0.4 bed
+        (docs/benchmarks/lbm_speed.md); same numbers to round-off; body-force drive in
+        one process only.  ``dense`` updates every cell of the box.  ``auto``: ``pores``
+        for the force drive in one process when the porosity is at most
+        ``PORES_UP_TO`` (0.7), else ``dense``.
     streaming : {"auto", "aa", "two"}
         ``aa``: one lattice updated in place (AA pattern, Bailey et al. 2009) - half the
         memory and two thirds of the memory traffic of ``two`` (two lattices, pull), same
@@ -172,7 +185,7 @@ class LBMSolver(porosim.Solver):
     def __init__(self, *, resolution=64, axis="z", collision="trt", tau=1.0, tolerance=1e-5,
                  criterion="permeability", max_steps=200000, precision="float64",
                  threads=None, boundary="cli", drive="auto", buffer=None,
-                 equilibrium="stokes", reynolds=0.01, kernel="dense", streaming="auto",
+                 equilibrium="stokes", reynolds=0.01, kernel="auto", streaming="auto",
                  check_every=50,
                  viscosity=1.0016e-3, fluid_density=998.2, pressure_gradient=1.0e3,
                  mpi="auto", mpi_timeout=300.0, decomposition=None, balance="fluid",
@@ -193,8 +206,11 @@ class LBMSolver(porosim.Solver):
         self.buffer = None if buffer is None else check_int("buffer", buffer, minimum=2)
         self.equilibrium = check_choice("equilibrium", equilibrium, ("stokes", "navier-stokes"))
         self.reynolds = check_positive("reynolds", reynolds)
-        self.kernel = check_choice("kernel", kernel, ("sparse", "dense"))
+        self.kernel = check_choice("kernel", kernel, ("auto", "pores", "dense"))
         self.streaming = check_choice("streaming", streaming, ("auto", "aa", "two"))
+        if self.kernel == "pores" and self.streaming == "two":
+            raise ParameterError("kernel='pores' is invalid with streaming='two': the pore list "
+                                 "is updated in place; use streaming='aa' or 'auto'")
         self.check_every = check_int("check_every", check_every, minimum=1)
         self.viscosity = check_positive("viscosity", viscosity)
         self.fluid_density = check_positive("fluid_density", fluid_density)
@@ -261,9 +277,13 @@ class LBMSolver(porosim.Solver):
             if self.streaming == "aa" and drive != "force":
                 raise ParameterError("streaming='aa' is invalid with the pressure drive: use "
                                      "streaming='two' or 'auto'")
+            if self.kernel == "pores" and drive != "force":
+                raise ParameterError(_PORES_PRESSURE)
         elif self.streaming == "aa" and self.drive == "pressure":
             raise ParameterError("streaming='aa' is invalid with drive='pressure': use "
                                  "streaming='two' or 'auto'")
+        elif self.kernel == "pores" and self.drive == "pressure":
+            raise ParameterError(_PORES_PRESSURE)
         return effects
 
     def _choose_drive(self, periodic):
@@ -382,11 +402,17 @@ class LBMSolver(porosim.Solver):
             if streaming == "aa" and drive != "force":
                 raise ParameterError("streaming='aa' is invalid with the pressure drive: use "
                                      "streaming='two' or 'auto'")
-            problem = FlowProblem(isolid, iper, drive=drive, collision=self.collision,
-                                  tau=self.tau, magic=MAGIC, precision=self.precision,
-                                  equilibrium=self.equilibrium, kernel=self.kernel,
-                                  spheres=(icentres, radii), boundary=self.boundary,
-                                  threads=threads, streaming=streaming)
+            kernel = self.kernel
+            if kernel == "auto":
+                kernel = ("pores" if drive == "force" and streaming == "aa"
+                          and porosity <= PORES_UP_TO else "dense")
+            if kernel == "pores" and drive != "force":
+                raise ParameterError(_PORES_PRESSURE)
+            cls = PoreProblem if kernel == "pores" else FlowProblem
+            problem = cls(isolid, iper, drive=drive, collision=self.collision, tau=self.tau,
+                          magic=MAGIC, precision=self.precision, equilibrium=self.equilibrium,
+                          kernel=kernel, spheres=(icentres, radii), boundary=self.boundary,
+                          threads=threads, streaming=streaming)
             drho = min(force * isolid.shape[0] / CS2, 1e-2)
             start, warm = None, None
             if self.warm_start and self.resolution // 2 >= 8:
@@ -413,6 +439,7 @@ class LBMSolver(porosim.Solver):
             if not result["converged"]:
                 warnings.warn(self._not_converged(result, dx), SlowConvergenceWarning, stacklevel=3)
             result["streaming"] = problem.streaming
+            result["kernel"] = problem.kernel
             result["warm"] = warm
             rho, u = problem.fields(force if drive == "force" else 0.0)
         else:
@@ -550,6 +577,6 @@ class LBMSolver(porosim.Solver):
             "method": (f"D3Q19 {self.collision.upper()} (magic 3/16)" if self.collision == "trt"
                        else "D3Q19 BGK") + f", tau={self.tau}, {self.equilibrium} equilibrium, "
                        f"{self.boundary} bounce-back, {drive} drive, {self.precision}"
-                       + (f", {result['streaming']} streaming, {self.kernel} kernel" if result else ""),
+                       + (f", {result['streaming']} streaming, {result['kernel']} kernel" if result else ""),
         })
         return ds
