@@ -9,9 +9,10 @@ Writes docs/benchmarks/lbm_speed.md (and .json).  In one run:
   the whole time step (ghost-layer fill included);
 * lbmpy 2.0 (generated C, AVX-512, fzyx layout, TRT) on the same box, kernel only and with
   a numpy ghost-layer copy for the periodicity (its usual set-up);
-* a porosity-0.4 bed (overlapping spheres, 16 cells across) with the dense kernel and the
-  pore-only ("sparse") kernel, both with the same bounce-back links;
-* memory per cell and the projection to the paper's 512^3 grid.
+* a porosity-0.4 bed (overlapping spheres, 16 cells across), half-way and CLI links: the
+  dense kernel (two lattices and AA in place) against the pore-only list
+  (``kernel="pores"``), wall and CPU time per step, interleaved;
+* memory per cell (and per fluid cell) and the projection to the paper's 512^3 grid.
 
 lbmpy is a benchmark-only dependency: ``.venv/bin/pip install lbmpy``.
 Run: .venv/bin/python benchmarks/lbm_speed.py [--n 128] [--steps 20] [--repeats 3]
@@ -31,6 +32,7 @@ import numpy as np
 from numba import prange
 
 from porosim_lbm._driver import FlowProblem
+from porosim_lbm._pores import PoreProblem
 from porosim_lbm.voxel import voxelise
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,10 +57,10 @@ def triad(threads, n=2 ** 26, reps=10):
     return 24 * n / np.median(ts) / 1e9
 
 
-def ours(n, dtype, threads, steps, solid=None, kernel="dense", streaming="two"):
+def ours(n, dtype, threads, steps, streaming="two"):
     numba.set_num_threads(threads)
-    solid = np.zeros((n, n, n), bool) if solid is None else solid
-    p = FlowProblem(solid, (True, True, True), precision=dtype, threads=threads, kernel=kernel,
+    solid = np.zeros((n, n, n), bool)
+    p = FlowProblem(solid, (True, True, True), precision=dtype, threads=threads,
                     streaming=streaming)
     p.initialise(1e-6)
     p.steps(2, 1e-6)  # compile / warm up
@@ -120,11 +122,43 @@ def lbmpy_run(n, dtype, threads, steps):
 
 
 def bed(n, porosity=0.4, diameter=16, seed=0):
-    """Overlapping (Boolean-model) spheres with the given porosity: exp(-n V) = porosity."""
+    """Overlapping (Boolean-model) spheres with the given porosity, exp(-n V) = porosity:
+    (solid [z, y, x], centres, radii) in cells."""
     rng = np.random.default_rng(seed)
     r = diameter / 2
     count = int(-np.log(porosity) * n ** 3 / (4 / 3 * np.pi * r ** 3))
-    return voxelise(rng.random((count, 3)) * n, np.full(count, r), (n, n, n), (True,) * 3)
+    centres, radii = rng.random((count, 3)) * n, np.full(count, r)
+    return voxelise(centres, radii, (n, n, n), (True,) * 3), centres, radii
+
+
+#: the bed's codes: (label, class, streaming)
+BED_CODES = (("two dense", FlowProblem, "two"), ("AA dense", FlowProblem, "aa"),
+             ("pores", PoreProblem, "aa"))
+
+
+def bed_problems(solid, centres, radii):
+    """One problem per (boundary, code), initialised and warmed up (compiled)."""
+    out = {}
+    for boundary in ("halfway", "cli"):
+        for label, cls, streaming in BED_CODES:
+            p = cls(solid, (True,) * 3, streaming=streaming, boundary=boundary,
+                    spheres=(centres, radii))
+            p.initialise(1e-6)
+            for threads in (1, 2):
+                numba.set_num_threads(threads)
+                p.threads = threads
+                p.steps(2, 1e-6)
+            out[boundary, label] = p
+    return out
+
+
+def bed_step(p, threads, steps):
+    """(wall, CPU) seconds per step of ``steps`` steps on ``threads`` threads."""
+    numba.set_num_threads(threads)
+    p.threads = threads
+    w, c = time.perf_counter(), time.process_time()
+    p.steps(steps, 1e-6)
+    return (time.perf_counter() - w) / steps, (time.process_time() - c) / steps
 
 
 def main():
@@ -140,7 +174,8 @@ def main():
         have_lbmpy = False
         print("lbmpy not installed: skipping it (.venv/bin/pip install lbmpy)")
     triads = {1: [], 2: []}
-    solid = bed(n)
+    solid, centres, radii = bed(n)
+    problems = bed_problems(solid, centres, radii)
     results = {}
     for rep in range(args.repeats):  # interleave so that load changes hit all alike
         for threads in (1, 2):  # the roof, measured beside the kernels in every repeat
@@ -158,12 +193,9 @@ def main():
                     results.setdefault(("lbmpy kernel", dtype, threads), []).append(k_only)
                     results.setdefault(("lbmpy + ghost copy", dtype, threads), []).append(with_copy)
         for threads in (1, 2):
-            for streaming in ("two", "aa"):
-                for kernel in ("dense", "sparse"):
-                    _, per_step, p = ours(n, "float64", threads, steps, solid=solid,
-                                          kernel=kernel, streaming=streaming)
-                    results.setdefault((f"bed {streaming} {kernel}", "float64", threads),
-                                       []).append(per_step)
+            for (boundary, label), p in problems.items():
+                results.setdefault(("bed", boundary, label, threads), []).append(
+                    bed_step(p, threads, steps))
         print(f"repeat {rep + 1}/{args.repeats} done", flush=True)
     roof = {t: float(np.median(v)) for t, v in triads.items()}
     lines = ["# lbm: kernel speed", "",
@@ -178,43 +210,68 @@ def main():
              "| code | precision | threads | MLUPS | roof MLUPS | fraction of roof |",
              "| --- | --- | --- | ---: | ---: | ---: |"]
     table = []
-    for (code, dtype, threads), vals in results.items():
-        if code.startswith("bed"):
+    for key, vals in results.items():
+        if key[0] == "bed":
             continue
+        code, dtype, threads = key
         m = float(np.median(vals))
         size = 8 if dtype == "float64" else 4
         values = 38 if "AA" in code else 57
         r = roof[threads] * 4 / 3 * 1e9 / (values * size) / 1e6
         lines.append(f"| {code} | {dtype} | {threads} | {m:.1f} | {r:.1f} | {m / r:.2f} |")
         table.append(dict(code=code, precision=dtype, threads=threads, mlups=m, roof=r))
+    pores = problems["cli", "pores"]
+    porosity = 1 - float(solid.mean())
     lines += ["", f"Porosity-0.4 bed ({n}^3, overlapping spheres 16 cells across, "
-              f"porosity {1 - solid.mean():.3f}), float64, whole time step with the same "
-              "bounce-back links:", "",
-              "| threads | two dense ms/step | two pore-only | AA dense | AA pore-only "
-              "| best speed-up over two dense |", "| --- | ---: | ---: | ---: | ---: | ---: |"]
+              f"porosity {porosity:.3f}), float64, whole time step (ghost fill, links and "
+              "kernel), wall and CPU time per step (CPU: all threads), median over repeats. "
+              "The dense kernel updates every cell of the box and applies the bounce-back "
+              f"links in a pass of their own ({problems['cli', 'AA dense'].n_links / n ** 3:.2f} "
+              "links per cell); the pore list (`kernel=\"pores\"`) updates the "
+              f"{pores.n_cells} fluid cells only, half-way bounce-back in its neighbour table "
+              f"and the {pores.list_links[1].size} CLI links with a weight inside its kernels:", "",
+              "| threads | links | two dense ms | AA dense ms | pores ms | pores CPU ms "
+              "| AA dense CPU ms | speed-up over AA dense (wall) | (CPU) | over two dense (wall) |",
+              "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for threads in (1, 2):
-        t = {k: float(np.median(results[(f"bed {k}", "float64", threads)]))
-             for k in ("two dense", "two sparse", "aa dense", "aa sparse")}
-        lines.append(f"| {threads} | {t['two dense'] * 1e3:.1f} | {t['two sparse'] * 1e3:.1f} | "
-                     f"{t['aa dense'] * 1e3:.1f} | {t['aa sparse'] * 1e3:.1f} | "
-                     f"{t['two dense'] / min(t.values()):.2f} |")
-        table.append(dict(code="bed", threads=threads, **{k: v for k, v in t.items()}))
+        for boundary in ("halfway", "cli"):
+            w = {lab: float(np.median([a for a, _ in results[("bed", boundary, lab, threads)]]))
+                 for lab, _, _ in BED_CODES}
+            c = {lab: float(np.median([b for _, b in results[("bed", boundary, lab, threads)]]))
+                 for lab, _, _ in BED_CODES}
+            lines.append(f"| {threads} | {boundary} | {w['two dense'] * 1e3:.1f} | "
+                         f"{w['AA dense'] * 1e3:.1f} | {w['pores'] * 1e3:.1f} | "
+                         f"{c['pores'] * 1e3:.1f} | {c['AA dense'] * 1e3:.1f} | "
+                         f"{w['AA dense'] / w['pores']:.2f} | {c['AA dense'] / c['pores']:.2f} | "
+                         f"{w['two dense'] / w['pores']:.2f} |")
+            table.append(dict(code="bed", threads=threads, boundary=boundary,
+                              wall=w, cpu=c))
     # memory
-    p = FlowProblem(solid, (True,) * 3)
+    p = problems["cli", "AA dense"]
     cells = n ** 3
     links_per_cell = p.n_links / cells
-    lines += ["", "Memory per cell (populations with ghost layers and force mask, plus the "
-              "bounce-back link tables: 4-byte cell index and two weights per link):", "",
-              "| layout | precision | bytes/cell (this bed) | 512^3 total |",
-              "| --- | --- | ---: | ---: |"]
+    lines += ["", "Memory per cell of the box (dense: populations with ghost layers and force "
+              "mask, plus the bounce-back link tables, a 4-byte cell index and two weights per "
+              "link; pores: populations, neighbour table and link records of the fluid cells, "
+              "block padding included):", "",
+              "| layout | precision | bytes/cell (this bed) | bytes/fluid cell | 512^3 total |",
+              "| --- | --- | ---: | ---: | ---: |"]
     for slots, layout in ((39, "two lattices"), (20, "AA in place")):
         for size, name in ((8, "float64"), (4, "float32")):
             pc = (slots * p.np_ * size + p.n_links * (4 + 2 * size)) / cells
             total = slots * 514 ** 3 * size + links_per_cell * 512 ** 3 * (4 + 2 * size)
-            lines.append(f"| {layout} | {name} | {pc:.0f} | {total / 2 ** 30:.1f} GiB |")
-    lines += ["", "The 512^3 column assumes the same sphere size in cells (links per cell as "
-              "here; larger spheres have fewer links per cell). In place (AA), the paper's "
-              "512^3 grid fits 24 GiB in float64 too.", ""]
+            lines.append(f"| {layout} | {name} | {pc:.0f} | {pc / porosity:.0f} | "
+                         f"{total / 2 ** 30:.1f} GiB |")
+    for name in ("float64", "float32"):
+        q = pores if name == "float64" else PoreProblem(solid, (True,) * 3, precision=name,
+                                                        boundary="cli", spheres=(centres, radii))
+        per_fluid = q.bytes_per_cell
+        lines.append(f"| pores (AA, list) | {name} | {per_fluid * porosity:.0f} | "
+                     f"{per_fluid:.0f} | {per_fluid * porosity * 512 ** 3 / 2 ** 30:.1f} GiB |")
+    lines += ["", "The 512^3 column assumes the same sphere size in cells and porosity (links "
+              "per cell as here; larger spheres have fewer links per cell). Pore list per fluid "
+              "cell: 152 B of populations (76 B float32) and 72 B of neighbour table, the rest "
+              "CLI link records (4-byte code and one weight each) and block padding.", ""]
     out = ROOT / "docs" / "benchmarks" / "lbm_speed.md"
     out.write_text("\n".join(lines))
     (ROOT / "docs" / "benchmarks" / "lbm_speed.json").write_text(json.dumps(table, indent=1))
