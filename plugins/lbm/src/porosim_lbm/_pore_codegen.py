@@ -161,8 +161,13 @@ def source() -> str:
                 lines += ["        for lane in range(cnt):",
                           f"            buf[{q * SP} + lane] = f[nbr[nb + {(q - 1) * NP} + lane]]"]
             lines += _load_fix(" " * 8, buf)
-            lines += ["        for lane in range(cnt):", "            i = np.uint64(lane)"]
-            lines += _cell_body(" " * 12, lambda q: q * SP, lambda q: q * SP, p, array="buf")
+            # a literal trip count for whole chunks: LLVM then proves that the slots of
+            # one lane do not overlap another's, and vectorises
+            body = _cell_body(" " * 16, lambda q: q * SP, lambda q: q * SP, p, array="buf")
+            lines += [f"        if cnt == {S}:", f"            for lane in range({S}):",
+                      "                i = np.uint64(lane)", *body,
+                      "        else:", "            for lane in range(cnt):",
+                      "                i = np.uint64(lane)", *body]
             lines += _store_fix(" " * 8, buf, "qo", "q")
             lines += ["        for lane in range(cnt):",
                       "            f[base + lane] = buf[lane]"]
