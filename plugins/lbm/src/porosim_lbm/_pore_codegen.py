@@ -43,6 +43,7 @@ from .lattice import OPPOSITE
 LANES = {"float64": int(os.environ.get("POROSIM_PORE_LANES", 4096)), "float32": int(os.environ.get("POROSIM_PORE_LANES", 4096)) * 2}
 #: Cells per chunk of work (one prange item; the odd step's buffer is 19 chunk cells).
 CHUNK = int(os.environ.get("POROSIM_PORE_CHUNK", 128))
+assert CHUNK & (CHUNK - 1) == 0 and LANES["float64"] % CHUNK == 0  # shifts, whole chunks
 #: Slot strides are padded by one cache line (64 B): with power-of-two strides the 38
 #: streams of a cell fall on the same cache set and 4 KB alias (measured: 2x slower).
 PAD = {"float64": 8, "float32": 16}
@@ -64,8 +65,8 @@ def _decode(indent: str) -> list[str]:
     return [indent + x for x in (
         "code = lk[k]",
         "kind = code >> 17",
-        f"q = (code & 131071) // {CHUNK}",
-        f"lane = (code & 131071) % {CHUNK}",
+        f"q = (code & 131071) >> {CHUNK.bit_length() - 1}",
+        f"lane = code & {CHUNK - 1}",
         "qo = OPP[q]",
     )]
 
