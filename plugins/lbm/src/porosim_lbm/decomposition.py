@@ -4,8 +4,9 @@ The lattice ``[z, y, x]`` (flow along z, with the pressure drive's buffer layers
 into R slabs of whole z planes, one per rank.  Each slab exchanges one ghost plane with
 each neighbour (the D3Q19 links reach one cell), so a slab must hold at least
 ``HALO`` planes.  The cuts balance the work: by default the fluid cells (what the
-pore-only kernel and the boundary links cost), else the volume (what the dense kernel
-costs), as waLBerla's and Palabos's load balancers weigh fluid cells over volume.
+boundary links and a pore-only kernel cost), else the volume (what the dense kernel, the
+one the slabs run, costs), as waLBerla's and Palabos's load balancers weigh fluid cells
+over volume.
 """
 
 from __future__ import annotations
