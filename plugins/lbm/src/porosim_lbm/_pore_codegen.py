@@ -1,51 +1,55 @@
 """Generate the pore-only D3Q19 kernels (fluid-cell list; :mod:`porosim_lbm._pores`).
 
-Layout: blocks of L consecutive fluid cells (L = ``LANES``), block b holding population q
-of its cells at ``19 L b + q L + lane``.  The strides are literals, so the cell code (the
-same straight-line code as the dense kernel, :func:`porosim_lbm._codegen._cell_body`)
-vectorises; the neighbour table ``nbr`` is blocked the same way, entry
-``18 L b + (q - 1) L + lane``.
+Layout: blocks of L consecutive fluid cells (L = ``LANES``), population q of the cells of
+block b in one run, ``f[19 P b + q P + lane]`` with the run stride P = L + ``PAD`` (a
+cache line more than L: with power-of-two strides a cell's 38 streams fall on one cache
+set and alias at 4 KB, which measured twice as slow).  The strides are literals, so the
+cell code (the dense kernel's straight-line code, :func:`porosim_lbm._codegen._cell_body`)
+vectorises.  The neighbour table is blocked the same way, entry (q, c) at
+``18 N b + (q - 1) N + lane`` (N = L + ``NBR_PAD``).  Work goes in chunks of ``CHUNK``
+cells (one prange item).
 
 AA pattern on the list (Bailey, Myre, Walsh, Lilja & Saar 2009, ICPP, in place; indirect
 addressing as in Wittmann, Zeiser, Hager & Wellein 2013, Comput. Math. Appl. 65, 924):
 
 * ``pore_even``: reads each cell's own slots q and stores them reversed (slot opp(q)),
-  block by block in place;
-* ``pore_odd``: per block, gathers population q of each cell from its ``nbr`` entry q into
-  a block buffer, collides there (vectorised) and scatters population q back to the entry
+  chunk by chunk in place;
+* ``pore_odd``: per chunk, gathers population q of each cell from its table entry q into
+  a chunk buffer, collides there (vectorised) and scatters population q back to the entry
   of opp(q).  The entry is slot opp(q) of the neighbour c - c_q when that is fluid, else
   slot q of c itself - half-way bounce-back is in the table, and a cell reads and writes
-  the same 18 places, which no other cell touches (blocks run in parallel without races).
+  the same 18 places, which no other cell touches (chunks run in parallel without races).
 
-Interpolated bounce-back (Bouzidi, CLI) is done inside the kernels, on the block that is
-hot in cache.  The dense kernel's incoming population of link (x, q), q pulled from the
-solid x - c_q, i = opp(q) (:func:`porosim_lbm._kernels._apply_links`),
+Interpolated bounce-back (Bouzidi, CLI) is done inside the kernels, on the chunk that is
+in cache.  The dense kernel's incoming population of link (x, q), q pulled from the solid
+x - c_q, i = opp(q) (:func:`porosim_lbm._kernels._apply_links`),
     f*_i(x) + b (f*_i(x + c_q) - f*_i(x)) + c (f*_q(x) - f*_i(x)),
-is split in two: the step that computes x's post-collision values stores
-P = f*_i(x) + c (f*_q(x) - f*_i(x)) - b f*_i(x) where half-way bounce-back would put
-f*_i(x) (``fix``), and the next step, which loads P as population q, adds b times its
-loaded population i, which is f*_i(x + c_q).  A link k is ``here[k]`` = q L + lane (the
-slot of population q in the block) and ``there[k]`` = i L + lane; the block's links are
-``ptr[b]:ptr[b + 1]``.  All of a block's P are computed before any is stored (in a
-one-cell gap the two links of a cell read each other's slot).
+is split in two: the step that computes x's post-collision values stores (``_store_fix``)
+P = f*_i(x) + c (f*_q(x) - f*_i(x)) - b f*_i(x) where half-way bounce-back puts f*_i(x),
+and the next step, which loads P as population q, adds b times its loaded population i,
+which is f*_i(x + c_q) (``_load_fix``).  The set-up gives only three kinds of weights:
+CLI (b = -c = alpha; kind 0: P = f*_i - alpha f*_q), Bouzidi below q = 1/2 (c = 0; kind 1)
+and above (b = 0; kind 2).  Link k of chunk ``ptr[ch]:ptr[ch + 1]`` is ``lk[k]`` =
+kind << 17 | q CHUNK + lane and its weight ``lw[k]``.  In a one-cell gap a cell has two
+kind-2 links (x, q) and (x, opp q) that read each other's slot: their records are adjacent,
+the first (kind 3) computes both from the values before either is stored, the second
+(kind 4) is skipped.
 """
 
 from __future__ import annotations
 
 import hashlib
-import os
 
 from ._codegen import _CONSTANTS, _PRECISIONS, _VERSION, _cell_body, _import, _loaded
 from .lattice import OPPOSITE
 
-#: Cells per block of the layout, per precision (each population's run in a block is
-#: long enough for the hardware prefetcher: 4 KB runs gave 1.3x the speed of 1 KB runs).
-LANES = {"float64": int(os.environ.get("POROSIM_PORE_LANES", 4096)), "float32": int(os.environ.get("POROSIM_PORE_LANES", 4096)) * 2}
-#: Cells per chunk of work (one prange item; the odd step's buffer is 19 chunk cells).
-CHUNK = int(os.environ.get("POROSIM_PORE_CHUNK", 128))
+#: Cells per block of the layout, per precision: each population's run in a block is
+#: 32 KB, long enough for the hardware prefetcher (1 KB runs were 1.3x slower).
+LANES = {"float64": 4096, "float32": 8192}
+#: Cells per chunk of work (one prange item; the odd step's buffer holds 19 x CHUNK).
+CHUNK = 128
 assert CHUNK & (CHUNK - 1) == 0 and LANES["float64"] % CHUNK == 0  # shifts, whole chunks
-#: Slot strides are padded by one cache line (64 B): with power-of-two strides the 38
-#: streams of a cell fall on the same cache set and 4 KB alias (measured: 2x slower).
+#: Run strides padded by one cache line (cells; see the module docstring).
 PAD = {"float64": 8, "float32": 16}
 NBR_PAD = 16
 

@@ -5,24 +5,23 @@ Wittmann, Zeiser, Hager & Wellein 2013, Comput. Math. Appl. 65, 924, and waLBerl
 list-based kernels).  The cells are numbered in row order (x fastest, then y, then z), so
 the neighbours along x are the next entries and those along y and z a few rows away.
 
-State, per fluid cell (n cells):
+State, per fluid cell (layout and kernels in :mod:`porosim_lbm._pore_codegen`):
 
 * ``f``: the 19 populations, in place with the AA pattern (Bailey, Myre, Walsh, Lilja &
-  Saar 2009, ICPP), in blocks of L cells (8 in float64, 16 in float32: a cache line per
-  population; :func:`slot`) - 152 B in float64, 76 B in float32;
-* ``nbr[c, q - 1]``, q = 1..18: where the odd step reads population q and writes
+  Saar 2009, ICPP), in blocks of 4096 cells (8192 in float32), population q of a block in
+  one run, runs padded by a cache line (:func:`slot`) - 152 B in float64, 76 B in float32;
+* ``nbr``: per direction q = 1..18 where the odd step reads population q and writes
   population opp(q) - slot opp(q) of the neighbour c - c_q when that is fluid, else slot q
   of c itself, which *is* half-way bounce-back (a solid neighbour costs nothing) -
-  18 x 4 B = 72 B (uint32; uint64 above 2^32 / 19 cells).
+  18 x 4 B = 72 B (uint32; uint64 for more than about 2^32 / 19 slots);
+* the interpolated links with a weight (CLI, Bouzidi): a 4-byte record and the weight
+  each, done inside the kernels.
 
-So 224 B per fluid cell in float64 (148 B in float32), against 160 B per *lattice* cell
-for the dense AA layout: at porosity 0.4 that is 90 B per lattice cell.  Per time step a
-cell moves 2 x 152 B of populations, plus the 72 B table every other step.
-
-Interpolated bounce-back (Bouzidi, CLI) corrects the half-way value in the list after
-each step (:func:`_links`); links with zero weights (half-way, or CLI links without a fluid
-cell behind) are not in the list.  Same numbers as the dense AA kernel (the same
-generated cell code, the same link formula).  Body-force drive only.
+So 224 B per fluid cell in float64 (148 B in float32) plus 12 B per link (8 B), against
+160 B per cell of the *box* for the dense AA layout.  Per time step a fluid cell moves
+2 x 152 B of populations, plus the 72 B table every other step.  Same numbers as the dense
+AA kernel: bitwise with half-way walls (the same generated cell code), to round-off with
+the interpolated links (the link formula split over two steps).  Body-force drive only.
 """
 
 from __future__ import annotations
@@ -162,7 +161,8 @@ class PoreProblem(FlowProblem):
         b, c, q, x = b[keep], c[keep], q[keep], x[keep]
         kind = np.where((b != 0) & (c != 0), 0, np.where(b != 0, 1, 2))
         if np.any((kind == 0) & (c != -b)):
-            raise AssertionError("a link with both weights must be CLI's (c = -b)")
+            raise RuntimeError("a link with both weights must be CLI's (c = -b): the link "
+                               "set-up and the pore kernels disagree")
         w = np.where(kind == 2, c, b)
         # a cell's two opposite links (x, q), (x, opp q), both kind 2 (Bouzidi in a
         # one-cell gap), read each other's slot: adjacent records, the first (kind 3)
@@ -179,7 +179,7 @@ class PoreProblem(FlowProblem):
         ptr = np.searchsorted(x // S, np.arange(nch + 1)).astype(np.int64)
         code = (kind << 17) | (q * S + x % S)
         self.list_links = (ptr, code.astype(np.int32), w.astype(self.dtype))
-        self.links = None
+        self.links = self.link_keys = self.link_q = None  # the dense set-up's: not kept
 
     @property
     def bytes_per_cell(self) -> float:
