@@ -139,3 +139,16 @@ def test_refusals():
         porosim.solver("lbm", kernel="pores").check(["flow"], walled)
     with pytest.raises(ParameterError, match="kernel='pores' is invalid with the pressure drive"):
         porosim.solver("lbm", kernel="pores", drive="pressure").check(["flow"])
+
+
+def test_parallel_kernels_equal_serial():
+    # the chunks of a step touch disjoint slots: threads change nothing, bitwise
+    solid = naive.voxelise([CENTRE], [RADIUS], SHAPE, (True,) * 3)
+    out = []
+    for threads in (1, 2):
+        p = PoreProblem(solid, (True,) * 3, boundary="cli", spheres=([CENTRE], [RADIUS]),
+                        threads=threads)
+        p.initialise(1e-4)
+        p.steps(6, 1e-4)
+        out.append(p.populations())
+    assert np.array_equal(out[0], out[1])
