@@ -51,7 +51,12 @@ FIG10 = 0.60
 PAPER_TABLE5 = {"uniform": (0.586e-3, 5.204e-10), "normal": (0.533e-3, 5.335e-10),
                 "exponential": (0.681e-3, 6.757e-10)}
 BASE = {"name": "dense", "volume_fraction": 0.63}
-LBM = dict(axis="z", drive="pressure", tolerance=1e-4, viscosity=0.9982e-3, fluid_density=998.2)
+LBM = dict(axis="z", drive="pressure", tolerance=1e-4, viscosity=0.9982e-3, fluid_density=998.2,
+           threads=1)
+#: relaxation time per bed kind, as in the main job (porosim/data/default_scene.toml): TRT's k
+#: hardly depends on tau (1e-4 measured), the steps do - dense beds settle fastest at 0.6,
+#: the dilute Table 5 beds at 1.5
+TAU_DENSE, TAU_DILUTE = 0.6, 1.5
 
 
 def box():
@@ -96,20 +101,29 @@ def save(key, row):
     STORE.write_text(json.dumps(store, indent=1, sort_keys=True) + "\n")
 
 
-def flow(p, n, max_steps):
-    t = time.perf_counter()
+def flow(p, n, max_steps, tau, precision="float64"):
+    t, c = time.perf_counter(), time.process_time()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        ds = porosim.solver("lbm", resolution=n, max_steps=max_steps, **LBM).run(p)
-    wall = time.perf_counter() - t
+        ds = porosim.solver("lbm", resolution=n, max_steps=max_steps, tau=tau,
+                            precision=precision, **LBM).run(p)
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
     row = {"resolution": n, "cells_per_diameter": cells_per_diameter(n),
            "permeability": float(ds["permeability"]), "porosity_voxels": float(ds["porosity"]),
            "mean_pore_velocity": float(ds["mean_pore_velocity"]),
            "darcy_velocity": float(ds["darcy_velocity"]),
            "steps": int(ds.attrs["steps"]), "converged": int(ds.attrs["converged"]),
            "mlups": float(ds.attrs["mlups"]), "lbm_wall_time": float(ds.attrs["lbm_wall_time"]),
-           "wall_time": wall, "warnings": [str(w.message) for w in caught]}
+           "wall_time": wall, "cpu_time": cpu, "tau": tau, "precision": precision,
+           "threads": LBM["threads"], "cells": lattice_cells(ds),
+           "warnings": [str(w.message) for w in caught]}
     return row
+
+
+def lattice_cells(ds):
+    """Cells the LBM updates per step: the sample and the pressure drive's buffer layers."""
+    nz, ny, nx = ds.attrs["lattice_shape"]
+    return int((nz + 2 * ds.attrs["buffer_layers"]) * ny * nx)
 
 
 def bed_row(p, pack_time):
@@ -124,12 +138,13 @@ def dense_bed(fraction, seed=0):
     return p, time.perf_counter() - t
 
 
-def point(key, p, pack_time, n, max_steps, **extra):
-    row = {**bed_row(p, pack_time), **flow(p, n, max_steps), **extra}
+def point(key, p, pack_time, n, max_steps, tau=TAU_DENSE, precision="float64", **extra):
+    row = {**bed_row(p, pack_time), **flow(p, n, max_steps, tau, precision), **extra}
     save(key, row)
     print(f"{key}: {row['spheres']} spheres, fraction {row['volume_fraction']:.4f}, "
           f"k = {row['permeability']:.4e} m2 (KC {row['kozeny_carman']:.4e}), "
-          f"{row['steps']} steps, {row['mlups']:.1f} MLUPS, {row['wall_time']:.1f} s, "
+          f"{row['steps']} steps, {row['mlups']:.1f} MLUPS, {row['wall_time']:.1f} s wall, "
+          f"{row['cpu_time']:.1f} s CPU, "
           f"converged {row['converged']}", flush=True)
 
 
@@ -142,7 +157,7 @@ def run_fig9(args):
 def run_fig10(args):
     p, tp = dense_bed(FIG10)
     for n in (int(g) for g in args.grids.split(",")):
-        point(f"fig10/{FIG10}/{n}", p, tp, n, args.max_steps)
+        point(f"fig10/{FIG10}/{n}", p, tp, n, args.max_steps, precision=args.precision)
 
 
 def table5_fraction(seed=0):
@@ -168,7 +183,7 @@ def run_table5(args):
                            base=BASE).pack(box(), radii(), seed=0)
         tp = time.perf_counter() - t
         v, k = PAPER_TABLE5[name]
-        point(f"table5/{name}/{args.n}", p, tp, args.n, args.max_steps,
+        point(f"table5/{name}/{args.n}", p, tp, args.n, args.max_steps, tau=TAU_DILUTE,
               target_fraction=fraction, limits=limits, base_fraction=base_fraction,
               paper_velocity=v, paper_permeability=k)
 
@@ -284,6 +299,8 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=128, help="grid of Figure 9 and Table 5")
     ap.add_argument("--grids", default="64,128,256", help="grids of Figure 10")
     ap.add_argument("--max-steps", type=int, default=200_000, help="cap of one LBM run")
+    ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
+                    help="population storage of the Figure 10 runs")
     args = ap.parse_args(argv)
     {"fig9": run_fig9, "fig10": run_fig10, "table5": run_table5, "report": report}[args.part](args)
 

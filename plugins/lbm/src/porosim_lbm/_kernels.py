@@ -45,6 +45,20 @@ def _fill_periodic(f, off, nx, ny, nz, px, py, pz):
                 f[b + (nz + 1) * sz + j] = f[b + sz + j]
 
 
+#: Links per work item of the link kernels: one parallel region over all directions (a
+#: region per direction cost 18 thread barriers per step, measured 5x slower on 2 loaded cores)
+LINK_CHUNK = 4096
+
+
+@numba.njit(cache=True, inline="always")
+def _link_direction(q_ptr, k):
+    """The direction q of link k (links are grouped by q: q_ptr[q] <= k < q_ptr[q + 1])."""
+    q = 1
+    while k >= q_ptr[q + 1]:
+        q += 1
+    return q
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy", boundscheck=False)
 def _apply_links(f, off, npad, shift, q_ptr, cell, b, c):
     """Write each boundary link's incoming population into the solid slot it is pulled from.
@@ -54,23 +68,33 @@ def _apply_links(f, off, npad, shift, q_ptr, cell, b, c):
     to the wall) the incoming population is
         f~_i(n) + b (f~_i(n + c_q) - f~_i(n)) + c (f~_q(n) - f~_i(n))
     - half-way bounce-back b = c = 0, Bouzidi and CLI their interpolation weights.  All
-    slots share one lattice weight, so the deviation form g = f - w is preserved.
+    slots share one lattice weight, so the deviation form g = f - w is preserved.  Links
+    only read fluid slots and only write solid ones, so they run in any order: one
+    parallel loop over chunks of ``LINK_CHUNK`` links of all directions.
     """
-    for q in range(1, 19):
-        qo = _OPP[q]
-        sh = shift[q]
-        bq = off + q * npad
-        bo = off + qo * npad
-        for k in prange(q_ptr[q], q_ptr[q + 1]):
-            s = cell[k]
-            n = s + sh
-            v1 = f[bo + n]
-            v = v1
-            if b[k] != 0.0:
-                v += b[k] * (f[bo + n + sh] - v1)
-            if c[k] != 0.0:
-                v += c[k] * (f[bq + n] - v1)
-            f[bq + s] = v
+    k_lo = q_ptr[1]
+    n_chunks = (q_ptr[19] - k_lo + LINK_CHUNK - 1) // LINK_CHUNK
+    for ch in prange(n_chunks):
+        k0 = k_lo + ch * LINK_CHUNK
+        k1 = min(k0 + LINK_CHUNK, q_ptr[19])
+        q = _link_direction(q_ptr, k0)
+        while k0 < k1:
+            ke = min(k1, q_ptr[q + 1])
+            sh = shift[q]
+            bq = off + q * npad
+            bo = off + _OPP[q] * npad
+            for k in range(k0, ke):
+                s = cell[k]
+                n = s + sh
+                v1 = f[bo + n]
+                v = v1
+                if b[k] != 0.0:
+                    v += b[k] * (f[bo + n + sh] - v1)
+                if c[k] != 0.0:
+                    v += c[k] * (f[bq + n] - v1)
+                f[bq + s] = v
+            k0 = ke
+            q += 1
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy", boundscheck=False)
@@ -81,33 +105,42 @@ def _apply_links_aa(f, npad, shift, q_ptr, cell, b, c, phase):
     the incoming population is written to slot i of the solid cell s, where the odd step
     will read it.  ``phase`` 1 runs after an odd step (f*_p(y) sits in slot p of y + c_p):
     it is written to slot q of the fluid cell n itself, read by the next even step.
-    Same weights and formula as the two-lattice links.
+    Same weights and formula as the two-lattice links; one parallel loop over chunks of
+    links of all directions (each link writes a slot no link reads).
     """
-    for q in range(1, 19):
-        qo = _OPP[q]
-        sh = shift[q]
-        bq = q * npad
-        bo = qo * npad
-        for k in prange(q_ptr[q], q_ptr[q + 1]):
-            s = cell[k]
-            n = s + sh
-            if phase == 0:
-                i1 = bq + n
-                i2 = bq + n + sh
-                i3 = bo + n
-                dst = bo + s
-            else:
-                i1 = bo + s
-                i2 = bo + n
-                i3 = bq + n + sh
-                dst = bq + n
-            v1 = f[i1]
-            v = v1
-            if b[k] != 0.0:
-                v += b[k] * (f[i2] - v1)
-            if c[k] != 0.0:
-                v += c[k] * (f[i3] - v1)
-            f[dst] = v
+    k_lo = q_ptr[1]
+    n_chunks = (q_ptr[19] - k_lo + LINK_CHUNK - 1) // LINK_CHUNK
+    for ch in prange(n_chunks):
+        k0 = k_lo + ch * LINK_CHUNK
+        k1 = min(k0 + LINK_CHUNK, q_ptr[19])
+        q = _link_direction(q_ptr, k0)
+        while k0 < k1:
+            ke = min(k1, q_ptr[q + 1])
+            sh = shift[q]
+            bq = q * npad
+            bo = _OPP[q] * npad
+            for k in range(k0, ke):
+                s = cell[k]
+                n = s + sh
+                if phase == 0:
+                    i1 = bq + n
+                    i2 = bq + n + sh
+                    i3 = bo + n
+                    dst = bo + s
+                else:
+                    i1 = bo + s
+                    i2 = bo + n
+                    i3 = bq + n + sh
+                    dst = bq + n
+                v1 = f[i1]
+                v = v1
+                if b[k] != 0.0:
+                    v += b[k] * (f[i2] - v1)
+                if c[k] != 0.0:
+                    v += c[k] * (f[i3] - v1)
+                f[dst] = v
+            k0 = ke
+            q += 1
 
 
 @numba.njit(cache=True, error_model="numpy", boundscheck=False)
