@@ -95,10 +95,16 @@ def load():
     return json.loads(STORE.read_text()) if STORE.exists() else {}
 
 
+def write_atomic(path, text):
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
 def save(key, row):
     store = load()
     store[key] = row
-    STORE.write_text(json.dumps(store, indent=1, sort_keys=True) + "\n")
+    write_atomic(STORE, json.dumps(store, indent=1, sort_keys=True) + "\n")
 
 
 def flow(p, n, max_steps, tau, precision="float64"):
@@ -116,6 +122,7 @@ def flow(p, n, max_steps, tau, precision="float64"):
            "mlups": float(ds.attrs["mlups"]), "lbm_wall_time": float(ds.attrs["lbm_wall_time"]),
            "wall_time": wall, "cpu_time": cpu, "tau": tau, "precision": precision,
            "threads": LBM["threads"], "cells": lattice_cells(ds),
+           "history_k": [float(k) for k in ds["permeability_history"].values],
            "warnings": [str(w.message) for w in caught]}
     return row
 
@@ -157,7 +164,8 @@ def run_fig9(args):
 def run_fig10(args):
     p, tp = dense_bed(FIG10)
     for n in (int(g) for g in args.grids.split(",")):
-        point(f"fig10/{FIG10}/{n}", p, tp, n, args.max_steps, precision=args.precision)
+        key = f"fig10/{FIG10}/{n}" + ("" if args.precision == "float64" else f"/{args.precision}")
+        point(key, p, tp, n, args.max_steps, precision=args.precision)
 
 
 def table5_fraction(seed=0):
@@ -192,6 +200,110 @@ def _f(x, spec):
     return "—" if x is None else format(x, spec)
 
 
+def cpu_mlups(r):
+    """Cell updates per CPU second (millions): the rate with the machine's other jobs out."""
+    return r["steps"] * r["cells"] / r["cpu_time"] / 1e6 if r.get("cpu_time") else None
+
+
+def lattice_bytes(n, precision):
+    """Bytes of the pressure drive's two lattices at n^3 (19 populations each, one ghost
+    layer per face, the buffer layers, and the force mask), without the link tables."""
+    cells = (n + 2) ** 2 * (n + 2 * (2 + n // 32) + 2)
+    return 39 * cells * np.dtype(precision).itemsize
+
+
+def projection(rows10, n, precision):
+    """Steps, CPU hours on one core and memory (GiB) of an n^3 run, from the measured points:
+    steps grown as between the two finest converged grids, the CPU rate of the finest
+    measured point of that precision (the kernel is memory bound: the rate hardly moves
+    with the grid), links at the finest point's count per cell scaled by 1/n (surface)."""
+    done = [r for r in rows10 if r["converged"] and r.get("cpu_time")
+            and r.get("precision", "float64") == "float64"]
+    same = [r for r in rows10 if r.get("cpu_time") and r.get("precision", "float64") == precision]
+    if len(done) < 2 or not same:
+        return None
+    a, b = done[-2], done[-1]
+    steps = b["steps"] * (b["steps"] / a["steps"]) ** (np.log2(n / b["resolution"])
+                                                       / np.log2(b["resolution"] / a["resolution"]))
+    c = same[-1]
+    rate = cpu_mlups(c)
+    cells = n * n * (n + 2 * (2 + n // 32))
+    hours = steps * cells / (rate * 1e6) / 3600
+    gib = lattice_bytes(n, precision) / 2 ** 30
+    return {"steps": steps, "rate": rate, "from": c, "hours": hours, "gib": gib,
+            "grown": (a, b)}
+
+
+def figure10(rows10, store, plt):
+    """Figure 10's table, its picture, the first 64^3 run's story and the projections."""
+    md = [f"## Figure 10: k against grid (solid fraction {FIG10})", "",
+          "One thread (`threads=1`, `NUMBA_NUM_THREADS=1`), `nice -n 10`, on the shared "
+          "2-core machine: CPU time beside wall time; MLUPS (CPU) = cell updates per CPU "
+          "second (set-up included), the rate without the other jobs' load.", "",
+          "| grid | precision | cells per diameter | k (m2) | k Kozeny-Carman (m2) | converged | "
+          "tau | steps | MLUPS (wall) | MLUPS (CPU) | LBM wall (s) | LBM CPU (s) |",
+          "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    md += [f"| {r['resolution']}^3 | {r.get('precision', 'float64')} | "
+           f"{r['cells_per_diameter']:.1f} | {r['permeability']:.4e} | "
+           f"{r['kozeny_carman']:.4e} | {r['converged']} | {r.get('tau', 1.0)} | "
+           f"{r['steps']} | {r['mlups']:.1f} | {_f(cpu_mlups(r), '.1f')} | "
+           f"{r['wall_time']:.1f} | {_f(r.get('cpu_time'), '.1f')} |" for r in rows10]
+    first = store.get("first_run/fig10/0.6/64")
+    if first:
+        md += ["", f"The first 64^3 point ran at {first['mlups']:.1f} MLUPS ({first['steps']} "
+               f"steps, tau {first['tau']}, {first['threads']} threads, "
+               f"{first['wall_time']:.0f} s wall) with k = {first['permeability']:.4e} m2. "
+               "Three causes, measured in docs/benchmarks/lbm_step_parts.md (same bed and "
+               "grid): two threads (the solver's default from 64^3 cells) on cores loaded "
+               "by other jobs, where each step opened 18 parallel regions in the bounce-back "
+               "links (one per direction) and every region waited for a descheduled thread; "
+               "the links themselves, which cost more than the stream-collide kernel; and "
+               "tau = 1, where tau = 0.6 reaches the same k (TRT) in a fifth of the steps. "
+               "Changed: one parallel region over all links (same numbers), one thread for "
+               "these runs, tau 0.6 as in the main job."]
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    main = [r for r in rows10 if r.get("precision", "float64") == "float64"]
+    ax.plot([r["resolution"] for r in main], [r["permeability"] for r in main], "o-",
+            label="LBM (porosim)")
+    ax.plot([r["resolution"] for r in main], [r["kozeny_carman"] for r in main], "s--",
+            label="Kozeny-Carman")
+    other = [r for r in rows10 if r.get("precision", "float64") != "float64"]
+    if other:
+        ax.plot([r["resolution"] for r in other], [r["permeability"] for r in other], "x",
+                ms=9, label="LBM, float32")
+    for r in rows10:
+        if not r["converged"]:
+            ax.annotate("not converged", (r["resolution"], r["permeability"]))
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("grid cells per side")
+    ax.set_ylabel("permeability k (m$^2$)")
+    ax.set_title(f"Figure 10: solid fraction {FIG10}")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(OUT / "filter_fig10.png", dpi=120)
+    plt.close(fig)
+    md += ["", "![Figure 10](filter_fig10.png)", ""]
+    grids = {r["resolution"] for r in main if r["converged"]}
+    for n in (256, 512):
+        if n in grids:
+            continue
+        for precision in ("float64", "float32"):
+            est = projection(rows10, n, precision)
+            if est is None:
+                continue
+            a, b = est["grown"]
+            c = est["from"]
+            md += [f"Projection, not a measurement: {n}^3 in {precision} would need about "
+                   f"{est['steps']:.0f} steps (grown as from {a['resolution']}^3 to "
+                   f"{b['resolution']}^3: {a['steps']} -> {b['steps']}), at the "
+                   f"{est['rate']:.1f} MLUPS per CPU second of the {c['resolution']}^3 "
+                   f"{precision} run {est['hours']:.1f} h on one core, "
+                   f"{est['hours'] / 2:.1f} h on two at perfect scaling (measured 1 -> 2 "
+                   "ranks here: 0.68 efficiency at 192^3, docs/performance.md), and "
+                   f"{est['gib']:.1f} GiB for the two lattices.", ""]
+    return md
+
+
 def report(args):
     import matplotlib
     matplotlib.use("Agg")
@@ -216,12 +328,12 @@ def report(args):
         md += [f"## Figure 9: k against solid fraction ({n9}^3, "
                f"{cells_per_diameter(n9):.1f} cells per mean diameter)", "",
                "| solid fraction | spheres | k LBM (m2) | k Kozeny-Carman (m2) | LBM / KC "
-               "| steps | MLUPS | pack (s) | LBM (s) |",
-               "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+               "| tau | steps | MLUPS (wall) | pack (s) | LBM wall (s) | LBM CPU (s) |",
+               "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
         md += [f"| {r['volume_fraction']:.4f} | {r['spheres']} | {r['permeability']:.3e} | "
                f"{r['kozeny_carman']:.3e} | {r['permeability'] / r['kozeny_carman']:.2f} | "
-               f"{r['steps']} | {r['mlups']:.1f} | {r['pack_time']:.1f} | "
-               f"{r['wall_time']:.1f} |" for r in rows9]
+               f"{r.get('tau', 1.0)} | {r['steps']} | {r['mlups']:.1f} | {r['pack_time']:.1f} | "
+               f"{r['wall_time']:.1f} | {_f(r.get('cpu_time'), '.1f')} |" for r in rows9]
         fig, ax = plt.subplots(figsize=(5, 3.6))
         x = [r["volume_fraction"] for r in rows9]
         ax.plot(x, [r["permeability"] for r in rows9], "o-", label="LBM (porosim)")
@@ -236,39 +348,7 @@ def report(args):
         plt.close(fig)
         md += ["", "![Figure 9](filter_fig9.png)", ""]
     if rows10:
-        md += [f"## Figure 10: k against grid (solid fraction {FIG10})", "",
-               "| grid | cells per diameter | k (m2) | converged | steps | MLUPS | LBM wall (s) |",
-               "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
-        md += [f"| {r['resolution']}^3 | {r['cells_per_diameter']:.1f} | "
-               f"{r['permeability']:.3e} | {r['converged']} | {r['steps']} | "
-               f"{r['mlups']:.1f} | {r['wall_time']:.1f} |" for r in rows10]
-        done = [r for r in rows10 if r["converged"]]
-        for r in rows10:
-            if not r["converged"] and len(done) >= 2:
-                a, b = done[-2], done[-1]
-                growth = b["steps"] / a["steps"] * (r["resolution"] / b["resolution"])
-                steps = b["steps"] * growth
-                hours = steps * r["resolution"] ** 3 / (r["mlups"] * 1e6) / 3600
-                md += ["", f"The {r['resolution']}^3 run was stopped at {r['steps']} steps "
-                       f"(not converged; k above is its value there). At its measured "
-                       f"{r['mlups']:.1f} MLUPS, and with the steps growing as from "
-                       f"{a['resolution']}^3 to {b['resolution']}^3 ({a['steps']} -> "
-                       f"{b['steps']}), it would need about {steps:.0f} steps, "
-                       f"{hours:.1f} h on this shared machine (projection, not a "
-                       "measurement)."]
-        fig, ax = plt.subplots(figsize=(5, 3.6))
-        ax.plot([r["resolution"] for r in rows10], [r["permeability"] for r in rows10], "o-")
-        for r in rows10:
-            if not r["converged"]:
-                ax.annotate("not converged", (r["resolution"], r["permeability"]))
-        ax.set_xscale("log", base=2)
-        ax.set_xlabel("grid cells per side")
-        ax.set_ylabel("permeability k (m$^2$)")
-        ax.set_title(f"Figure 10: solid fraction {FIG10}")
-        fig.tight_layout()
-        fig.savefig(OUT / "filter_fig10.png", dpi=120)
-        plt.close(fig)
-        md += ["", "![Figure 10](filter_fig10.png)", ""]
+        md += figure10(rows10, store, plt)
     if rows5:
         r0 = rows5[0]
         lim = ", ".join(f"{k} {v:.4f}" for k, v in r0["limits"].items())
@@ -280,16 +360,18 @@ def report(args):
                "Table 5; its k values match Kozeny-Carman near a solid fraction of 0.5, which "
                "its own filter cannot reach with the normal and exponential densities.", "",
                "| density | spheres | solid fraction | k LBM (m2) | k Kozeny-Carman (m2) | "
-               "paper k (m2) | mean pore velocity (m/s) | paper velocity (m/s) |",
-               "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+               "paper k (m2) | mean pore velocity (m/s) | paper velocity (m/s) | tau | steps | "
+               "LBM wall (s) | LBM CPU (s) |",
+               "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
         for name, r in zip([n for n in PAPER_TABLE5 if f"table5/{n}/{args.n}" in store], rows5):
             md.append(f"| {name} | {r['spheres']} | {r['volume_fraction']:.4f} | "
                       f"{r['permeability']:.3e} | {r['kozeny_carman']:.3e} | "
                       f"{r['paper_permeability']:.3e} | {r['mean_pore_velocity']:.3e} | "
-                      f"{r['paper_velocity']:.3e} |")
+                      f"{r['paper_velocity']:.3e} | {r.get('tau', 1.0)} | {r['steps']} | "
+                      f"{r['wall_time']:.1f} | {_f(r.get('cpu_time'), '.1f')} |")
         md += ["", "The velocities are not comparable: ours are for a pressure gradient of "
                "1 kPa/m, the paper does not give its drive.", ""]
-    (OUT / "filter_paper.md").write_text("\n".join(md))
+    write_atomic(OUT / "filter_paper.md", "\n".join(md))
     print("\n".join(md))
 
 

@@ -129,16 +129,33 @@ def main(argv=None):
           "", "| threads | links kernel | kernel CPU | kernel wall | links CPU | links wall "
           "| in/out CPU | step CPU | step wall | MLUPS (wall) |",
           "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    steps = {}
     for (t, name), rows in samples.items():
         med = {k: [statistics.median(r[k][j] for r in rows) for j in (0, 1)] for k in rows[0]}
         cpu = sum(v[0] for v in med.values())
         wall = sum(v[1] for v in med.values())
+        steps[t, name] = (cpu, wall, med)
         md.append(f"| {t} | {name} | {1e3 * med['kernel'][0]:.2f} | {1e3 * med['kernel'][1]:.2f}"
                   f" | {1e3 * med['links'][0]:.2f} | {1e3 * med['links'][1]:.2f} | "
                   f"{1e3 * med['inlet/outlet'][0]:.2f} | {1e3 * cpu:.2f} | {1e3 * wall:.2f} | "
                   f"{cells / wall / 1e6:.1f} |")
+    one = steps.get((1, "one region (now)"))
+    if one:
+        cpu, wall, med = one
+        md += ["", f"Reading: on one thread the links take {med['links'][0] / cpu:.0%} of a "
+               f"step's CPU time ({1e3 * med['links'][0]:.1f} ms against "
+               f"{1e3 * med['kernel'][0]:.1f} ms for the stream-collide kernel over all "
+               f"{cells} cells): each link touches four scattered populations."]
+        for name in variants:
+            two = steps.get((2, name))
+            if two:
+                md.append(f"With two threads and the {name} links, a step took "
+                          f"{two[1] / wall:.1f}x the wall time of one thread "
+                          f"({two[0] / cpu:.1f}x its CPU time: waiting threads spin).")
     md.append("")
-    OUT.write_text("\n".join(md))
+    tmp = OUT.with_name(OUT.name + ".tmp")
+    tmp.write_text("\n".join(md))
+    tmp.replace(OUT)
     print("\n".join(md))
 
 
