@@ -53,10 +53,13 @@ PAPER_TABLE5 = {"uniform": (0.586e-3, 5.204e-10), "normal": (0.533e-3, 5.335e-10
 BASE = {"name": "dense", "volume_fraction": 0.63}
 LBM = dict(axis="z", drive="pressure", tolerance=1e-4, viscosity=0.9982e-3, fluid_density=998.2,
            threads=1)
-#: relaxation time per bed kind, as in the main job (porosim/data/default_scene.toml): TRT's k
-#: hardly depends on tau (1e-4 measured), the steps do - dense beds settle fastest at 0.6,
-#: the dilute Table 5 beds at 1.5
-TAU_DENSE, TAU_DILUTE = 0.6, 1.5
+#: relaxation time per bed kind: TRT's k hardly depends on tau, the steps do.  Dense beds
+#: settle fastest at 0.6 (as in the main job, porosim/data/default_scene.toml: k moved 1e-4
+#: from tau 1).  The dilute Table 5 beds settle viscously, in steps growing as the grid
+#: squared: at the main job's 1.5 the exponential bed would need an estimated 13 000 steps
+#: at 128^3 (1850 at 48^3 times (128/48)^2), so 2.5 here (measured at 48^3 on the
+#: exponential bed: 1850 -> 900 steps, k -0.8 %; tau 4: 500 steps, k -1.2 %)
+TAU_DENSE, TAU_DILUTE = 0.6, 2.5
 
 
 def box():
