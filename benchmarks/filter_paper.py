@@ -303,7 +303,22 @@ def figure10(rows10, store, plt):
                    f"{precision} run {est['hours']:.1f} h on one core, "
                    f"{est['hours'] / 2:.1f} h on two at perfect scaling (measured 1 -> 2 "
                    "ranks here: 0.68 efficiency at 192^3, docs/performance.md), and "
-                   f"{est['gib']:.1f} GiB for the two lattices.", ""]
+                   f"{est['gib']:.1f} GiB for the two lattices, plus "
+                   f"{4 * 8 * n ** 3 / 2 ** 30:.1f} GiB for the result's float64 velocity and "
+                   "density fields, on a machine of 24 GiB shared with other jobs.", ""]
+    est = projection(rows10, 512, "float32")
+    if 512 in grids or est is None:
+        return md
+    md += [f"Not run at 512^3: in float64 the lattices alone exceed the machine's 24 GiB; in "
+           f"float32 they take {est['gib']:.0f} GiB and the result's fields another "
+           f"{4 * 8 * 512 ** 3 / 2 ** 30:.0f}, and the projected time, "
+           f"{est['hours'] / 2:.1f} h on two free cores at perfect scaling, is "
+           f"{'above' if est['hours'] / 2 > 1 else 'within'} the target's hour. What "
+           "would make it fit: the in-place (AA) layout for the pressure drive (the solver "
+           "has it for the body-force drive only: half the population memory and two thirds "
+           "of the traffic) or pore-only storage (this bed is 60 % solid), and bounce-back "
+           "folded into the stream-collide kernel (docs/benchmarks/lbm_step_parts.md: the "
+           "separate link pass costs more than the kernel).", ""]
     return md
 
 

@@ -202,3 +202,35 @@ def test_percolation_check():
     assert percolates(loop, (False, False, True))
     loop[2, 1, 1] = False
     assert not percolates(loop, (False, False, True))
+
+
+@pytest.mark.parametrize("off_lattice", [0, 1])
+def test_links_kernel_matches_numpy_twin(off_lattice):
+    # One parallel loop over chunks of links of all directions: chunks straddle direction
+    # groups (more links here than one chunk), and every link must be written as the
+    # per-direction formula says, interpolation weights included.
+    import numba
+    from porosim_lbm import _kernels
+    rng = np.random.default_rng(7)
+    shape = (24, 22, 20)
+    centres = rng.random((120, 3)) * np.array(shape[::-1])
+    radii = rng.uniform(1.2, 2.6, 120)
+    solid = voxel.voxelise(centres, radii, shape, (True, True, True))
+    p = FlowProblem(solid, (True, True, True), boundary="cli", spheres=(centres, radii))
+    q_ptr, cell, b, c = p.links
+    assert q_ptr[19] - q_ptr[1] > 2 * _kernels.LINK_CHUNK
+    assert np.count_nonzero(b) > 0
+    f = rng.standard_normal(39 * p.np_ + p.np_)
+    off = off_lattice * 19 * p.np_
+    want = f.copy()
+    for q in range(1, 19):
+        s = cell[q_ptr[q]:q_ptr[q + 1]].astype(np.int64)
+        n = s + p.shifts[q]
+        bo, bq = off + OPPOSITE[q] * p.np_, off + q * p.np_
+        v1 = f[bo + n]
+        kb, kc = b[q_ptr[q]:q_ptr[q + 1]], c[q_ptr[q]:q_ptr[q + 1]]
+        v = v1 + kb * (f[bo + n + p.shifts[q]] - v1)
+        want[bq + s] = v + kc * (f[bq + n] - v1)
+    numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+    _kernels._apply_links(f, off, p.np_, p.shifts, q_ptr, cell, b, c)
+    assert np.array_equal(f, want)
