@@ -87,7 +87,7 @@ def main(argv=None) -> None:
              f"deepest quench ({depths[-1]}) with the same seed. Shallow quenches cost more here, "
              "not less: the radii are drawn for where the default quench (0.75) jams, so a "
              "shallower one jams below the drawn radii and needs rounds of removal and jamming "
-             "again; the default is the cheapest setting within 0.15 % of the deepest.", "",
+             "again: the deep quenches (0.75, the default, and 0.8) are both the densest and the cheapest.", "",
              "| quench_fraction | seed | jamming fraction | error | coordination | FIRE iterations | CPU (s) |",
              "|---|---|---|---|---|---|---|"]
     for g in depths:
