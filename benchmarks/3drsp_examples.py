@@ -8,8 +8,8 @@ Section 5.2 bed (Tables 1-3). Writes ``docs/benchmarks/3drsp.md`` and PNGs next 
     .venv/bin/python benchmarks/3drsp_examples.py --quick    # small sizes, seconds
     .venv/bin/python benchmarks/3drsp_examples.py --only examples,scaling
 
-The spherical-cow peer (Rust, crates.io) is built with cargo under /tmp/scow when cargo
-is on the PATH; it is never part of porosim's runtime.
+The spherical-cow peer (Rust, crates.io) is built with cargo in the system's temporary
+directory (``porosim-scow``) when cargo is on the PATH; it is never part of porosim's runtime.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import platform
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -169,7 +170,7 @@ opt-level = 3
 
 def scow_binary():
     """The spherical-cow benchmark binary, (re)built with cargo when its source changed."""
-    src = Path("/tmp/scow")
+    src = Path(tempfile.gettempdir()) / "porosim-scow"
     exe = src / "target" / "release" / "scow-bench"
     if shutil.which("cargo") is None:
         return exe if exe.exists() else None
@@ -499,7 +500,7 @@ def write_page(res, quick, cmd):
                   "times: the run with the most spheres is shown, the three counts in brackets. "
                   "`3drsp-method1` (seed 0, ε 0.1, `face_goal=0.8`) then fills the same cube to the same "
                   "fill (`body_goal` = spherical-cow's fill), hence about the same N, and also to "
-                  "saturation (`face_goal=1, body_goal=1`). Built under /tmp with cargo (release); "
+                  "saturation (`face_goal=1, body_goal=1`). Built with cargo (release) in a temporary directory; "
                   "benchmark only, never a porosim dependency."]
         if not have:
             lines += ["", "cargo or the crate was not available on this run: only our side is shown."]
