@@ -51,7 +51,15 @@ FIG10 = 0.60
 PAPER_TABLE5 = {"uniform": (0.586e-3, 5.204e-10), "normal": (0.533e-3, 5.335e-10),
                 "exponential": (0.681e-3, 6.757e-10)}
 BASE = {"name": "dense", "volume_fraction": 0.63}
-LBM = dict(axis="z", drive="pressure", tolerance=1e-4, viscosity=0.9982e-3, fluid_density=998.2)
+LBM = dict(axis="z", drive="pressure", tolerance=1e-4, viscosity=0.9982e-3, fluid_density=998.2,
+           threads=1)
+#: relaxation time per bed kind: TRT's k hardly depends on tau, the steps do.  Dense beds
+#: settle fastest at 0.6 (as in the main job, porosim/data/default_scene.toml: k moved 1e-4
+#: from tau 1).  The dilute Table 5 beds settle viscously, in steps growing as the grid
+#: squared: at the main job's 1.5 the exponential bed would need an estimated 13 000 steps
+#: at 128^3 (1850 at 48^3 times (128/48)^2), so 2.5 here (measured at 48^3 on the
+#: exponential bed: 1850 -> 900 steps, k -0.8 %; tau 4: 500 steps, k -1.2 %)
+TAU_DENSE, TAU_DILUTE = 0.6, 2.5
 
 
 def box():
@@ -90,26 +98,42 @@ def load():
     return json.loads(STORE.read_text()) if STORE.exists() else {}
 
 
+def write_atomic(path, text):
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
 def save(key, row):
     store = load()
     store[key] = row
-    STORE.write_text(json.dumps(store, indent=1, sort_keys=True) + "\n")
+    write_atomic(STORE, json.dumps(store, indent=1, sort_keys=True) + "\n")
 
 
-def flow(p, n, max_steps):
-    t = time.perf_counter()
+def flow(p, n, max_steps, tau, precision="float64"):
+    t, c = time.perf_counter(), time.process_time()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        ds = porosim.solver("lbm", resolution=n, max_steps=max_steps, **LBM).run(p)
-    wall = time.perf_counter() - t
+        ds = porosim.solver("lbm", resolution=n, max_steps=max_steps, tau=tau,
+                            precision=precision, **LBM).run(p)
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
     row = {"resolution": n, "cells_per_diameter": cells_per_diameter(n),
            "permeability": float(ds["permeability"]), "porosity_voxels": float(ds["porosity"]),
            "mean_pore_velocity": float(ds["mean_pore_velocity"]),
            "darcy_velocity": float(ds["darcy_velocity"]),
            "steps": int(ds.attrs["steps"]), "converged": int(ds.attrs["converged"]),
            "mlups": float(ds.attrs["mlups"]), "lbm_wall_time": float(ds.attrs["lbm_wall_time"]),
-           "wall_time": wall, "warnings": [str(w.message) for w in caught]}
+           "wall_time": wall, "cpu_time": cpu, "tau": tau, "precision": precision,
+           "threads": LBM["threads"], "cells": lattice_cells(ds),
+           "history_k": [float(k) for k in ds["permeability_history"].values],
+           "warnings": [str(w.message) for w in caught]}
     return row
+
+
+def lattice_cells(ds):
+    """Cells the LBM updates per step: the sample and the pressure drive's buffer layers."""
+    nz, ny, nx = ds.attrs["lattice_shape"]
+    return int((nz + 2 * ds.attrs["buffer_layers"]) * ny * nx)
 
 
 def bed_row(p, pack_time):
@@ -124,12 +148,13 @@ def dense_bed(fraction, seed=0):
     return p, time.perf_counter() - t
 
 
-def point(key, p, pack_time, n, max_steps, **extra):
-    row = {**bed_row(p, pack_time), **flow(p, n, max_steps), **extra}
+def point(key, p, pack_time, n, max_steps, tau=TAU_DENSE, precision="float64", **extra):
+    row = {**bed_row(p, pack_time), **flow(p, n, max_steps, tau, precision), **extra}
     save(key, row)
     print(f"{key}: {row['spheres']} spheres, fraction {row['volume_fraction']:.4f}, "
           f"k = {row['permeability']:.4e} m2 (KC {row['kozeny_carman']:.4e}), "
-          f"{row['steps']} steps, {row['mlups']:.1f} MLUPS, {row['wall_time']:.1f} s, "
+          f"{row['steps']} steps, {row['mlups']:.1f} MLUPS, {row['wall_time']:.1f} s wall, "
+          f"{row['cpu_time']:.1f} s CPU, "
           f"converged {row['converged']}", flush=True)
 
 
@@ -142,7 +167,8 @@ def run_fig9(args):
 def run_fig10(args):
     p, tp = dense_bed(FIG10)
     for n in (int(g) for g in args.grids.split(",")):
-        point(f"fig10/{FIG10}/{n}", p, tp, n, args.max_steps)
+        key = f"fig10/{FIG10}/{n}" + ("" if args.precision == "float64" else f"/{args.precision}")
+        point(key, p, tp, n, args.max_steps, precision=args.precision)
 
 
 def table5_fraction(seed=0):
@@ -168,13 +194,132 @@ def run_table5(args):
                            base=BASE).pack(box(), radii(), seed=0)
         tp = time.perf_counter() - t
         v, k = PAPER_TABLE5[name]
-        point(f"table5/{name}/{args.n}", p, tp, args.n, args.max_steps,
+        point(f"table5/{name}/{args.n}", p, tp, args.n, args.max_steps, tau=TAU_DILUTE,
               target_fraction=fraction, limits=limits, base_fraction=base_fraction,
               paper_velocity=v, paper_permeability=k)
 
 
 def _f(x, spec):
     return "—" if x is None else format(x, spec)
+
+
+def cpu_mlups(r):
+    """Cell updates per CPU second (millions): the rate with the machine's other jobs out."""
+    return r["steps"] * r["cells"] / r["cpu_time"] / 1e6 if r.get("cpu_time") else None
+
+
+def lattice_bytes(n, precision):
+    """Bytes of the pressure drive's two lattices at n^3 (19 populations each, one ghost
+    layer per face, the buffer layers, and the force mask), without the link tables."""
+    cells = (n + 2) ** 2 * (n + 2 * (2 + n // 32) + 2)
+    return 39 * cells * np.dtype(precision).itemsize
+
+
+def projection(rows10, n, precision):
+    """Steps, CPU hours on one core and memory (GiB) of an n^3 run, from the measured points:
+    steps grown as between the two finest converged grids, the CPU rate of the finest
+    measured point of that precision (the kernel is memory bound: the rate hardly moves
+    with the grid), links at the finest point's count per cell scaled by 1/n (surface)."""
+    done = [r for r in rows10 if r["converged"] and r.get("cpu_time")
+            and r.get("precision", "float64") == "float64"]
+    same = [r for r in rows10 if r.get("cpu_time") and r.get("precision", "float64") == precision]
+    if len(done) < 2 or not same:
+        return None
+    a, b = done[-2], done[-1]
+    steps = b["steps"] * (b["steps"] / a["steps"]) ** (np.log2(n / b["resolution"])
+                                                       / np.log2(b["resolution"] / a["resolution"]))
+    c = same[-1]
+    rate = cpu_mlups(c)
+    cells = n * n * (n + 2 * (2 + n // 32))
+    hours = steps * cells / (rate * 1e6) / 3600
+    gib = lattice_bytes(n, precision) / 2 ** 30
+    return {"steps": steps, "rate": rate, "from": c, "hours": hours, "gib": gib,
+            "grown": (a, b)}
+
+
+def figure10(rows10, store, plt):
+    """Figure 10's table, its picture, the first 64^3 run's story and the projections."""
+    md = [f"## Figure 10: k against grid (solid fraction {FIG10})", "",
+          "One thread (`threads=1`, `NUMBA_NUM_THREADS=1`), `nice -n 10`, on the shared "
+          "2-core machine: CPU time beside wall time; MLUPS (CPU) = cell updates per CPU "
+          "second (set-up included), the rate without the other jobs' load.", "",
+          "| grid | precision | cells per diameter | k (m2) | k Kozeny-Carman (m2) | converged | "
+          "tau | steps | MLUPS (wall) | MLUPS (CPU) | LBM wall (s) | LBM CPU (s) |",
+          "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    md += [f"| {r['resolution']}^3 | {r.get('precision', 'float64')} | "
+           f"{r['cells_per_diameter']:.1f} | {r['permeability']:.4e} | "
+           f"{r['kozeny_carman']:.4e} | {r['converged']} | {r.get('tau', 1.0)} | "
+           f"{r['steps']} | {r['mlups']:.1f} | {_f(cpu_mlups(r), '.1f')} | "
+           f"{r['wall_time']:.1f} | {_f(r.get('cpu_time'), '.1f')} |" for r in rows10]
+    first = store.get("first_run/fig10/0.6/64")
+    if first:
+        md += ["", f"The first 64^3 point ran at {first['mlups']:.1f} MLUPS ({first['steps']} "
+               f"steps, tau {first['tau']}, {first['threads']} threads, "
+               f"{first['wall_time']:.0f} s wall) with k = {first['permeability']:.4e} m2. "
+               "Three causes, measured in docs/benchmarks/lbm_step_parts.md (same bed and "
+               "grid): two threads (the solver's default from 64^3 cells) on cores loaded "
+               "by other jobs, where each step opened 18 parallel regions in the bounce-back "
+               "links (one per direction) and every region waited for a descheduled thread; "
+               "the links themselves, which cost more than the stream-collide kernel; and "
+               "tau = 1, where tau = 0.6 reaches the same k (TRT) in a fifth of the steps. "
+               "Changed: one parallel region over all links (same numbers), one thread for "
+               "these runs, tau 0.6 as in the main job."]
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    main = [r for r in rows10 if r.get("precision", "float64") == "float64"]
+    ax.plot([r["resolution"] for r in main], [r["permeability"] for r in main], "o-",
+            label="LBM (porosim)")
+    ax.plot([r["resolution"] for r in main], [r["kozeny_carman"] for r in main], "s--",
+            label="Kozeny-Carman")
+    other = [r for r in rows10 if r.get("precision", "float64") != "float64"]
+    if other:
+        ax.plot([r["resolution"] for r in other], [r["permeability"] for r in other], "x",
+                ms=9, label="LBM, float32")
+    for r in rows10:
+        if not r["converged"]:
+            ax.annotate("not converged", (r["resolution"], r["permeability"]))
+    ax.set_xscale("log", base=2)
+    ax.set_xlabel("grid cells per side")
+    ax.set_ylabel("permeability k (m$^2$)")
+    ax.set_title(f"Figure 10: solid fraction {FIG10}")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(OUT / "filter_fig10.png", dpi=120)
+    plt.close(fig)
+    md += ["", "![Figure 10](filter_fig10.png)", ""]
+    grids = {r["resolution"] for r in main if r["converged"]}
+    for n in (256, 512):
+        if n in grids:
+            continue
+        for precision in ("float64", "float32"):
+            est = projection(rows10, n, precision)
+            if est is None:
+                continue
+            a, b = est["grown"]
+            c = est["from"]
+            md += [f"Projection, not a measurement: {n}^3 in {precision} would need about "
+                   f"{est['steps']:.0f} steps (grown as from {a['resolution']}^3 to "
+                   f"{b['resolution']}^3: {a['steps']} -> {b['steps']}), at the "
+                   f"{est['rate']:.1f} MLUPS per CPU second of the {c['resolution']}^3 "
+                   f"{precision} run {est['hours']:.1f} h on one core, "
+                   f"{est['hours'] / 2:.1f} h on two at perfect scaling (measured 1 -> 2 "
+                   "ranks here: 0.68 efficiency at 192^3, docs/performance.md), and "
+                   f"{est['gib']:.1f} GiB for the two lattices, plus "
+                   f"{4 * 8 * n ** 3 / 2 ** 30:.1f} GiB for the result's float64 velocity and "
+                   "density fields, on a machine of 24 GiB shared with other jobs.", ""]
+    est = projection(rows10, 512, "float32")
+    if 512 in grids or est is None:
+        return md
+    md += [f"Not run at 512^3: in float64 the lattices alone exceed the machine's 24 GiB; in "
+           f"float32 they take {est['gib']:.0f} GiB and the result's fields another "
+           f"{4 * 8 * 512 ** 3 / 2 ** 30:.0f}, and the projected time, "
+           f"{est['hours'] / 2:.1f} h on two free cores at perfect scaling, is "
+           f"{'above' if est['hours'] / 2 > 1 else 'within'} the target's hour. What "
+           "would make it fit: the in-place (AA) layout for the pressure drive (the solver "
+           "has it for the body-force drive only: half the population memory and two thirds "
+           "of the traffic) or pore-only storage (this bed is 60 % solid), and bounce-back "
+           "folded into the stream-collide kernel (docs/benchmarks/lbm_step_parts.md: the "
+           "separate link pass costs more than the kernel).", ""]
+    return md
 
 
 def report(args):
@@ -201,12 +346,12 @@ def report(args):
         md += [f"## Figure 9: k against solid fraction ({n9}^3, "
                f"{cells_per_diameter(n9):.1f} cells per mean diameter)", "",
                "| solid fraction | spheres | k LBM (m2) | k Kozeny-Carman (m2) | LBM / KC "
-               "| steps | MLUPS | pack (s) | LBM (s) |",
-               "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+               "| tau | steps | MLUPS (wall) | pack (s) | LBM wall (s) | LBM CPU (s) |",
+               "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
         md += [f"| {r['volume_fraction']:.4f} | {r['spheres']} | {r['permeability']:.3e} | "
                f"{r['kozeny_carman']:.3e} | {r['permeability'] / r['kozeny_carman']:.2f} | "
-               f"{r['steps']} | {r['mlups']:.1f} | {r['pack_time']:.1f} | "
-               f"{r['wall_time']:.1f} |" for r in rows9]
+               f"{r.get('tau', 1.0)} | {r['steps']} | {r['mlups']:.1f} | {r['pack_time']:.1f} | "
+               f"{r['wall_time']:.1f} | {_f(r.get('cpu_time'), '.1f')} |" for r in rows9]
         fig, ax = plt.subplots(figsize=(5, 3.6))
         x = [r["volume_fraction"] for r in rows9]
         ax.plot(x, [r["permeability"] for r in rows9], "o-", label="LBM (porosim)")
@@ -221,39 +366,7 @@ def report(args):
         plt.close(fig)
         md += ["", "![Figure 9](filter_fig9.png)", ""]
     if rows10:
-        md += [f"## Figure 10: k against grid (solid fraction {FIG10})", "",
-               "| grid | cells per diameter | k (m2) | converged | steps | MLUPS | LBM wall (s) |",
-               "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
-        md += [f"| {r['resolution']}^3 | {r['cells_per_diameter']:.1f} | "
-               f"{r['permeability']:.3e} | {r['converged']} | {r['steps']} | "
-               f"{r['mlups']:.1f} | {r['wall_time']:.1f} |" for r in rows10]
-        done = [r for r in rows10 if r["converged"]]
-        for r in rows10:
-            if not r["converged"] and len(done) >= 2:
-                a, b = done[-2], done[-1]
-                growth = b["steps"] / a["steps"] * (r["resolution"] / b["resolution"])
-                steps = b["steps"] * growth
-                hours = steps * r["resolution"] ** 3 / (r["mlups"] * 1e6) / 3600
-                md += ["", f"The {r['resolution']}^3 run was stopped at {r['steps']} steps "
-                       f"(not converged; k above is its value there). At its measured "
-                       f"{r['mlups']:.1f} MLUPS, and with the steps growing as from "
-                       f"{a['resolution']}^3 to {b['resolution']}^3 ({a['steps']} -> "
-                       f"{b['steps']}), it would need about {steps:.0f} steps, "
-                       f"{hours:.1f} h on this shared machine (projection, not a "
-                       "measurement)."]
-        fig, ax = plt.subplots(figsize=(5, 3.6))
-        ax.plot([r["resolution"] for r in rows10], [r["permeability"] for r in rows10], "o-")
-        for r in rows10:
-            if not r["converged"]:
-                ax.annotate("not converged", (r["resolution"], r["permeability"]))
-        ax.set_xscale("log", base=2)
-        ax.set_xlabel("grid cells per side")
-        ax.set_ylabel("permeability k (m$^2$)")
-        ax.set_title(f"Figure 10: solid fraction {FIG10}")
-        fig.tight_layout()
-        fig.savefig(OUT / "filter_fig10.png", dpi=120)
-        plt.close(fig)
-        md += ["", "![Figure 10](filter_fig10.png)", ""]
+        md += figure10(rows10, store, plt)
     if rows5:
         r0 = rows5[0]
         lim = ", ".join(f"{k} {v:.4f}" for k, v in r0["limits"].items())
@@ -265,16 +378,18 @@ def report(args):
                "Table 5; its k values match Kozeny-Carman near a solid fraction of 0.5, which "
                "its own filter cannot reach with the normal and exponential densities.", "",
                "| density | spheres | solid fraction | k LBM (m2) | k Kozeny-Carman (m2) | "
-               "paper k (m2) | mean pore velocity (m/s) | paper velocity (m/s) |",
-               "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+               "paper k (m2) | mean pore velocity (m/s) | paper velocity (m/s) | tau | steps | "
+               "LBM wall (s) | LBM CPU (s) |",
+               "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
         for name, r in zip([n for n in PAPER_TABLE5 if f"table5/{n}/{args.n}" in store], rows5):
             md.append(f"| {name} | {r['spheres']} | {r['volume_fraction']:.4f} | "
                       f"{r['permeability']:.3e} | {r['kozeny_carman']:.3e} | "
                       f"{r['paper_permeability']:.3e} | {r['mean_pore_velocity']:.3e} | "
-                      f"{r['paper_velocity']:.3e} |")
+                      f"{r['paper_velocity']:.3e} | {r.get('tau', 1.0)} | {r['steps']} | "
+                      f"{r['wall_time']:.1f} | {_f(r.get('cpu_time'), '.1f')} |")
         md += ["", "The velocities are not comparable: ours are for a pressure gradient of "
                "1 kPa/m, the paper does not give its drive.", ""]
-    (OUT / "filter_paper.md").write_text("\n".join(md))
+    write_atomic(OUT / "filter_paper.md", "\n".join(md))
     print("\n".join(md))
 
 
@@ -284,6 +399,8 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=128, help="grid of Figure 9 and Table 5")
     ap.add_argument("--grids", default="64,128,256", help="grids of Figure 10")
     ap.add_argument("--max-steps", type=int, default=200_000, help="cap of one LBM run")
+    ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
+                    help="population storage of the Figure 10 runs")
     args = ap.parse_args(argv)
     {"fig9": run_fig9, "fig10": run_fig10, "table5": run_table5, "report": report}[args.part](args)
 
