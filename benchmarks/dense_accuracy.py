@@ -4,9 +4,9 @@ depth of its quench (``quench_fraction``), through ``porosim.study.sweep``.
 A periodic cube sized for about N monodisperse spheres (radius 10 um, N = 2000 by default)
 is packed as dense as it jams (``volume_fraction=None``): the random centres are quenched at
 ``quench_fraction`` (spheres scaled to fill it, relaxed to balanced forces with overlaps),
-then decompressed until they jam. A deeper quench jams denser and takes more FIRE
-iterations: the knob trades density for time, as the compression rate does in growth
-protocols (O'Hern et al. 2003, Phys. Rev. E 68, 011306; slower compression jams denser).
+then decompressed until they jam. A deeper quench jams denser, as slower compression
+does in growth protocols (O'Hern et al. 2003, Phys. Rev. E 68, 011306); what it costs is
+measured here.
 Error: the relative difference of the jamming fraction from that of the deepest quench
 with the same seed.
 
@@ -82,8 +82,7 @@ def main(argv=None) -> None:
              "2 cores shared with other jobs; times are CPU seconds of the packing call).", "",
              f"Periodic cube for about {args.n} monodisperse spheres, `volume_fraction=None` (as "
              "dense as it jams): the random centres are quenched at `quench_fraction`, then "
-             "decompressed until they jam; a deeper quench jams denser and costs more "
-             "iterations. Error: relative difference of the jamming fraction from that of the "
+             "decompressed until they jam; a deeper quench jams denser. Error: relative difference of the jamming fraction from that of the "
              f"deepest quench ({depths[-1]}) with the same seed. Shallow quenches cost more here, "
              "not less: the radii are drawn for where the default quench (0.75) jams, so a "
              "shallower one jams below the drawn radii and needs rounds of removal and jamming "
