@@ -63,8 +63,9 @@ def test_bouzidi_one_cell_gap():
     shape = (5, 5, 7)
     solid = naive.voxelise(centres, radii, shape, (True,) * 3)
     d, p = _pair(solid, (True,) * 3, boundary="bouzidi", spheres=(centres, radii))
-    kinds = np.bincount(p.list_links[1] >> 17, minlength=5)
-    assert kinds[3] > 0 and kinds[3] == kinds[4]
+    ptr = p.list_links[0]
+    pairs = ptr[:, 4] - ptr[:, 3]
+    assert pairs.sum() > 0 and np.all(pairs % 2 == 0)
     a, b = d.populations()[:, ~solid], p.populations()[:, ~solid]
     assert np.allclose(a, b, rtol=0, atol=1e-15 * np.abs(a).max())
 

@@ -64,47 +64,34 @@ def nbr_stride(dtype: str) -> int:
     return LANES[dtype] + NBR_PAD
 
 
-def _decode(indent: str) -> list[str]:
-    """Unpack link k's record: kind, direction q (and opposite qo), lane in the chunk."""
+def _load_fix(indent: str, X: str) -> list[str]:
+    """Load-side link fix (kinds 0 and 1): population q += b * population i, both as
+    loaded; ``X`` is the array expression taking a chunk-relative offset."""
     return [indent + x for x in (
-        "code = lk[k]",
-        "kind = code >> 17",
-        f"q = (code & 131071) >> {CHUNK.bit_length() - 1}",
-        f"lane = code & {CHUNK - 1}",
-        "qo = OPP[q]",
+        "for k in range(seg[0], seg[2]):",
+        f"    {X.format('lh[k]')} += lw[k] * {X.format('lo[k]')}",
     )]
 
 
-def _load_fix(indent: str, at) -> list[str]:
-    """Load-side link fix (kinds 0 and 1): population q += b * population i, as loaded;
-    ``at(q, lane)`` is the index expression of a slot."""
-    return [indent + "for k in range(k0, k1):",
-            *_decode(indent + "    "),
-            indent + "    if kind < 2:",
-            indent + f"        {at('q', 'lane')} += lw[k] * {at('qo', 'lane')}"]
-
-
-def _store_fix(indent: str, at, post_i, post_q) -> list[str]:
-    """Store-side link fix: P from f*_i (at slot ``post_i`` of the lane, where P goes) and
-    f*_q (slot ``post_q``); a kind-3 record also does its partner, the next record."""
-    A, B = at(post_i, "lane"), at(post_q, "lane")
+def _store_fix(indent: str, X: str, post_i: str, post_q: str) -> list[str]:
+    """Store-side link fix: P from f*_i (at offset ``post_i``, where P goes) and f*_q (at
+    ``post_q``), one loop per kind; a pair (kinds 3, 4) from the values before either is
+    stored."""
+    A, B = X.format(post_i), X.format(post_q)
+    A1, B1 = A.replace("[k]", "[k + 1]"), B.replace("[k]", "[k + 1]")
     return [indent + x for x in (
-        "for k in range(k0, k1):",
-        *_decode("    "),
-        "    if kind == 4:",
-        "        continue",
-        "    w = lw[k]",
+        "for k in range(seg[0], seg[1]):",
+        f"    {A} = {A} - lw[k] * {B}",
+        "for k in range(seg[1], seg[2]):",
+        f"    {A} = {A} - lw[k] * {A}",
+        "for k in range(seg[2], seg[3]):",
+        f"    v1 = {A}",
+        f"    {A} = v1 + lw[k] * ({B} - v1)",
+        "for k in range(seg[3], seg[4], 2):",
         f"    v1 = {A}",
         f"    v3 = {B}",
-        "    if kind == 0:",
-        f"        {A} = v1 - w * v3",
-        "    elif kind == 1:",
-        f"        {A} = v1 - w * v1",
-        "    elif kind == 2:",
-        f"        {A} = v1 + w * (v3 - v1)",
-        "    else:",
-        f"        {A} = v1 + w * (v3 - v1)",
-        f"        {B} = v3 + lw[k + 1] * (v1 - v3)",
+        f"    {A} = v1 + lw[k] * (v3 - v1)",
+        f"    {A1} = v3 + lw[k + 1] * (v1 - v3)",
     )]
 
 
@@ -119,7 +106,6 @@ def source() -> str:
     for p, dt in _PRECISIONS.items():
         L, LP, NP = LANES[dt], stride(dt), nbr_stride(dt)
         S = CHUNK
-        SP = S + PAD[dt]
         B = 19 * LP
         for parallel in (True, False):
             rng = "prange" if parallel else "range"
@@ -127,22 +113,18 @@ def source() -> str:
             head = [f"@numba.njit(cache=True, parallel={parallel}, error_model='numpy', "
                     "boundscheck=False, nogil=True)"]
             start = ["    fx, fy, fz, wp, wm, nl = rates",
-                     "    ptr, lk, lw = links",
+                     "    ptr, lh, lo, lw = links",
                      f"    m = ONE{p}",
                      f"    for ch in {rng}((n + {S - 1}) // {S}):",
                      f"        c0 = ch * {S}",
                      f"        cnt = min({S}, n - c0)",
                      f"        base = (c0 // {L}) * {B} + c0 % {L}",
-                     "        k0 = ptr[ch]",
-                     "        k1 = ptr[ch + 1]"]
+                     "        seg = ptr[ch]",
+                     "        ubase = np.uint64(base)"]
             # even: in place on the block's own slots
             lines += head + [f"def pore_even{suffix}(f, n, links, rates, fix):"] + start
-            def own(q, lane):
-                return f"f[base + {q} * {LP} + {lane}]"
-
-            def buf(q, lane):
-                return f"buf[{q} * {SP} + {lane}]"
-
+            own = "f[ubase + {}]"  # unsigned: no negative-index wrap check
+            buf = "buf[{}]"
             lines += _load_fix(" " * 8, own)
             lines += [f"        if cnt == {S}:", f"            for lane in range({S}):",
                       "                i = np.uint64(base + lane)"]
@@ -151,35 +133,35 @@ def source() -> str:
             lines += ["        else:", "            for lane in range(cnt):",
                       "                i = np.uint64(base + lane)"]
             lines += body
-            lines += ["        if fix:"] + _store_fix(" " * 12, own, "q", "qo") + [""]
+            lines += ["        if fix:"] + _store_fix(" " * 12, own, "lh[k]", "lo[k]") + [""]
             # the even step's store-side fix alone (on a state left without it)
             lines += head + [f"def pore_fix{suffix}(f, n, links):",
-                             "    ptr, lk, lw = links"] + start[3:]
-            lines += _store_fix(" " * 8, own, "q", "qo") + [""]
+                             "    ptr, lh, lo, lw = links"] + start[3:]
+            lines += _store_fix(" " * 8, own, "lh[k]", "lo[k]") + [""]
             # odd: gather into the block buffer, collide there, scatter
             lines += head + [f"def pore_odd{suffix}(f, nbr, n, links, rates):"] + start
-            lines += [f"        buf = np.empty({19 * SP}, dtype=np.{dt})",
+            lines += [f"        buf = np.empty({18 * LP + S}, dtype=np.{dt})",
                       f"        nb = (c0 // {L}) * {18 * NP} + c0 % {L}",
                       "        for lane in range(cnt):",
                       "            buf[lane] = f[base + lane]"]
             for q in range(1, 19):
                 lines += ["        for lane in range(cnt):",
-                          f"            buf[{q * SP} + lane] = f[nbr[nb + {(q - 1) * NP} + lane]]"]
+                          f"            buf[{q * LP} + lane] = f[nbr[nb + {(q - 1) * NP} + lane]]"]
             lines += _load_fix(" " * 8, buf)
             # a literal trip count for whole chunks: LLVM then proves that the slots of
             # one lane do not overlap another's, and vectorises
-            body = _cell_body(" " * 16, lambda q: q * SP, lambda q: q * SP, p, array="buf")
+            body = _cell_body(" " * 16, lambda q: q * LP, lambda q: q * LP, p, array="buf")
             lines += [f"        if cnt == {S}:", f"            for lane in range({S}):",
                       "                i = np.uint64(lane)", *body,
                       "        else:", "            for lane in range(cnt):",
                       "                i = np.uint64(lane)", *body]
-            lines += _store_fix(" " * 8, buf, "qo", "q")
+            lines += _store_fix(" " * 8, buf, "lo[k]", "lh[k]")
             lines += ["        for lane in range(cnt):",
                       "            f[base + lane] = buf[lane]"]
             for q in range(1, 19):
                 lines += ["        for lane in range(cnt):",
                           f"            f[nbr[nb + {(int(OPPOSITE[q]) - 1) * NP} + lane]] = "
-                          f"buf[{q * SP} + lane]"]
+                          f"buf[{q * LP} + lane]"]
             lines.append("")
     return "\n".join(lines) + "\n"
 

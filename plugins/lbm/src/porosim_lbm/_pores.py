@@ -152,7 +152,7 @@ class PoreProblem(FlowProblem):
 
     def _list_links(self):
         """The interpolated links of the dense set-up (those with a weight), per chunk of
-        the list: ``(ptr, code, w)`` (:mod:`porosim_lbm._pore_codegen`)."""
+        the list: ``(ptr, here, opposite, w)`` (:mod:`porosim_lbm._pore_codegen`)."""
         S = _pore_codegen.CHUNK
         q_ptr, cell, b, c = self.links
         q = np.repeat(np.arange(19), np.diff(q_ptr))
@@ -175,10 +175,16 @@ class PoreProblem(FlowProblem):
             pair[:-1] = (x[1:] == x[:-1]) & (q[1:] == qo[:-1]) & (kind[1:] == 2) & (kind[:-1] == 2)
         kind[pair] = 3
         kind[np.flatnonzero(pair) + 1] = 4
+        # per chunk: kinds 0, 1, 2, then the pairs, as segments ptr[ch, 0:5]
+        group = np.minimum(kind, 3)
+        order = np.lexsort((np.arange(q.size), group, x // S))
+        q, x, kind, w, qo, group = (a[order] for a in (q, x, kind, w, qo, group))
         nch = -(-self.n_cells // S)
-        ptr = np.searchsorted(x // S, np.arange(nch + 1)).astype(np.int64)
-        code = (kind << 17) | (q * S + x % S)
-        self.list_links = (ptr, code.astype(np.int32), w.astype(self.dtype))
+        starts = np.searchsorted((x // S) * 4 + group, np.arange(4 * nch + 1))
+        ptr = starts[np.arange(nch)[:, None] * 4 + np.arange(5)].astype(np.int64)
+        lane = x % S
+        self.list_links = (ptr, (q * self.stride + lane).astype(np.uint32),
+                           (qo * self.stride + lane).astype(np.uint32), w.astype(self.dtype))
         self.links = self.link_keys = self.link_q = None  # the dense set-up's: not kept
 
     @property
