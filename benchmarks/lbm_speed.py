@@ -271,7 +271,7 @@ def main():
     lines += ["", "The 512^3 column assumes the same sphere size in cells and porosity (links "
               "per cell as here; larger spheres have fewer links per cell). Pore list per fluid "
               "cell: 152 B of populations (76 B float32) and 72 B of neighbour table, the rest "
-              "CLI link records (4-byte code and one weight each) and block padding.", ""]
+              "CLI link records (two 4-byte offsets and a weight each) and block padding.", ""]
     out = ROOT / "docs" / "benchmarks" / "lbm_speed.md"
     out.write_text("\n".join(lines))
     (ROOT / "docs" / "benchmarks" / "lbm_speed.json").write_text(json.dumps(table, indent=1))

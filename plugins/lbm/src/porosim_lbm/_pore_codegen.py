@@ -29,11 +29,12 @@ P = f*_i(x) + c (f*_q(x) - f*_i(x)) - b f*_i(x) where half-way bounce-back puts 
 and the next step, which loads P as population q, adds b times its loaded population i,
 which is f*_i(x + c_q) (``_load_fix``).  The set-up gives only three kinds of weights:
 CLI (b = -c = alpha; kind 0: P = f*_i - alpha f*_q), Bouzidi below q = 1/2 (c = 0; kind 1)
-and above (b = 0; kind 2).  Link k of chunk ``ptr[ch]:ptr[ch + 1]`` is ``lk[k]`` =
-kind << 17 | q CHUNK + lane and its weight ``lw[k]``.  In a one-cell gap a cell has two
-kind-2 links (x, q) and (x, opp q) that read each other's slot: their records are adjacent,
-the first (kind 3) computes both from the values before either is stored, the second
-(kind 4) is skipped.
+and above (b = 0; kind 2).  Link k is ``lh[k]`` = q P + lane (the chunk-relative offset of
+population q of its cell, in the lattice and in the odd step's buffer alike),
+``lo[k]`` = opp(q) P + lane and its weight ``lw[k]``; a chunk's links come as segments
+``ptr[ch, 0:5]``, one per kind, so each loop is branch-free.  In a one-cell gap a cell has
+two kind-2 links (x, q) and (x, opp q) that read each other's slot: they form the last
+segment, in adjacent pairs computed from the values before either is stored.
 """
 
 from __future__ import annotations

@@ -14,10 +14,10 @@ State, per fluid cell (layout and kernels in :mod:`porosim_lbm._pore_codegen`):
   population opp(q) - slot opp(q) of the neighbour c - c_q when that is fluid, else slot q
   of c itself, which *is* half-way bounce-back (a solid neighbour costs nothing) -
   18 x 4 B = 72 B (uint32; uint64 for more than about 2^32 / 19 slots);
-* the interpolated links with a weight (CLI, Bouzidi): a 4-byte record and the weight
-  each, done inside the kernels.
+* the interpolated links with a weight (CLI, Bouzidi): two 4-byte slot offsets and the
+  weight each, done inside the kernels.
 
-So 224 B per fluid cell in float64 (148 B in float32) plus 12 B per link (8 B), against
+So 224 B per fluid cell in float64 (148 B in float32) plus 16 B per link (12 B), against
 160 B per cell of the *box* for the dense AA layout.  Per time step a fluid cell moves
 2 x 152 B of populations, plus the 72 B table every other step.  Same numbers as the dense
 AA kernel: bitwise with half-way walls (the same generated cell code), to round-off with
