@@ -134,8 +134,8 @@ class LBMSolver(porosim.Solver):
     kernel : {"auto", "pores", "dense"}
         ``pores`` stores and updates only the fluid cells (a list with a neighbour table,
         in place, :mod:`porosim_lbm._pores`): memory per fluid cell instead of per cell of
-        the box, and half the time of ``dense`` on a porosity-0.4 bed (measured 1.95x with
-        CLI links, 2.3x half-way; docs/benchmarks/lbm_speed.md); same numbers to
+        the box, and less than half the time of ``dense`` on a porosity-0.4 bed (measured
+        2.1x with CLI links, 2.35x half-way; docs/benchmarks/lbm_speed.md); same numbers to
         round-off; body-force drive in
         one process only.  ``dense`` updates every cell of the box.  ``auto``: ``pores``
         for the force drive in one process when the porosity is at most
