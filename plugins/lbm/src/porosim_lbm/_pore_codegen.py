@@ -113,8 +113,9 @@ def source() -> str:
             suffix = p + ("" if parallel else "_serial")
             head = [f"@numba.njit(cache=True, parallel={parallel}, error_model='numpy', "
                     "boundscheck=False, nogil=True)"]
-            start = ["    fx, fy, fz, wp, wm, nl = rates",
-                     "    ptr, lh, lo, lw = links",
+            start = ["    fx, fy, fz = rates.fx, rates.fy, rates.fz",
+                     "    wp, wm, nl = rates.omega_plus, rates.omega_minus, rates.nonlinear",
+                     "    ptr, lh, lo, lw = links.ptr, links.here, links.opposite, links.weight",
                      f"    m = ONE{p}",
                      f"    for ch in {rng}((n + {S - 1}) // {S}):",
                      f"        c0 = ch * {S}",
@@ -137,7 +138,8 @@ def source() -> str:
             lines += ["        if fix:"] + _store_fix(" " * 12, own, "lh[k]", "lo[k]") + [""]
             # the even step's store-side fix alone (on a state left without it)
             lines += head + [f"def pore_fix{suffix}(f, n, links):",
-                             "    ptr, lh, lo, lw = links"] + start[3:]
+                             "    ptr, lh, lo, lw = links.ptr, links.here, links.opposite, "
+                             "links.weight"] + start[4:]
             lines += _store_fix(" " * 8, own, "lh[k]", "lo[k]") + [""]
             # odd: gather into the block buffer, collide there, scatter
             lines += head + [f"def pore_odd{suffix}(f, nbr, n, links, rates):"] + start

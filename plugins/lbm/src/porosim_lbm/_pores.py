@@ -26,6 +26,8 @@ the interpolated links (the link formula split over two steps).  Body-force driv
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 from numba import prange
@@ -35,6 +37,30 @@ from ._driver import FlowProblem
 from .lattice import C, OPPOSITE, W
 
 _C = C.copy()
+
+
+class Links(NamedTuple):
+    """The interpolated links with a weight (:mod:`porosim_lbm._pore_codegen`): per chunk
+    the segments ``ptr[ch, 0:5]`` of kinds 0, 1, 2 and of the one-cell-gap pairs; per link
+    the chunk-relative slot offsets of population q (``here``) and opp(q) (``opposite``)
+    of its cell, and its ``weight`` (1)."""
+
+    ptr: np.ndarray
+    here: np.ndarray
+    opposite: np.ndarray
+    weight: np.ndarray
+
+
+class Rates(NamedTuple):
+    """What the cell code needs besides the populations: the body force (lattice units,
+    per cell), the relaxation rates and 1 for the quadratic equilibrium (0: Stokes)."""
+
+    fx: float
+    fy: float
+    fz: float
+    omega_plus: float
+    omega_minus: float
+    nonlinear: float
 
 
 def slot(q, c, lanes, stride):
@@ -183,8 +209,8 @@ class PoreProblem(FlowProblem):
         starts = np.searchsorted((x // S) * 4 + group, np.arange(4 * nch + 1))
         ptr = starts[np.arange(nch)[:, None] * 4 + np.arange(5)].astype(np.int64)
         lane = x % S
-        self.list_links = (ptr, (q * self.stride + lane).astype(np.uint32),
-                           (qo * self.stride + lane).astype(np.uint32), w.astype(self.dtype))
+        self.list_links = Links(ptr, (q * self.stride + lane).astype(np.uint32),
+                                (qo * self.stride + lane).astype(np.uint32), w.astype(self.dtype))
         self.links = self.link_keys = self.link_q = None  # the dense set-up's: not kept
 
     @property
@@ -224,7 +250,7 @@ class PoreProblem(FlowProblem):
             return
         f, nbr, N, links = self.f, self.nbr, self.n_cells, self.list_links
         t = self.dtype.type
-        rates = (t(0.0), t(0.0), t(force), t(self.wp), t(self.wm), t(self.nl))
+        rates = Rates(t(0.0), t(0.0), t(force), t(self.wp), t(self.wm), t(self.nl))
         odd, even, fix = self._step_functions()
         fix(f, N, links)
         for k in range(n // 2):
