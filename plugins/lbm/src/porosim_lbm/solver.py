@@ -45,11 +45,11 @@ ADVISED_CELLS = 18.0  # the resolution advised in the warning gives at least thi
 NEAR_HALF = 0.6
 FASTEST_TAU = 1.0
 
-# kernel="auto" takes the pore list up to this porosity.  Measured on a 128^3 bed of
-# 16-cell grains (one core): per pair of steps the list costs about 57 ns per fluid cell
-# (half-way) to 81 ns (CLI), the dense kernel 55-65 ns per cell of the box, so the list
-# pays below a porosity of about 0.8; 0.7 leaves a margin.
-PORES_UP_TO = 0.7
+# kernel="auto" takes the pore list up to this porosity.  Measured (one core): on a 128^3
+# bed of 16-cell grains at porosity 0.4 the list's time step is 2.1-2.4x shorter; on a
+# 64^3 RSA bed at porosity 0.70 (CLI, the whole solver run) the two kernels took the same
+# time (4.5-6.3 s of CPU each, interleaved).
+PORES_UP_TO = 0.6
 _PORES_PRESSURE = ("kernel='pores' is invalid with the pressure drive (the pore list has "
                    "the body-force drive only): use kernel='dense' or 'auto', or drive='force'")
 
@@ -139,7 +139,7 @@ class LBMSolver(porosim.Solver):
         round-off; body-force drive in
         one process only.  ``dense`` updates every cell of the box.  ``auto``: ``pores``
         for the force drive in one process when the porosity is at most
-        ``PORES_UP_TO`` (0.7), else ``dense``.
+        ``PORES_UP_TO`` (0.6), else ``dense``.
     streaming : {"auto", "aa", "two"}
         ``aa``: one lattice updated in place (AA pattern, Bailey et al. 2009) - half the
         memory and two thirds of the memory traffic of ``two`` (two lattices, pull), same
