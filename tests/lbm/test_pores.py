@@ -153,3 +153,23 @@ def test_parallel_kernels_equal_serial():
         p.steps(6, 1e-4)
         out.append(p.populations())
     assert np.array_equal(out[0], out[1])
+
+
+def test_solver_runs_pores_where_auto_says_and_gets_the_dense_k():
+    # a simple cubic array at solid fraction 0.5 (porosity 0.5 <= PORES_UP_TO): auto takes
+    # the pore list; k and the fields equal the dense kernel's
+    from .test_solver import sc_array
+    packing, _ = sc_array(0.5)
+    runs = {kernel: porosim.solver("lbm", resolution=12, tau=1.5, tolerance=1e-8,
+                                   kernel=kernel).run(packing)
+            for kernel in ("auto", "dense")}
+    assert runs["auto"].attrs["method"].endswith("pores kernel")
+    assert runs["dense"].attrs["method"].endswith("dense kernel")
+    assert float(runs["auto"]["permeability"]) == pytest.approx(
+        float(runs["dense"]["permeability"]), rel=1e-12)
+    u = runs["dense"]["velocity"].values
+    assert np.allclose(runs["auto"]["velocity"].values, u, rtol=0, atol=1e-12 * np.abs(u).max())
+    # and above it the dense kernel
+    dilute, _ = sc_array(0.1)
+    ds = porosim.solver("lbm", resolution=8, tau=1.5, max_steps=200).run(dilute)
+    assert ds.attrs["method"].endswith("dense kernel")
