@@ -115,7 +115,8 @@ def _moments(f, n, lanes, stride, fx, fy, fz, rho, u):
 def neighbour_table(fluid: np.ndarray, periodic, lanes, stride, nstride):
     """(cells, nbr): flat indices of the fluid cells of ``fluid`` [z, y, x] in row order,
     and the odd step's table (module docstring), blocked like the populations: entry
-    (q, c) at ``(c // L) 18 L + (q - 1) L + c % L`` is slot(opp(q), j) for the fluid
+    (q, c) at ``(c // L) 18 N + (q - 1) N + c % L`` (L = ``lanes``, N = ``nstride``) is
+    slot(opp(q), j) for the fluid
     neighbour j at c - c_q, else slot(q, c) (half-way bounce-back; a non-periodic face is
     a wall)."""
     nz, ny, nx = fluid.shape
