@@ -14,10 +14,10 @@ State, per fluid cell (layout and kernels in :mod:`porosim_lbm._pore_codegen`):
   population opp(q) - slot opp(q) of the neighbour c - c_q when that is fluid, else slot q
   of c itself, which *is* half-way bounce-back (a solid neighbour costs nothing) -
   18 x 4 B = 72 B (uint32; uint64 for more than about 2^32 / 19 slots);
-* the interpolated links with a weight (CLI, Bouzidi): a 4-byte record and the weight
-  each, done inside the kernels.
+* the interpolated links with a weight (CLI, Bouzidi): two 4-byte slot offsets and the
+  weight each, done inside the kernels.
 
-So 224 B per fluid cell in float64 (148 B in float32) plus 12 B per link (8 B), against
+So 224 B per fluid cell in float64 (148 B in float32) plus 16 B per link (12 B), against
 160 B per cell of the *box* for the dense AA layout.  Per time step a fluid cell moves
 2 x 152 B of populations, plus the 72 B table every other step.  Same numbers as the dense
 AA kernel: bitwise with half-way walls (the same generated cell code), to round-off with
@@ -25,6 +25,8 @@ the interpolated links (the link formula split over two steps).  Body-force driv
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -35,6 +37,30 @@ from ._driver import FlowProblem
 from .lattice import C, OPPOSITE, W
 
 _C = C.copy()
+
+
+class Links(NamedTuple):
+    """The interpolated links with a weight (:mod:`porosim_lbm._pore_codegen`): per chunk
+    the segments ``ptr[ch, 0:5]`` of kinds 0, 1, 2 and of the one-cell-gap pairs; per link
+    the chunk-relative slot offsets of population q (``here``) and opp(q) (``opposite``)
+    of its cell, and its ``weight`` (1)."""
+
+    ptr: np.ndarray
+    here: np.ndarray
+    opposite: np.ndarray
+    weight: np.ndarray
+
+
+class Rates(NamedTuple):
+    """What the cell code needs besides the populations: the body force (lattice units,
+    per cell), the relaxation rates and 1 for the quadratic equilibrium (0: Stokes)."""
+
+    fx: float
+    fy: float
+    fz: float
+    omega_plus: float
+    omega_minus: float
+    nonlinear: float
 
 
 def slot(q, c, lanes, stride):
@@ -89,7 +115,8 @@ def _moments(f, n, lanes, stride, fx, fy, fz, rho, u):
 def neighbour_table(fluid: np.ndarray, periodic, lanes, stride, nstride):
     """(cells, nbr): flat indices of the fluid cells of ``fluid`` [z, y, x] in row order,
     and the odd step's table (module docstring), blocked like the populations: entry
-    (q, c) at ``(c // L) 18 L + (q - 1) L + c % L`` is slot(opp(q), j) for the fluid
+    (q, c) at ``(c // L) 18 N + (q - 1) N + c % L`` (L = ``lanes``, N = ``nstride``) is
+    slot(opp(q), j) for the fluid
     neighbour j at c - c_q, else slot(q, c) (half-way bounce-back; a non-periodic face is
     a wall)."""
     nz, ny, nx = fluid.shape
@@ -152,7 +179,7 @@ class PoreProblem(FlowProblem):
 
     def _list_links(self):
         """The interpolated links of the dense set-up (those with a weight), per chunk of
-        the list: ``(ptr, code, w)`` (:mod:`porosim_lbm._pore_codegen`)."""
+        the list: ``(ptr, here, opposite, w)`` (:mod:`porosim_lbm._pore_codegen`)."""
         S = _pore_codegen.CHUNK
         q_ptr, cell, b, c = self.links
         q = np.repeat(np.arange(19), np.diff(q_ptr))
@@ -175,10 +202,16 @@ class PoreProblem(FlowProblem):
             pair[:-1] = (x[1:] == x[:-1]) & (q[1:] == qo[:-1]) & (kind[1:] == 2) & (kind[:-1] == 2)
         kind[pair] = 3
         kind[np.flatnonzero(pair) + 1] = 4
+        # per chunk: kinds 0, 1, 2, then the pairs, as segments ptr[ch, 0:5]
+        group = np.minimum(kind, 3)
+        order = np.lexsort((np.arange(q.size), group, x // S))
+        q, x, kind, w, qo, group = (a[order] for a in (q, x, kind, w, qo, group))
         nch = -(-self.n_cells // S)
-        ptr = np.searchsorted(x // S, np.arange(nch + 1)).astype(np.int64)
-        code = (kind << 17) | (q * S + x % S)
-        self.list_links = (ptr, code.astype(np.int32), w.astype(self.dtype))
+        starts = np.searchsorted((x // S) * 4 + group, np.arange(4 * nch + 1))
+        ptr = starts[np.arange(nch)[:, None] * 4 + np.arange(5)].astype(np.int64)
+        lane = x % S
+        self.list_links = Links(ptr, (q * self.stride + lane).astype(np.uint32),
+                                (qo * self.stride + lane).astype(np.uint32), w.astype(self.dtype))
         self.links = self.link_keys = self.link_q = None  # the dense set-up's: not kept
 
     @property
@@ -218,7 +251,7 @@ class PoreProblem(FlowProblem):
             return
         f, nbr, N, links = self.f, self.nbr, self.n_cells, self.list_links
         t = self.dtype.type
-        rates = (t(0.0), t(0.0), t(force), t(self.wp), t(self.wm), t(self.nl))
+        rates = Rates(t(0.0), t(0.0), t(force), t(self.wp), t(self.wm), t(self.nl))
         odd, even, fix = self._step_functions()
         fix(f, N, links)
         for k in range(n // 2):
