@@ -34,6 +34,10 @@ SKIN = 0.25
 #: sigma 0.2 bed at 0.75: list build 11 -> 6.4 ms for 8500 spheres, against cells for the
 #: largest)
 CELL_QUANTILE = 0.9
+#: ... unless those cells are wider than this fraction of the cells for the largest
+#: spheres (then all use those): a tenth of the spheres searching 5^3 cells costs what all
+#: searching 3^3 cells about 1.22 times wider do
+CELL_NARROW = 0.8
 #: FIRE time steps (units with unit contact stiffness and unit mass of a mean sphere).
 DT_START = 0.1
 DT_MAX = 0.6
@@ -151,6 +155,11 @@ class Engine:
         rs = self.rs
         # cells for the bulk of the radii; the few larger spheres search wider stencils
         h = 2.0 * self.scale * self.r_cell + self.skin if self.n else 1.0
+        h_all = 2.0 * float(rs.max()) + self.skin if self.n else 1.0
+        if h > CELL_NARROW * h_all:
+            # a narrow law: the few 'big' spheres' wider stencils (125 cells) would cost
+            # more than cells for the largest sphere (27 cells for all)
+            h = h_all
         ncell = np.maximum(1, np.floor(self.L / h)).astype(np.int64)
         while int(np.prod(ncell)) > 4 * self.n + 27:     # memory: a few cells per sphere
             h *= 1.25

@@ -450,8 +450,10 @@ def fire_step(x, v, F, inv_m, fire, fire_n, dt_max):
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
 def fire_move(x, v, F, inv_m, fire, fire_n, dt_max, P, f2, xref, L, per):
-    """:func:`fire_step` given the power ``P`` and ``f2 = |F|^2``; returns the largest
-    squared displacement (minimum image) of the new ``x`` since ``xref``."""
+    """:func:`fire_step` given the power ``P`` and ``f2 = |F|^2``; returns
+    ``((d1 + d2) / 2)^2`` with ``d1 >= d2`` the two largest displacements (minimum image)
+    of the new ``x`` since ``xref``: no pair has closed in by more than ``d1 + d2``, so the
+    Verlet list of skin ``b`` holds while this is below ``(b / 2)^2``."""
     n = x.shape[0]
     dt = fire[0]
     alpha = fire[1]
@@ -474,7 +476,8 @@ def fire_move(x, v, F, inv_m, fire, fire_n, dt_max, P, f2, xref, L, per):
             v[i, a] += dt * F[i, a] * inv_m[i]
             v2 += v[i, a] * v[i, a]
     mix = alpha * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
-    worst = 0.0
+    first = 0.0
+    second = 0.0
     for i in range(n):
         d2 = 0.0
         for a in range(3):
@@ -487,11 +490,16 @@ def fire_move(x, v, F, inv_m, fire, fire_n, dt_max, P, f2, xref, L, per):
                 elif d < -0.5 * L[a]:
                     d += L[a]
             d2 += d * d
-        if d2 > worst:
-            worst = d2
+        if d2 > second:
+            if d2 > first:
+                second = first
+                first = d2
+            else:
+                second = d2
     fire[0] = dt
     fire[1] = alpha
-    return worst
+    half = 0.5 * (math.sqrt(first) + math.sqrt(second))
+    return half * half
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
