@@ -34,7 +34,7 @@ Fire = namedtuple("Fire", "state counter dt_max")        # FIRE's adaptive state
 # status codes of _relax
 CONVERGED = 0   # every relative overlap below the tolerance
 JAMMED = 1      # forces balanced while overlaps remain (a jammed, mechanically stable state)
-REBUILD = 2     # some sphere moved by half the skin: rebuild the Verlet list
+REBUILD = 2     # the two largest displacements add up to the skin: rebuild the Verlet list
 MAX_ITER = 3    # iteration budget of the call used up
 
 #: Floating-point licences of the force kernel: reassociation, contraction and
@@ -508,8 +508,8 @@ def relax(motion, rs, verlet, cell, planes, fire, max_iter, tol, jam_ratio, stat
 
     ``tol`` bounds the largest relative overlap of a converged state. Jammed: the rms net
     force is below ``jam_ratio`` times the rms contact force (a mechanically balanced
-    state with overlaps). ``budget2`` is the squared displacement allowed since ``xref``
-    before the Verlet list is stale. Returns ``(status, iterations)``; ``stats`` as in
+    state with overlaps). ``budget2`` bounds ``((d1 + d2) / 2)^2`` (the two largest
+    displacements since ``xref``, see :func:`fire_move`) before the Verlet list is stale. Returns ``(status, iterations)``; ``stats`` as in
     :func:`forces`, at the last ``x`` checked. The records: :data:`Motion`,
     :data:`Verlet`, :data:`Cell`, :data:`Planes`, :data:`Fire`.
     """
