@@ -285,17 +285,19 @@ class Protocol:
     max_stage_iter: int = 5_000   # a stage not done by then counts as jammed
     phi_start: float = 0.5        # quench from random centres at most at this fraction
     phi_quench: float = 0.62      # targets up to this: one minimisation at the target
-    jam_ratio: float = 5e-2       # balanced: rms net force / rms contact force below this
+    jam_ratio: float = 3e-2       # balanced: rms net force / rms contact force below this
     jam_ratio_first: float = JAM_RATIO  # the same, for the first quench (random start):
     # the better that quench is relaxed, the denser the bed jams (measured: 1e-2 -> 0.6423,
     # 3e-2 -> 0.6402, 1e-1 -> 0.6384; N = 10^4 monodisperse quenched at 0.70), while the
-    # decompression steps after it need less (quenched at 0.75: 1e-2 -> 0.6435 in 3305
-    # iterations, 5e-2 -> 0.6427 in 1928)
-    jam_ratio_last: float = 2e-2  # and for the last one (its force network is the bed's
-    # contact graph: balanced to 5e-2 only, the mean coordination of 10^4 monodisperse
-    # spheres is 5.60 with 8.6 % rattlers; to 2e-2, 5.81 with 4.3 %, for 730 iterations
-    # more; to 1e-2, 5.81 too, for 3000 more)
+    # decompression steps after it need less; the last one's force network is the bed's
+    # contact graph (measured, 10^4 spheres quenched at 0.75, the whole jam: 1e-2: 0.6435,
+    # 3305 iterations; 3e-2: 0.6433, 2674 iterations, mean coordination 5.81; 5e-2: 0.6427,
+    # 1928, but 5.60 with 8.6 % rattlers, and 730 iterations more to balance the last state
+    # to 2e-2)
     jam_goal: float = 3e-4        # jammed once the balanced overlaps are below this
+    jam_tol: float = 1e-5         # a state this close to overlap-free has unjammed: taken
+    # as it is (at s (1 - its largest overlap)) rather than crawled to zero (a last balance
+    # of 10^4 monodisperse spheres that unjammed: 2462 iterations to 2e-7)
     jam_relax: float = 0.8        # decompress by this times the mean relative overlap
     jam_stage_iter: int = 3_000   # FIRE iterations per decompression step at most
     over_compression: float = 0.01  # relative, in volume fraction, to jam from above
@@ -365,42 +367,35 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
     mean relative overlap and minimise again, until the largest relative overlap of the
     balanced state is below ``prm.jam_goal``. A step that does not balance within
     ``prm.jam_stage_iter`` iterations is taken as it is (the overlap-free scale below is
-    exact for any centres); the last state is balanced again to ``prm.jam_ratio_last``.
-    The engine then holds the centres at the largest
+    exact for any centres). The engine then holds the centres at the largest
     overlap-free scale ``s (1 - max overlap)`` of the last balanced state (O'Hern et al.
     2003, Sec. II: the jamming point is where the energy of the minimum vanishes).
     """
     s = s_from
     best = None
     first = True
-    last = False
     while True:
-        ratio = (prm.jam_ratio_first if first else
-                 prm.jam_ratio_last if last else prm.jam_ratio)
+        ratio = prm.jam_ratio_first if first else prm.jam_ratio
         first = False
-        st = eng.minimise(s, prm.tol_final, prm.jam_stage_iter, ratio)
+        st = eng.minimise(s, prm.jam_tol, prm.jam_stage_iter, ratio)
         stages.append(st)
-        if st.status == K.CONVERGED:            # unjammed: not dense enough yet
-            if best is not None and best[0] >= s * (1.0 - prm.tol_final):
-                break
-            if best is not None:
-                # went below the jamming point: the overlap-free state is here
-                eng.scale = s
-                return JamResult(s, s, stages)
-            s *= (1.0 + prm.over_compression) ** (1.0 / 3.0)
-            continue
-        mean = math.sqrt(float(eng.stats[2]) / max(float(eng.stats[3]), 1.0))
         worst = float(eng.stats[1]) if eng.sdf is None else eng.max_overlap(s)
         s_in = s * (1.0 - worst)
+        if st.status == K.CONVERGED:            # unjammed: not dense enough yet
+            if best is None:
+                s *= (1.0 + prm.over_compression) ** (1.0 / 3.0)
+                continue
+            # went below the jamming point: an overlap-free state at s_in is here
+            if s_in > best[0]:
+                best = (s_in, eng.snapshot())
+            break
+        mean = math.sqrt(float(eng.stats[2]) / max(float(eng.stats[3]), 1.0))
         if best is None or s_in > best[0]:
             best = (s_in, eng.snapshot())
         if progress is not None:
             progress(s_in)
         if worst < prm.jam_goal:
-            if last or ratio <= prm.jam_ratio_last:
-                break
-            last = True         # balance the last state better, at the same scale
-            continue
+            break
         mean_rel = mean / (2.0 * float(np.mean(eng.rs)))
         s *= 1.0 - prm.jam_relax * mean_rel
     s_in, snap = best
