@@ -165,6 +165,66 @@ def _stencil(cx, cy, cz, ncell, per, reach, cstart, ax, ay, az, lo, hi):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def _gap(xa, c, d, h):
+    """Distance along one axis from ``xa`` (in cell ``c``, of side ``h``) to the cell
+    ``d`` cells away."""
+    if d == 0:
+        return 0.0
+    if d > 0:
+        return (c + d) * h - xa
+    return xa - (c + d + 1) * h
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def _stencil_near(xi, reach_d, cx, cy, cz, ncell, h, per, reach, cstart, ax, ay, az,
+                  lo, hi):
+    """:func:`_stencil` for one sphere at ``xi``: only the cells within ``reach_d`` of it
+    (by the distance from ``xi`` to the cell's box)."""
+    wrap = np.empty(3, np.bool_)
+    for a in range(3):
+        wrap[a] = per[a] and ncell[a] < 2 * reach[a] + 1
+    nx = _axis_cells(cx, ncell[0], per[0], ax, reach[0])
+    ny = _axis_cells(cy, ncell[1], per[1], ay, reach[1])
+    nz = _axis_cells(cz, ncell[2], per[2], az, reach[2])
+    r2 = reach_d * reach_d
+    k = 0
+    for kz in range(nz):
+        dz = 0.0 if wrap[2] else _gap(xi[2], cz, _offset(az[kz], cz, ncell[2], per[2]), h[2])
+        for ky in range(ny):
+            dy = 0.0 if wrap[1] else _gap(xi[1], cy, _offset(ay[ky], cy, ncell[1], per[1]),
+                                          h[1])
+            if dz * dz + dy * dy > r2:
+                continue
+            for kx in range(nx):
+                dx = 0.0 if wrap[0] else _gap(xi[0], cx, _offset(ax[kx], cx, ncell[0], per[0]),
+                                              h[0])
+                if dx * dx + dy * dy + dz * dz > r2:
+                    continue
+                cc = ax[kx] + ncell[0] * (ay[ky] + ncell[1] * az[kz])
+                if k > 0 and hi[k - 1] == cstart[cc]:
+                    hi[k - 1] = cstart[cc + 1]
+                else:
+                    lo[k] = cstart[cc]
+                    hi[k] = cstart[cc + 1]
+                    k += 1
+    return k
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def _offset(cell, c, n, periodic):
+    """Signed offset of ``cell`` from ``c`` on an axis of ``n`` cells (periodic: the
+    shorter way round)."""
+    d = cell - c
+    if not periodic:
+        return d
+    if d > n // 2:
+        d -= n
+    elif d < -(n // 2):
+        d += n
+    return d
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
 def _build_sorted(x, rs, L, per, ncell, h, cstart, skin, nbr):
     """:func:`verlet_build` for centres in cell order (``cstart`` the cells' offsets).
 
@@ -214,9 +274,9 @@ def _build_sorted(x, rs, L, per, ncell, h, cstart, skin, nbr):
                     xi2 = x[i, 2]
                     ri = rs[i] + skin
                     bi = big[i]
-                    if bi and kw < 0:
-                        kw = _stencil(cx, cy, cz, ncell, per, wide, cstart, ax, ay, az,
-                                      low, hiw)
+                    if bi:
+                        kw = _stencil_near(x[i], rs[i] + rmax + skin, cx, cy, cz, ncell, h,
+                                           per, wide, cstart, ax, ay, az, low, hiw)
                     nk = kw if bi else k27
                     for t in range(nk):
                         a0 = low[t] if bi else lo27[t]
