@@ -58,6 +58,9 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default=str(OUT / "dense_dw.md"))
     args = ap.parse_args(argv)
 
+    porosim.packer("dense").pack(porosim.domain("box", lengths=(150 * units.um,) * 3,
+                                                periodic=(True,) * 3),
+                                 porosim.FixedRadius(10 * units.um), seed=0)  # compile / load
     rows = []
     for kind in ("uniform", "lognormal"):
         for delta in args.deltas:
