@@ -66,7 +66,7 @@ class DensePacker(porosim.Packer):
     (``s`` lowered by 0.8 of the mean relative overlap and relaxed again) until the
     balanced overlaps are below 3e-4; the largest overlap-free scale ``s_J`` is where the
     bed jams. The deeper the quench, the denser the jam (measured, N = 10^4
-    monodisperse: 0.636 quenched at the jamming estimate, 0.6423 at 0.70, 0.6435 at 0.75;
+    monodisperse: 0.636 quenched at the jamming estimate, 0.6423 at 0.70, 0.6433 at 0.75;
     crystal-like spheres stay below 1 %, ten Wolde q6 criterion). Radii are drawn for a
     little less than where that quench jams (Desmond & Weeks 2014, Phys. Rev. E 90,
     022204, eq. 5, plus the offset measured for this protocol, see
