@@ -104,7 +104,8 @@ class LBMSolver(porosim.Solver):
         remaining change of k.  A negative, non-finite or still-growing k is a
         divergence: :class:`porosim.errors.ConvergenceError` says what was seen.
     precision : {"float64", "float32"}
-        Population storage; float32 stores f - w so that it keeps about 1e-6 accuracy.
+        Population storage; float32 stores f - w so that k keeps about 1e-5 (tested: 1e-5
+        on a plane slit, 1e-4 on a sphere array at 12 cells).
     threads : int or None
         Threads for the stream-collide kernel (None: all numba threads for grids of 64^3
         cells or more, one below that).
@@ -174,6 +175,12 @@ class LBMSolver(porosim.Solver):
         (:mod:`porosim_lbm.warmstart`).  Off by default: measured, it does not pay yet
         (the interpolated field's divergence next to walls leaves a slowly decaying
         pressure mode that costs steps and fools the stopping rule; docs/plugins/lbm.md).
+
+    Notes
+    -----
+    The ``mlups`` attribute counts every cell of the box (``lattice_shape``, buffer layers
+    included) for both kernels: steps x box cells / ``lbm_wall_time`` / 1e6.  The pore list
+    updates only the fluid cells, so its rate per fluid cell is ``mlups / porosity``.
     """
 
     name = "lbm"
