@@ -90,9 +90,11 @@ class LBMSolver(porosim.Solver):
         sits at a tau-dependent place (slit error (16 (tau - 1/2)^2 - 3) / (2 h^2 + 1)).
     tau : float
         Relaxation time (> 0.5; viscosity (tau - 1/2)/3 in lattice units).  With TRT it only
-        sets how fast the run converges: tau = 1 takes the fewest steps on packed beds,
-        and below ``NEAR_HALF`` (0.6) a :class:`SlowConvergenceWarning` says so; the paper
-        uses 1.
+        sets how fast the run converges, and which tau is fastest depends on the bed
+        (measured: tau = 1 in a 40-sphere periodic bed at 24^3; 0.6 for the main job's dense
+        beds in the pressure drive at 48^3, 850 steps against 4000 at tau = 1; 1.5-4 for
+        dilute beds and sphere arrays, porosim/data/default_scene.toml).  Below
+        ``NEAR_HALF`` (0.6) a :class:`SlowConvergenceWarning` is given; the paper uses 1.
     tolerance : float
         Convergence: with ``criterion="permeability"``, the estimated remaining relative
         change of k (last change over ``check_every`` steps, extrapolated geometrically);
