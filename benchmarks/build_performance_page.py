@@ -15,6 +15,15 @@ ROOT = Path(__file__).resolve().parents[1]
 ORDER = ["rsa", "dense", "grid-compact", "3drsp", "filter", "lbm", "thermal", "contacts", "analysis"]
 
 
+def _demote(lines):
+    """Headings one level down; lines inside code fences (a shell script's ``#!``) untouched."""
+    fenced = False
+    for line in lines:
+        if line.startswith("```"):
+            fenced = not fenced
+        yield "#" + line if line.startswith("#") and not fenced else line
+
+
 def main() -> None:
     sections = sorted((ROOT / "docs" / "benchmarks").glob("*.md"))
     sections = [p for p in sections if not p.stem.startswith("study")]
@@ -30,7 +39,7 @@ def main() -> None:
     for path in sections:
         text = path.read_text().strip()
         # the section's own top heading becomes a second-level one; links are made relative to docs/
-        text = "\n".join(("#" + line) if line.startswith("#") else line for line in text.splitlines())
+        text = "\n".join(_demote(text.splitlines()))
         lines += [text.replace("](", "](benchmarks/").replace("](benchmarks/http", "](http")
                   .replace("](benchmarks/#", "](#").replace("](benchmarks/../", "]("), ""]
     out = ROOT / "docs" / "performance.md"
