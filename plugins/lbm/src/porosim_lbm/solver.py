@@ -139,8 +139,8 @@ class LBMSolver(porosim.Solver):
         in place, :mod:`porosim_lbm._pores`): memory per fluid cell instead of per cell of
         the box, and less than half the time of ``dense`` on a porosity-0.4 bed (measured
         2.1x with CLI links, 2.35x half-way; docs/benchmarks/lbm_speed.md); same numbers to
-        round-off; body-force drive in
-        one process only.  ``dense`` updates every cell of the box.  ``auto``: ``pores``
+        round-off; body-force drive in one process only.  ``dense`` updates every cell of
+        the box.  ``auto``: ``pores``
         for the force drive in one process when the porosity is at most
         ``PORES_UP_TO`` (0.6), else ``dense``.
     streaming : {"auto", "aa", "two"}
