@@ -90,9 +90,11 @@ class LBMSolver(porosim.Solver):
         sits at a tau-dependent place (slit error (16 (tau - 1/2)^2 - 3) / (2 h^2 + 1)).
     tau : float
         Relaxation time (> 0.5; viscosity (tau - 1/2)/3 in lattice units).  With TRT it only
-        sets how fast the run converges: tau = 1 takes the fewest steps on packed beds,
-        and below ``NEAR_HALF`` (0.6) a :class:`SlowConvergenceWarning` says so; the paper
-        uses 1.
+        sets how fast the run converges, and which tau is fastest depends on the bed
+        (measured: tau = 1 in a 40-sphere periodic bed at 24^3; 0.6 for the main job's dense
+        beds in the pressure drive at 48^3, 850 steps against 4000 at tau = 1; 1.5-4 for
+        dilute beds and sphere arrays, porosim/data/default_scene.toml).  Below
+        ``NEAR_HALF`` (0.6) a :class:`SlowConvergenceWarning` is given; the paper uses 1.
     tolerance : float
         Convergence: with ``criterion="permeability"``, the estimated remaining relative
         change of k (last change over ``check_every`` steps, extrapolated geometrically);
@@ -104,7 +106,8 @@ class LBMSolver(porosim.Solver):
         remaining change of k.  A negative, non-finite or still-growing k is a
         divergence: :class:`porosim.errors.ConvergenceError` says what was seen.
     precision : {"float64", "float32"}
-        Population storage; float32 stores f - w so that it keeps about 1e-6 accuracy.
+        Population storage; float32 stores f - w so that k keeps about 1e-5 (tested: 1e-5
+        on a plane slit, 1e-4 on a sphere array at 12 cells).
     threads : int or None
         Threads for the stream-collide kernel (None: all numba threads for grids of 64^3
         cells or more, one below that).
@@ -136,8 +139,8 @@ class LBMSolver(porosim.Solver):
         in place, :mod:`porosim_lbm._pores`): memory per fluid cell instead of per cell of
         the box, and less than half the time of ``dense`` on a porosity-0.4 bed (measured
         2.1x with CLI links, 2.35x half-way; docs/benchmarks/lbm_speed.md); same numbers to
-        round-off; body-force drive in
-        one process only.  ``dense`` updates every cell of the box.  ``auto``: ``pores``
+        round-off; body-force drive in one process only.  ``dense`` updates every cell of
+        the box.  ``auto``: ``pores``
         for the force drive in one process when the porosity is at most
         ``PORES_UP_TO`` (0.6), else ``dense``.
     streaming : {"auto", "aa", "two"}
@@ -174,6 +177,12 @@ class LBMSolver(porosim.Solver):
         (:mod:`porosim_lbm.warmstart`).  Off by default: measured, it does not pay yet
         (the interpolated field's divergence next to walls leaves a slowly decaying
         pressure mode that costs steps and fools the stopping rule; docs/plugins/lbm.md).
+
+    Notes
+    -----
+    The ``mlups`` attribute counts every cell of the box (``lattice_shape``, buffer layers
+    included) for both kernels: steps x box cells / ``lbm_wall_time`` / 1e6.  The pore list
+    updates only the fluid cells, so its rate per fluid cell is ``mlups / porosity``.
     """
 
     name = "lbm"
