@@ -41,7 +41,9 @@ ADVISED_CELLS = 18.0  # the resolution advised in the warning gives at least thi
 # With TRT, steps to converge grow as tau -> 1/2 (about 0.5 / (tau - 0.5) times those at
 # tau = 1): below this a SlowConvergenceWarning says so.  Measured fewest steps (24^3,
 # tolerance 1e-5): tau = 1 in a 40-sphere periodic bed (200 steps; 650 at tau = 0.6) and
-# in the pressure drive, tau = 2-4 in dilute sphere arrays.
+# in the pressure drive, tau = 2-4 in dilute sphere arrays; the main job's pressure-driven
+# filter beds (48^3 and 128^3, tolerance 1e-4): tau = 0.6 for dense beds (850 steps at 0.63
+# against 4000 at tau = 1), 1.5 for dilute ones (400 against 700).
 NEAR_HALF = 0.6
 FASTEST_TAU = 1.0
 
@@ -350,7 +352,8 @@ class LBMSolver(porosim.Solver):
             if self.collision == "trt":
                 msg = (f"tau={self.tau} is near 1/2: with collision='trt' k does not depend on tau, "
                        f"only the number of steps does (about {0.5 / (self.tau - 0.5):.3g} times "
-                       f"those at tau={FASTEST_TAU:g}, which converges fastest on packed beds)")
+                       f"those at tau={FASTEST_TAU:g}; the fewest steps were measured between tau=0.6 on "
+                       "dense beds and 1.5 on dilute ones, docs/plugins/lbm.md)")
             else:
                 msg = (f"tau={self.tau} is near 1/2, the stability limit of collision='bgk': the run "
                        f"is slow (about {0.5 / (self.tau - 0.5):.3g} times the steps at tau=1) and "
