@@ -262,3 +262,75 @@ def test_bad_domain_and_periodic_side():
                           periodic=(False, False, True))
     with pytest.raises(ParameterError, match="periodic side z"):
         porosim.packer("dense", volume_fraction=0.3).pack(thin, RADII, seed=1)
+
+
+# --- hard cases -------------------------------------------------------------------------
+BIG_AND_SMALL = porosim.distribution("uniform", low=5 * UM, high=100 * UM)   # 20:1
+
+
+@pytest.mark.parametrize("seed, partial", [(1, True), (5, False)])
+def test_big_spheres_jammed_from_the_random_start(seed, partial):
+    # 20:1 radii in a walled box four of the largest diameters wide: the random start at
+    # the target jams at once (the decompressions, 8 % in volume, leave balanced overlaps);
+    # that used to be a RuntimeError. Now a bed (partial) or the jamming fraction (error).
+    dom = box(400)
+    packer = porosim.packer("dense", volume_fraction=0.5, allow_partial=partial)
+    if not partial:
+        with pytest.raises(PackingError, match=r"could not reach volume_fraction=0\.5: the "
+                                               r"bed jammed at 0\.4"):
+            packer.pack(dom, BIG_AND_SMALL, seed=seed)
+        return
+    p = packer.pack(dom, BIG_AND_SMALL, seed=seed)
+    assert_valid(p)
+    assert p.info["target_reached"] is False
+    assert 0.3 < p.volume_fraction < 0.5
+
+
+@pytest.mark.parametrize("low_um, side_um", [(10, 600), (5, 600)])
+def test_size_ratios_10_and_20_to_1_jam_periodic(low_um, side_um):
+    law = porosim.distribution("uniform", low=low_um * UM, high=100 * UM)
+    p = porosim.packer("dense").pack(box(side_um, (True,) * 3), law, seed=1)
+    assert_valid(p)
+    assert 0.60 < p.volume_fraction < 0.68
+    assert p.radii.max() / p.radii.min() > 0.6 * 100 / low_um
+
+
+@pytest.mark.parametrize("q", [1e-9, 0.3, 0.999999])
+def test_quench_fraction_near_its_bounds(q):
+    # below the drawn fraction the quench is at the drawn radii; near 1 it is deep
+    p = porosim.packer("dense", quench_fraction=q).pack(box(200, (True,) * 3),
+                                                       porosim.distribution("constant", radius=20 * UM),
+                                                       seed=1)
+    assert_valid(p)
+    assert 0.6 < p.volume_fraction < 0.66
+
+
+@pytest.mark.parametrize("q", [0.0, 1.0, -1, float("nan"), "a", None, True])
+def test_quench_fraction_junk(q):
+    with pytest.raises(ParameterError, match="quench_fraction"):
+        porosim.packer("dense", quench_fraction=q)
+
+
+@pytest.mark.parametrize("partial", [False, True])
+def test_targets_at_and_beyond_jamming(partial):
+    dom, law = box(200, (True,) * 3), porosim.distribution("constant", radius=20 * UM)
+    for target in (0.64, 0.70):
+        packer = porosim.packer("dense", volume_fraction=target, allow_partial=partial)
+        if not partial:
+            with pytest.raises(PackingError, match="could not reach"):
+                packer.pack(dom, law, seed=1)
+            continue
+        p = packer.pack(dom, law, seed=1)
+        assert_valid(p)
+        assert p.info["target_reached"] is False and p.volume_fraction < target
+
+
+@pytest.mark.parametrize("side_um, n", [(100.01, 1), (100, 2)])
+def test_domains_for_one_or_two_spheres(side_um, n):
+    # a walled cube barely larger than one sphere holds one; N = 2 in a 1 x 1 x 2 box
+    r = 50 * UM if n == 1 else 24.9 * UM
+    lengths = (side_um * UM,) * 3 if n == 1 else (50 * UM, 50 * UM, 100 * UM)
+    dom = porosim.domain("box", lengths=lengths, periodic=False)
+    p = porosim.packer("dense").pack(dom, porosim.distribution("constant", radius=r), seed=1)
+    assert_valid(p)
+    assert len(p) == n

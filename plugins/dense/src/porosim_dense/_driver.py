@@ -341,9 +341,12 @@ def grow(eng: Engine, s_from: float, s_to: float, prm: Protocol,
             continue
         ds *= 0.5
         if s_ok is None:            # overlapped from the start: decompress
-            s = s * (1.0 - 4.0 * ds) ** (1.0 / 3.0)
             if ds < prm.ds_min * 1e-3:
-                raise RuntimeError("the soft spheres do not relax at any scale")
+                # the decompressions (8 % in volume at most) balance with overlaps left: the
+                # centres jammed below s_from (big spheres against walls); like jam(), take
+                # them at their exact overlap-free scale s (1 - largest overlap)
+                return GrowResult(s * (1.0 - eng.max_overlap(s)), False, stages)
+            s = s * (1.0 - 4.0 * ds) ** (1.0 / 3.0)
             continue
         if ds < prm.ds_min:
             eng.restore(snap)       # back to the last overlap-free state
