@@ -295,6 +295,21 @@ def test_size_ratios_10_and_20_to_1_jam_periodic(low_um, side_um):
     assert p.radii.max() / p.radii.min() > 0.6 * 100 / low_um
 
 
+@pytest.mark.parametrize("periodic", [(True, True, False), (False, False, False)])
+@pytest.mark.parametrize("thickness", [1.001, 1.05])
+def test_slab_about_one_diameter_thick(periodic, thickness):
+    # one layer of spheres: every centre within (thickness - 1) r of the mid-plane
+    r = 20 * UM
+    dom = porosim.domain("box", lengths=(300 * UM, 300 * UM, thickness * 2 * r), periodic=periodic)
+    p = porosim.packer("dense").pack(dom, porosim.distribution("constant", radius=r), seed=1)
+    assert_valid(p)
+    assert len(p) > 30
+    # exactly one diameter: the law cannot be placed but at one plane, refused
+    exact = porosim.domain("box", lengths=(300 * UM, 300 * UM, 2 * r), periodic=periodic)
+    with pytest.raises(ParameterError, match="smaller than one sphere"):
+        porosim.packer("dense").pack(exact, porosim.distribution("constant", radius=r), seed=1)
+
+
 @pytest.mark.parametrize("q", [1e-9, 0.3, 0.999999])
 def test_quench_fraction_near_its_bounds(q):
     # below the drawn fraction the quench is at the drawn radii; near 1 it is deep

@@ -207,13 +207,18 @@ class DensePacker(porosim.Packer):
         stages: list = []
         removed = 0
         eps = 5.0 * prm.tol_final
+        # above s_wall = r_in / r_max the largest sphere overlaps the walls wherever it is:
+        # every state balances there whatever its pairs do, so no quench may start above
+        # (a slab 1.001 diameters thick quenched at 1.05 kept 8 of 69 spheres)
+        s_top = 1.0 + eps + 0.5 * (r_in / float(r.max()) - 1.0 - eps)
         try:
             if target is None:
                 s_q = max(1.0 + eps, (self.quench_fraction / phi_drawn) ** (1.0 / 3.0))
-                s_jam, s_press, removed = self._jam(eng, prm, stages, report, eps, rng, s_q)
+                s_jam, s_press, removed = self._jam(eng, prm, stages, report, eps, rng,
+                                                    min(s_q, s_top), s_top)
             else:
                 s_jam, s_press, removed = self._target(eng, prm, stages, report, eps, rng,
-                                                       target, phi_drawn, V / unit**3)
+                                                       target, phi_drawn, V / unit**3, s_top)
         finally:
             if bar is not None:
                 bar.close()
@@ -268,9 +273,9 @@ class DensePacker(porosim.Packer):
         raise PackingError(f"could not draw {n} centres inside {domain!r}: its signed "
                            "distance is negative almost nowhere in its bounds")
 
-    def _target(self, eng, prm, stages, report, eps, rng, target, phi_drawn, volume):
+    def _target(self, eng, prm, stages, report, eps, rng, target, phi_drawn, volume, s_top):
         """Grow from a random start to the drawn radii; returns (jamming scale or None,
-        scale relaxed at, removed)."""
+        scale relaxed at, removed). ``s_top``: no jam starts above this scale."""
         # sub-jamming targets: one quench at the target from the random centres
         s_from = (1.0 + eps if phi_drawn <= prm.phi_quench else
                   min(1.0 + eps, (prm.phi_start / phi_drawn) ** (1.0 / 3.0)))
@@ -280,8 +285,8 @@ class DensePacker(porosim.Packer):
         # jammed on the way up: jam from above after a deep quench, as volume_fraction=None
         # does (a bed of 1000 spheres with walls jams at 0.5883 from 1 % above, at 0.5935
         # from 0.70)
-        s_deep = max((1.0 + eps) * (1.0 + prm.over_compression) ** (1 / 3),
-                     (self.quench_fraction / phi_drawn) ** (1.0 / 3.0))
+        s_deep = min(s_top, max((1.0 + eps) * (1.0 + prm.over_compression) ** (1 / 3),
+                                      (self.quench_fraction / phi_drawn) ** (1.0 / 3.0)))
         jr = D.jam(eng, s_deep, prm, stages, report)
         if jr.scale >= 1.0 + eps:
             return None, jr.pressure_scale, 0
@@ -292,9 +297,9 @@ class DensePacker(porosim.Packer):
                 f"{reached:.4f} ({eng.n} spheres at {jr.scale:.6f} of their radii). Lower "
                 "volume_fraction, use volume_fraction=None for the densest bed, or pass "
                 "allow_partial=True to get it.")
-        return self._jam(eng, prm, stages, report, eps, rng, s_from=jr.scale)
+        return self._jam(eng, prm, stages, report, eps, rng, jr.scale, s_top)
 
-    def _jam(self, eng, prm, stages, report, eps, rng, s_from=1.0):
+    def _jam(self, eng, prm, stages, report, eps, rng, s_from, s_top):
         """Jam (from above), and while the jamming scale is below 1 remove random spheres
         and jam again; returns (jamming scale, scale of the balanced state, removed)."""
         removed = 0
@@ -303,8 +308,8 @@ class DensePacker(porosim.Packer):
             if res.scale >= 1.0 + eps:
                 break
             removed += self._unjam(eng, res.scale / (1.0 + eps) * (1.0 - UNJAM_MARGIN), rng)
-            res = D.jam(eng, (1.0 + eps) * (1.0 + REJAM_COMPRESSION) ** (1 / 3), prm,
-                        stages, report)
+            res = D.jam(eng, min(s_top, (1.0 + eps) * (1.0 + REJAM_COMPRESSION) ** (1 / 3)),
+                        prm, stages, report)
         else:
             raise PackingError(f"dense did not settle the number of spheres in "
                                f"{MAX_ROUNDS} rounds (jamming scale {res.scale:.6f})")
