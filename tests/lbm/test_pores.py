@@ -173,3 +173,132 @@ def test_solver_runs_pores_where_auto_says_and_gets_the_dense_k():
     dilute, _ = sc_array(0.1)
     ds = porosim.solver("lbm", resolution=8, tau=1.5, max_steps=200).run(dilute)
     assert ds.attrs["method"].endswith("dense kernel")
+
+
+# --- hard cases: both kernels through the solver ------------------------------------------
+L_HARD = 1e-3
+
+
+def _ball(radius, lengths=(L_HARD,) * 3):
+    """One sphere at the centre of a periodic box (it overlaps its own images when
+    radius > L/2)."""
+    cell = porosim.domain("box", lengths=lengths, periodic=(True, True, True))
+    return porosim.Packing(positions=[[x / 2 for x in lengths]], radii=[radius], domain=cell)
+
+
+def _both(packing, **kw):
+    """The solver's Dataset and warning texts for kernel='pores' and 'dense'."""
+    import warnings
+    out = {}
+    for kernel in ("pores", "dense"):
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            ds = porosim.solver("lbm", kernel=kernel, **kw).run(packing)
+        out[kernel] = (ds, [str(x.message) for x in w])
+    return out
+
+
+@pytest.mark.parametrize("radius", [0.73, 0.9])
+def test_no_fluid_or_a_closed_pocket_gives_exact_zero_on_both_kernels(radius):
+    # 0.9 L: every cell centre is inside the sphere or an image of it (no fluid cell);
+    # 0.73 L: only the eight corner cells are fluid, a closed pocket across the period
+    runs = _both(_ball(radius * L_HARD), resolution=8)
+    for ds, warned in runs.values():
+        assert float(ds["permeability"]) == 0.0
+        assert any("no connected path" in m for m in warned)
+        assert np.all(ds["velocity"].values == 0.0)
+
+
+@pytest.mark.parametrize("mask", ["solid", "one", "pocket"])
+def test_pore_problem_on_degenerate_masks_equals_dense(mask):
+    # the kernels themselves on no fluid cell, one and a closed slab: finite, equal
+    solid = np.ones(SHAPE, bool)
+    if mask == "one":
+        solid[2, 2, 2] = False
+    elif mask == "pocket":
+        solid[:] = False
+        solid[3] = True
+    d, p = _pair(solid, (True,) * 3)
+    assert p.n_cells == int((~solid).sum())
+    a, b = d.populations()[:, ~solid], p.populations()[:, ~solid]
+    assert np.all(np.isfinite(b))
+    assert np.array_equal(a, b)
+
+
+def test_sphere_larger_than_the_box_overlapping_its_images():
+    # r = 0.6 L: the sphere meets its own images across every face; the pores (the
+    # corners) still connect along the flow; both kernels give one finite k > 0
+    runs = _both(_ball(0.6 * L_HARD), resolution=8, tolerance=1e-7)
+    k = {name: float(ds["permeability"]) for name, (ds, _) in runs.items()}
+    assert runs["pores"][0].attrs["method"].endswith("pores kernel")
+    assert np.isfinite(k["pores"]) and k["pores"] > 0
+    assert k["pores"] == pytest.approx(k["dense"], rel=1e-12)
+
+
+def test_sphere_one_or_two_cells_across():
+    packing = _ball(0.1 * L_HARD)
+    # resolution 8: 1.6 cells across and centred on a cell corner, no cell centre inside
+    for kernel in ("pores", "dense"):
+        with pytest.raises(ParameterError, match="no cell centre .* inside a sphere"):
+            porosim.solver("lbm", kernel=kernel, resolution=8).run(packing)
+    # resolution 10: 2 cells across, one solid cell; both kernels give the same k
+    runs = _both(packing, resolution=10, max_steps=2000)
+    k = [float(ds["permeability"]) for ds, _ in runs.values()]
+    assert np.isfinite(k[0]) and k[0] > 0 and k[0] == pytest.approx(k[1], rel=1e-12)
+    assert all(any("cells across" in m for m in warned) for _, warned in runs.values())
+
+
+@pytest.mark.parametrize("collision", ["trt", "bgk"])
+@pytest.mark.parametrize("tau", [0.5001, 0.51])
+def test_tau_near_one_half_same_as_dense(tau, collision):
+    # the same warnings (near 1/2, then not converged within max_steps) and the same k
+    runs = _both(_ball(0.4 * L_HARD), resolution=8, tau=tau, collision=collision,
+                 max_steps=200)
+    texts = {}
+    for name, (ds, warned) in runs.items():
+        k = float(ds["permeability"])
+        assert np.isfinite(k) and k > 0
+        assert any("near 1/2" in m for m in warned)
+        assert any("not converged" in m for m in warned)
+        texts[name] = sorted(m for m in warned)
+    assert texts["pores"] == texts["dense"]
+    assert float(runs["pores"][0]["permeability"]) == pytest.approx(
+        float(runs["dense"][0]["permeability"]), rel=1e-10)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_one_cell_wide_channel(precision):
+    # a straight duct one cell wide along z: every fluid cell has four wall links; the
+    # two kernels converge to the same k, finite and > 0
+    solid = np.ones(SHAPE, bool)
+    solid[:, 2, 2] = False
+    ks = []
+    for cls in (FlowProblem, PoreProblem):
+        p = cls(solid, (True,) * 3, streaming="aa", tau=0.8, precision=precision)
+        r = solve(p, force=1e-5, drho=0.0, sample=(0, SHAPE[0]), tolerance=1e-8,
+                  criterion="permeability", max_steps=2000, check_every=20, progress=False,
+                  k_scale=1.0, k_unit="lu")
+        assert r["converged"]
+        ks.append(r["permeability"])
+    assert np.isfinite(ks[0]) and ks[0] > 0
+    assert ks[0] == pytest.approx(ks[1], rel=1e-12 if precision == "float64" else 1e-6)
+
+
+def test_auto_kernel_switches_at_the_porosity_threshold():
+    # radii whose 8^3 images sit just below and just above PORES_UP_TO (0.6)
+    from porosim_lbm.solver import PORES_UP_TO
+    solver = porosim.solver("lbm", resolution=8, max_steps=50)
+    by_porosity = {}
+    for r in np.linspace(0.4, 0.7, 61) * L_HARD:
+        solid = solver.grid(_ball(r))[2]
+        by_porosity.setdefault(1.0 - float(solid.mean()), r)
+    below = max(e for e in by_porosity if e <= PORES_UP_TO)
+    above = min(e for e in by_porosity if e > PORES_UP_TO)
+    assert above - below < 0.1
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for eps, want in ((below, "pores"), (above, "dense")):
+            ds = solver.run(_ball(by_porosity[eps]))
+            assert ds.attrs["method"].endswith(f"{want} kernel")
+            assert float(ds["porosity"]) == pytest.approx(eps)
