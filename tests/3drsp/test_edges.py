@@ -112,3 +112,91 @@ def test_whole_packs_unchanged(monkeypatch, method, bricks):
     assert np.array_equal(new.positions, old.positions) and np.array_equal(new.radii, old.radii)
     assert new.info["attempts"] == old.info["attempts"]
     assert math.isclose(new.volume_fraction, old.volume_fraction, rel_tol=0, abs_tol=0)
+
+
+# --- hard cases: whole packs on tight boxes and degenerate or wide laws -------------------
+def _valid(p):
+    """Inside the returned domain, no pair overlap beyond 1e-6 of its radii sum (minimum
+    image on periodic axes), and no sphere wider than a periodic side (its own image)."""
+    from scipy.spatial import cKDTree
+    assert np.all(p.domain.contains(p.positions, p.radii))
+    lo, hi = (np.asarray(b, float) for b in p.domain.bounds)
+    L, per = hi - lo, np.array(p.domain.periodic)
+    assert not np.any(per & (2 * p.radii.max() >= L))
+    far = 10 * (L + 4 * p.radii.max())
+    box = np.where(per, L, far)
+    x = np.minimum(np.where(per, np.mod(p.positions - lo, L), p.positions - lo + far / 3),
+                   np.nextafter(box, 0))
+    i, j = cKDTree(x, boxsize=box).query_pairs(2 * p.radii.max(), output_type="ndarray").T
+    d = x[i] - x[j]
+    d = np.where(per, d - L * np.round(d / L), d)
+    gap = np.linalg.norm(d, axis=1) - p.radii[i] - p.radii[j]
+    assert gap.size == 0 or gap.min() >= -1e-6 * (p.radii[i] + p.radii[j]).max()
+
+
+UM = 1e-6
+CONSTANT = porosim.distribution("constant", radius=20 * UM)
+WIDE = porosim.distribution(scipy.stats.lognorm(1.0, scale=10 * UM), low=1 * UM, high=100 * UM)
+UNIFORM = porosim.distribution("uniform", low=10 * UM, high=40 * UM)
+
+
+@pytest.mark.parametrize("packer", ["3drsp-method1", "3drsp-method2"])
+@pytest.mark.parametrize("law, lengths_um", [
+    (UNIFORM, (70, 400, 400)),      # one edge shorter than the largest diameter (80)
+    (UNIFORM, (52, 52, 400)),       # two edges
+    (UNIFORM, (55, 55, 55)),        # a cube that holds a few spheres
+    (WIDE, (150, 400, 400)),        # 100:1 truncated law, edge < largest diameter (200)
+    (CONSTANT, (200, 200, 200)),    # degenerate law: one radius
+    (CONSTANT, (50, 50, 300)),      # one radius, edges 1.25 diameters
+])
+def test_tight_boxes_and_extreme_laws(packer, law, lengths_um):
+    import warnings
+    dom = porosim.domain("box", lengths=np.array(lengths_um) * UM, periodic=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")      # body_goal not reached: said, and allowed
+        p = porosim.packer(packer).pack(dom, law, seed=1)
+    assert len(p) >= 1
+    _valid(p)
+    assert 0 < p.volume_fraction < 0.75
+    assert p.radii.min() >= law.support[0] and p.radii.max() <= law.support[1]
+
+
+@pytest.mark.parametrize("packer", ["3drsp-method1", "3drsp-method2"])
+def test_box_narrower_than_a_mean_diameter_is_refused(packer):
+    dom = porosim.domain("box", lengths=(30 * UM, 300 * UM, 300 * UM), periodic=False)
+    with pytest.raises(porosim.errors.ParameterError, match="at least one mean diameter"):
+        porosim.packer(packer).pack(dom, CONSTANT, seed=1)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(low=st.floats(0.5, 30), ratio=st.floats(1.01, 100.0), kind=st.sampled_from(["c", "u", "ln"]),
+       sides=st.tuples(*[st.floats(1.0, 6.0)] * 3), method=st.sampled_from([1, 2]),
+       seed=st.integers(0, 2 ** 16))
+def test_any_box_and_law_is_valid_or_refused(low, ratio, kind, sides, method, seed):
+    import warnings
+    high = low * ratio
+    law = {"c": lambda: porosim.distribution("constant", radius=low * UM),
+           "u": lambda: porosim.distribution("uniform", low=low * UM, high=high * UM),
+           "ln": lambda: porosim.distribution(scipy.stats.lognorm(0.8, scale=low * UM * ratio ** 0.5),
+                                              low=low * UM, high=high * UM)}[kind]()
+    if kind == "c":
+        high = low
+    # sides from 1 to 6 mean diameters (often below the largest diameter), shrunk (not
+    # below one mean diameter) until the box holds at most ~10^4 of the smallest spheres
+    dbar = 2 * float(law.mean)
+    lengths = np.array(sides) * dbar
+    lengths = lengths * min(1.0, (3e4 * (low * UM) ** 3 / np.prod(lengths)) ** (1 / 3))
+    lengths = np.maximum(lengths, 1.001 * dbar)
+    dom = porosim.domain("box", lengths=lengths, periodic=False)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            p = porosim.packer(f"3drsp-method{method}").pack(dom, law, seed=seed)
+    except porosim.errors.ParameterError as exc:
+        assert "mean diameter" in str(exc)
+        return
+    _valid(p)
+    assert np.isfinite(p.volume_fraction) and p.volume_fraction > 0
