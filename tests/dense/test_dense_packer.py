@@ -349,3 +349,23 @@ def test_domains_for_one_or_two_spheres(side_um, n):
     p = porosim.packer("dense").pack(dom, porosim.distribution("constant", radius=r), seed=1)
     assert_valid(p)
     assert len(p) == n
+
+
+def test_the_last_removal_round_is_checked():
+    # a 3-diameter box: one sphere removed per round; the 8th re-jam reaches the drawn
+    # radii (jamming scale 1.000007) and is a bed, not "did not settle"
+    dom = porosim.domain("box", lengths=np.array([68.0821523, 60.0, 92.09269755]) * UM,
+                         periodic=(False, True, True))
+    p = porosim.packer("dense").pack(dom, porosim.distribution("constant", radius=10 * UM),
+                                     seed=125)
+    assert_valid(p)
+    assert p.info["removed"] == 8 and p.info["jamming_scale"] >= 1.0
+
+
+def test_a_bed_that_jams_whatever_the_density_is_refused_clearly():
+    dom = porosim.domain("box", lengths=np.array([60.0, 61.50232969, 60.0]) * UM,
+                         periodic=(True, False, True))
+    with pytest.raises(PackingError, match=r"still jams at 0\.99\d+ of the drawn radii after "
+                                           r"removing 8 of 34 spheres.*shortest side is 3 largest"):
+        porosim.packer("dense").pack(dom, porosim.distribution("constant", radius=10 * UM),
+                                     seed=103)

@@ -303,6 +303,10 @@ class DensePacker(porosim.Packer):
         """Jam (from above), and while the jamming scale is below 1 remove random spheres
         and jam again; returns (jamming scale, scale of the balanced state, removed)."""
         removed = 0
+        n0 = eng.n
+        # measured: a 3-diameter box (r = 10 um in 60 x 61.5 x 60 um, periodic in x and z)
+        # jammed at 0.991-0.993 of the radii from 34 spheres down to 26 (fraction 0.64 to
+        # 0.49): removal at random does not help there, and the rounds end with the error
         res = D.jam(eng, s_from, prm, stages, report)
         for _ in range(MAX_ROUNDS):
             if res.scale >= 1.0 + eps:
@@ -310,9 +314,14 @@ class DensePacker(porosim.Packer):
             removed += self._unjam(eng, res.scale / (1.0 + eps) * (1.0 - UNJAM_MARGIN), rng)
             res = D.jam(eng, min(s_top, (1.0 + eps) * (1.0 + REJAM_COMPRESSION) ** (1 / 3)),
                         prm, stages, report)
-        else:
-            raise PackingError(f"dense did not settle the number of spheres in "
-                               f"{MAX_ROUNDS} rounds (jamming scale {res.scale:.6f})")
+        if res.scale < 1.0 + eps:        # the last round's jam is checked too
+            sides = eng.L / (2.0 * float(eng.r.max()))
+            raise PackingError(
+                f"dense did not settle the number of spheres in {MAX_ROUNDS} rounds: the "
+                f"bed still jams at {res.scale:.6f} of the drawn radii after removing {removed}"
+                f" of {n0} spheres at random; the domain's shortest side is "
+                f"{float(sides.min()):.3g} largest diameters (a domain a few diameters across "
+                "holds chains of spheres that jam whatever the density): use a larger domain")
         return res.scale, res.pressure_scale, removed
 
     @staticmethod
