@@ -128,10 +128,13 @@ def _gap(xa, c, d, h):
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def _stencil_near(xi, reach_d, cx, cy, cz, ncell, h, per, reach, cstart, ax, ay, az,
-                  lo, hi):
-    """:func:`_stencil` for one sphere at ``xi``: only the cells within ``reach_d`` of it
-    (by the distance from ``xi`` to the cell's box)."""
+def _stencil_near(xi, reach_d, cell, ncell, h, per, reach, cstart, axes, out):
+    """:func:`_stencil` for one sphere at ``xi`` in ``cell`` = (cx, cy, cz): only the cells
+    within ``reach_d`` of it (by the distance from ``xi`` to the cell's box); ``axes`` =
+    (ax, ay, az) scratch cell indices per axis, ``out`` = (lo, hi) the index ranges."""
+    cx, cy, cz = cell
+    ax, ay, az = axes
+    lo, hi = out
     wrap = np.empty(3, np.bool_)
     for a in range(3):
         wrap[a] = per[a] and ncell[a] < 2 * reach[a] + 1
@@ -227,8 +230,8 @@ def _build_sorted(x, rs, L, per, ncell, h, cstart, skin, nbr):
                     ri = rs[i] + skin
                     bi = big[i]
                     if bi:
-                        kw = _stencil_near(x[i], rs[i] + rmax + skin, cx, cy, cz, ncell, h,
-                                           per, wide, cstart, ax, ay, az, low, hiw)
+                        kw = _stencil_near(x[i], rs[i] + rmax + skin, (cx, cy, cz), ncell, h,
+                                           per, wide, cstart, (ax, ay, az), (low, hiw))
                     nk = kw if bi else k27
                     for t in range(nk):
                         a0 = low[t] if bi else lo27[t]
