@@ -151,6 +151,23 @@ def test_radii_follow_the_law_at_jamming():
         assert scipy.stats.kstest(p.radii, law.cdf).pvalue > 0.01
 
 
+def test_unresolved_jamming_is_valid_and_stops_once_the_radii_fit():
+    """resolve_jamming=False: a valid bed at the drawn radii, drawn a little looser, in
+    fewer iterations; its jamming fraction is only a lower bound (>= the bed's fraction)."""
+    dom = box(400, periodic=(True, True, True))
+    a = porosim.packer("dense").pack(dom, RADII, seed=6)
+    b = porosim.packer("dense", resolve_jamming=False).pack(dom, RADII, seed=6)
+    c = porosim.packer("dense", resolve_jamming=False).pack(dom, RADII, seed=6)
+    assert_valid(b)
+    assert np.array_equal(b.positions, c.positions) and np.array_equal(b.radii, c.radii)
+    assert a.info["jamming_resolved"] is True and b.info["jamming_resolved"] is False
+    assert b.info["removed"] == 0
+    assert 0.0 <= a.volume_fraction - b.volume_fraction < 0.003     # 595 spheres: 0.001 each
+    assert b.volume_fraction <= b.info["jamming_fraction"] < a.info["jamming_fraction"]
+    assert b.info["iterations"] < a.info["iterations"]
+    assert scipy.stats.kstest(b.radii, RADII.cdf).pvalue > 0.01
+
+
 # --- targets ----------------------------------------------------------------------------
 @pytest.mark.parametrize("per", [(True, True, True), (False, False, False),
                                  (True, False, False)])
@@ -249,6 +266,7 @@ def test_progress_bar(capsys):
     ({"max_stage_iterations": 5}, "max_stage_iterations"),
     ({"contact_tolerance": -1.0}, "contact_tolerance"), ({"allow_partial": 1}, "allow_partial"),
     ({"quench_fraction": 1.5}, "quench_fraction"),
+    ({"resolve_jamming": "no"}, "resolve_jamming"),
 ])
 def test_bad_parameters(kw, name):
     with pytest.raises(ParameterError, match=re.escape(name)):

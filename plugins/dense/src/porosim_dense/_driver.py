@@ -301,6 +301,8 @@ class Protocol:
     jam_relax: float = 0.8        # decompress by this times the mean relative overlap
     jam_stage_iter: int = 3_000   # FIRE iterations per decompression step at most
     over_compression: float = 0.01  # relative, in volume fraction, to jam from above
+    jam_fit: float = math.inf     # stop decompressing at the first balanced state that is
+    # overlap-free at this scale or above (the jamming scale is then only bounded below)
 
 
 @dataclasses.dataclass
@@ -394,7 +396,7 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
             best = (s_in, eng.snapshot())
         if progress is not None:
             progress(s_in)
-        if worst < prm.jam_goal:
+        if worst < prm.jam_goal or s_in >= prm.jam_fit:
             break
         mean_rel = mean / (2.0 * float(np.mean(eng.rs)))
         s *= 1.0 - prm.jam_relax * mean_rel

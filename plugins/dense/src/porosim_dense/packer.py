@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -29,6 +30,13 @@ REJAM_COMPRESSION = 0.01
 #: the jammed bed keeps the holes: measured, removing 0.2-1.4 % of the spheres at random
 #: and jamming again lost 0.0011-0.0017).
 DRAW_BELOW = 0.002
+#: ... with ``resolve_jamming=False``: that quench is relaxed less (FAST_RATIO_FIRST) and
+#: jams about 0.001-0.002 lower (measured, N = 10^4, seeds 1-3: see docs/performance.md),
+#: and the decompression stops as soon as the drawn radii fit.
+DRAW_BELOW_FAST = 0.0025
+#: rms net force / rms contact force that balances the first quench with
+#: ``resolve_jamming=False`` (1e-2 by default: the driver's ``Protocol.jam_ratio_first``).
+FAST_RATIO_FIRST = 2e-2
 #: Volume fraction of the quench from random centres that jams a bed from above.
 QUENCH_FRACTION = 0.75
 #: Extra volume (relative) removed when un-jamming, so that the next jam is at s >= 1.
@@ -88,6 +96,13 @@ class DensePacker(porosim.Packer):
     quench_fraction : float in (0, 1)
         Volume fraction of the deep quench that jams a bed from above (a larger one jams
         denser; the radii drawn for ``None`` assume 0.75).
+    resolve_jamming : bool
+        With ``volume_fraction=None``: ``True`` decompresses until the bed jams
+        (``info["jamming_fraction"]`` is where it does); ``False`` is faster (about 0.65x
+        the CPU time at N = 10^4) and about 0.0005 looser: it relaxes the first quench less,
+        draws the radii ``DRAW_BELOW_FAST`` below the jamming estimate and stops the
+        decompression at the first balanced state the drawn radii fit, so that
+        ``info["jamming_fraction"]`` is only a lower bound (``info["jamming_resolved"]``).
     contact_tolerance : float >= 0, optional
         Gap (m) below which two spheres touch in ``Packing.contacts()``; by default the
         gap that the bed's contacts have at the drawn radii (see Notes).
@@ -102,7 +117,7 @@ class DensePacker(porosim.Packer):
     with a k-d tree); every sphere lies inside the domain (``domain.contains``).
     ``info``: ``volume_fraction_target``, ``volume_fraction_reached``, ``target_reached``,
     ``jamming_fraction`` (jammed beds: the fraction at the jamming scale ``s_J``),
-    ``jamming_scale``, ``removed`` (spheres taken out at random to un-jam), ``stages``,
+    ``jamming_scale``, ``jamming_resolved``, ``removed`` (spheres taken out at random to un-jam), ``stages``,
     ``iterations``, ``list_builds``, ``fraction_history`` and ``energy_history`` (per
     minimisation, energy in units of the mean diameter squared), ``max_overlap``
     (largest pair overlap / radii sum), ``contact_tolerance`` (m), ``coordination``
@@ -129,7 +144,7 @@ class DensePacker(porosim.Packer):
 
     def __init__(self, *, volume_fraction: float | None = None, growth_step: float = 0.02,
                  jamming_resolution: float = 2e-4, max_stage_iterations: int = 5_000,
-                 quench_fraction: float = QUENCH_FRACTION,
+                 quench_fraction: float = QUENCH_FRACTION, resolve_jamming: bool = True,
                  contact_tolerance: float | None = None, allow_partial: bool = False) -> None:
         self.volume_fraction = (None if volume_fraction is None else
                                 check_fraction("volume_fraction", volume_fraction))
@@ -141,6 +156,7 @@ class DensePacker(porosim.Packer):
                                   check_positive("contact_tolerance", contact_tolerance,
                                                  allow_zero=True))
         self.allow_partial = check_bool("allow_partial", allow_partial)
+        self.resolve_jamming = check_bool("resolve_jamming", resolve_jamming)
         self.quench_fraction = check_fraction("quench_fraction", quench_fraction)
 
     # --- the packing ----------------------------------------------------------------
@@ -161,7 +177,8 @@ class DensePacker(porosim.Packer):
                 f"domain={domain!r} is smaller than one sphere: the largest sphere it holds "
                 f"has radius {r_in:.4g} m, and the law {radii!r} draws radii >= {r_low:.4g} m")
         target = self.volume_fraction
-        phi_draw = target if target is not None else quench_jamming_estimate(radii) - DRAW_BELOW
+        phi_draw = target if target is not None else quench_jamming_estimate(radii) - (
+            DRAW_BELOW if self.resolve_jamming else DRAW_BELOW_FAST)
         r = draw_radii(radii, rng, phi_draw * V)
         big = r > r_in
         if big.any():
@@ -192,6 +209,9 @@ class DensePacker(porosim.Packer):
                        else (False,) * 3, sdf=sdf, skin=skin)
         prm = D.Protocol(ds_start=self.growth_step, ds_min=self.jamming_resolution,
                          max_stage_iter=self.max_stage_iterations)
+        eps = 5.0 * prm.tol_final
+        if not self.resolve_jamming:
+            prm = dataclasses.replace(prm, jam_ratio_first=FAST_RATIO_FIRST, jam_fit=1.0 + eps)
         bar = None
         goal = target if target is not None else phi_drawn
         if progress:
@@ -206,7 +226,6 @@ class DensePacker(porosim.Packer):
 
         stages: list = []
         removed = 0
-        eps = 5.0 * prm.tol_final
         try:
             if target is None:
                 s_q = max(1.0 + eps, (self.quench_fraction / phi_drawn) ** (1.0 / 3.0))
@@ -238,6 +257,7 @@ class DensePacker(porosim.Packer):
             "target_reached": bool(target_reached and (target is None or s_jam is None)),
             "jamming_fraction": None if s_jam is None else reached * s_jam**3,
             "jamming_scale": s_jam,
+            "jamming_resolved": bool(s_jam is not None and self.resolve_jamming),
             "removed": removed,
             "stages": len(stages),
             "iterations": eng.iterations,
