@@ -73,24 +73,31 @@ def main(argv=None) -> None:
             t, c = time.perf_counter(), time.process_time()
             p = porosim.packer("dense").pack(cell, lw, seed=args.seed)
             wall, cpu = time.perf_counter() - t, time.process_time() - c
+            c = time.process_time()
+            f = porosim.packer("dense", resolve_jamming=False).pack(cell, lw, seed=args.seed)
+            cpu_fast = time.process_time() - c
             d_bed, s_bed = moments(p.radii)
             row = {"law": kind, "delta": delta, "delta_law": d_law, "skewness_law": s_law,
                    "delta_bed": d_bed, "skewness_bed": s_bed, "n": len(p),
                    "phi": p.volume_fraction, "jamming_fraction": p.info["jamming_fraction"],
                    "desmond_weeks": pred, "desmond_weeks_bed": dw(d_bed, s_bed),
                    "coordination": p.info["coordination"], "rattlers": p.info["rattlers"],
-                   "wall": wall, "cpu": cpu}
+                   "wall": wall, "cpu": cpu, "phi_fast": f.volume_fraction,
+                   "jamming_fraction_fast_min": f.info["jamming_fraction"],
+                   "removed_fast": f.info["removed"], "cpu_fast": cpu_fast}
             rows.append(row)
             print(json.dumps(row), flush=True)
 
     lines = ["| law | delta | skewness | spheres | volume fraction | jamming fraction "
              "| Desmond & Weeks | difference (jamming − DW) | coordination | rattlers "
-             "| CPU (s) |", "|" + "---|" * 11]
+             "| CPU (s) | unresolved: volume fraction | removed | CPU (s) |",
+             "|" + "---|" * 14]
     for r in rows:
         lines.append(f"| {r['law']} | {r['delta_law']:.3f} | {r['skewness_law']:.3f} | "
                      f"{r['n']} | {r['phi']:.4f} | {r['jamming_fraction']:.4f} | "
                      f"{r['desmond_weeks']:.4f} | {r['jamming_fraction'] - r['desmond_weeks']:+.4f} "
-                     f"| {r['coordination']:.2f} | {r['rattlers']} | {r['cpu']:.1f} |")
+                     f"| {r['coordination']:.2f} | {r['rattlers']} | {r['cpu']:.2f} | "
+                     f"{r['phi_fast']:.4f} | {r['removed_fast']} | {r['cpu_fast']:.2f} |")
     table = "\n".join(lines)
     print(table)
 
@@ -136,6 +143,9 @@ protocol: `dense` quenches random centres deep (at `quench_fraction` = 0.75) bef
 decompresses to jamming, which jams denser than Desmond & Weeks' protocol, most for
 monodisperse and little-skewed laws (the packer draws its radii for that: see
 `quench_jamming_estimate` in the plugin's `_fit.py`); a shallower quench jams lower.
+"unresolved": the same case with `resolve_jamming=False` (radii drawn 0.0005 looser, the
+decompression stopped once they fit; "removed": spheres taken out at random because the
+bed jammed below the drawn radii, 0 when the draw was sound).
 
 {table}
 

@@ -48,15 +48,23 @@ def laws():
     ]
 
 
-def run_ours(law, n: int, seed: int) -> dict:
+#: porosim's variants: the default (decompressed until the bed jams) and the faster
+#: ``resolve_jamming=False`` (stops once the drawn radii fit: the jamming fraction is a
+#: lower bound).
+VARIANTS = (("porosim dense", {}), ("porosim dense, resolve_jamming=False",
+                                    {"resolve_jamming": False}))
+
+
+def run_ours(law, n: int, seed: int, **kw) -> dict:
     phi_guess = 0.64 if law.std == 0 else 0.65
     side = (n * law.mean_volume / phi_guess) ** (1 / 3)
     cell = porosim.domain("box", lengths=(side,) * 3, periodic=(True, True, True))
     t, c = time.perf_counter(), time.process_time()
-    p = porosim.packer("dense").pack(cell, law, seed=seed)
+    p = porosim.packer("dense", **kw).pack(cell, law, seed=seed)
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     i = p.info
     return {"n": len(p), "phi": p.volume_fraction, "jamming_fraction": i["jamming_fraction"],
+            "jamming_resolved": i["jamming_resolved"],
             "wall": wall, "cpu": cpu, "iterations": i["iterations"], "removed": i["removed"],
             "coordination": i["coordination"], "rattlers": i["rattlers"],
             "max_overlap": i["max_overlap"],
@@ -102,7 +110,7 @@ def main(argv=None) -> None:
     rows = []
     for name, law, diam in laws():
         for seed in range(1, args.seeds + 1):
-            ours = run_ours(law, args.n, seed)
+            ours = {label: run_ours(law, args.n, seed, **kw) for label, kw in VARIANTS}
             theirs = (run_peer(peer, diam(args.n, np.random.default_rng(seed)),
                                args.contraction, 340 + seed) if peer else None)
             rows.append({"case": name, "seed": seed, "porosim": ours, "peer": theirs})
@@ -112,11 +120,13 @@ def main(argv=None) -> None:
             "| CPU (s) | CPU time / peer's | coordination (non-rattlers) | rattlers |")
     lines = [head, "|" + "---|" * 11]
     for row in rows:
-        o, q = row["porosim"], row["peer"]
-        ratio = f"{o['cpu'] / q['cpu']:.3f}" if q else ""
-        lines.append(f"| {row['case']} | {row['seed']} | porosim dense | {o['n']} | "
-                     f"{o['phi']:.4f} | {o['jamming_fraction']:.4f} | {o['wall']:.1f} | "
-                     f"{o['cpu']:.1f} | {ratio} | {o['coordination']:.2f} | {o['rattlers']} |")
+        q = row["peer"]
+        for label, o in row["porosim"].items():
+            ratio = f"{o['cpu'] / q['cpu']:.3f}" if q else ""
+            jf = ("" if o["jamming_resolved"] else ">= ") + f"{o['jamming_fraction']:.4f}"
+            lines.append(f"| {row['case']} | {row['seed']} | {label} | {o['n']} | "
+                         f"{o['phi']:.4f} | {jf} | {o['wall']:.1f} | {o['cpu']:.2f} | {ratio} "
+                         f"| {o['coordination']:.2f} | {o['rattlers']} |")
         if q:
             lines.append(f"| {row['case']} | {row['seed']} | PackingGeneration fba "
                          f"{args.contraction:g} | {q['n']} | {q['phi']:.4f} | | {q['wall']:.1f} "
@@ -142,7 +152,9 @@ radii drawn from the law and kept (the count adapts: random spheres are removed 
 bed is jammed at the drawn radii); numba kernels compiled or loaded beforehand
 ({warm:.1f} s). "jamming fraction" is where the bed jams (the fraction at the largest
 overlap-free scale of its radii); the bed returned has the drawn radii and the volume
-fraction of the column before. The peer: FBA, contraction rate {args.contraction:g},
+fraction of the column before. `resolve_jamming=False` relaxes the first quench less,
+draws the radii 0.0005 looser and stops decompressing once they fit: its jamming fraction
+is only a lower bound (">="). The peer: FBA, contraction rate {args.contraction:g},
 diameters from the same law (it rescales all of them by one factor at the end); its
 reported final fraction.
 

@@ -30,13 +30,17 @@ REJAM_COMPRESSION = 0.01
 #: the jammed bed keeps the holes: measured, removing 0.2-1.4 % of the spheres at random
 #: and jamming again lost 0.0011-0.0017).
 DRAW_BELOW = 0.002
-#: ... with ``resolve_jamming=False``: that quench is relaxed less (FAST_RATIO_FIRST) and
-#: jams about 0.001-0.002 lower (measured, N = 10^4, seeds 1-3: see docs/performance.md),
-#: and the decompression stops as soon as the drawn radii fit.
+#: ... with ``resolve_jamming=False``, whose quench jams about 0.001-0.002 lower
+#: (measured, N = 10^4 periodic, seeds 1-3, monodisperse and log-normal sigma 0.2: the
+#: decompression ended overlap-free at 0.6416-0.6421 and 0.6507-0.6534 for radii drawn
+#: at 0.6409 and 0.6500).
 DRAW_BELOW_FAST = 0.0025
-#: rms net force / rms contact force that balances the first quench with
-#: ``resolve_jamming=False`` (1e-2 by default: the driver's ``Protocol.jam_ratio_first``).
-FAST_RATIO_FIRST = 2e-2
+#: The protocol of ``resolve_jamming=False`` (driver ``Protocol`` fields): the first quench
+#: balanced less (rms net / contact force 2e-2, not 1e-2), the later ones to 5e-2 (not
+#: 3e-2), decompressed by the whole mean overlap (not 0.8 of it), stopped at the first
+#: balanced state the drawn radii fit. Measured, N = 10^4, seeds 1-3, CPU time against the
+#: default: monodisperse 1.34 / 2.09 s, log-normal sigma 0.2 1.28 / 2.2 s.
+FAST_PROTOCOL = {"jam_ratio_first": 2e-2, "jam_ratio": 5e-2, "jam_relax": 1.0}
 #: Volume fraction of the quench from random centres that jams a bed from above.
 QUENCH_FRACTION = 0.75
 #: Extra volume (relative) removed when un-jamming, so that the next jam is at s >= 1.
@@ -98,8 +102,8 @@ class DensePacker(porosim.Packer):
         denser; the radii drawn for ``None`` assume 0.75).
     resolve_jamming : bool
         With ``volume_fraction=None``: ``True`` decompresses until the bed jams
-        (``info["jamming_fraction"]`` is where it does); ``False`` is faster (about 0.65x
-        the CPU time at N = 10^4) and about 0.0005 looser: it relaxes the first quench less,
+        (``info["jamming_fraction"]`` is where it does); ``False`` is faster (about 0.6x
+        the CPU time at N = 10^4) and about 0.0005 looser: it relaxes the quenches less,
         draws the radii ``DRAW_BELOW_FAST`` below the jamming estimate and stops the
         decompression at the first balanced state the drawn radii fit, so that
         ``info["jamming_fraction"]`` is only a lower bound (``info["jamming_resolved"]``).
@@ -211,7 +215,7 @@ class DensePacker(porosim.Packer):
                          max_stage_iter=self.max_stage_iterations)
         eps = 5.0 * prm.tol_final
         if not self.resolve_jamming:
-            prm = dataclasses.replace(prm, jam_ratio_first=FAST_RATIO_FIRST, jam_fit=1.0 + eps)
+            prm = dataclasses.replace(prm, jam_fit=1.0 + eps, **FAST_PROTOCOL)
         bar = None
         goal = target if target is not None else phi_drawn
         if progress:
