@@ -372,12 +372,20 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
     exact for any centres). The engine then holds the centres at the largest
     overlap-free scale ``s (1 - max overlap)`` of the last balanced state (O'Hern et al.
     2003, Sec. II: the jamming point is where the energy of the minimum vanishes).
+    With a finite ``prm.jam_fit`` it stops at the first state overlap-free at that scale,
+    and decompresses no lower than where a relaxed state fits (unless jammed there,
+    balanced to ``JAM_RATIO``: a 3000-sphere log-normal bed balanced to 5e-2 with overlaps
+    of 7e-5 there relaxed free of them at 1e-2).
     """
     s = s_from
     best = None
     first = True
+    # with jam_fit: the lowest scale decompressed to, where a relaxed state fits
+    floor = prm.jam_fit / (1.0 - prm.jam_tol)
     while True:
         ratio = prm.jam_ratio_first if first else prm.jam_ratio
+        if s == floor:      # near jamming a loose balance is no proof of it
+            ratio = min(ratio, JAM_RATIO)
         first = False
         st = eng.minimise(s, prm.jam_tol, prm.jam_stage_iter, ratio)
         stages.append(st)
@@ -399,7 +407,10 @@ def jam(eng: Engine, s_from: float, prm: Protocol, stages: list,
         if worst < prm.jam_goal or s_in >= prm.jam_fit:
             break
         mean_rel = mean / (2.0 * float(np.mean(eng.rs)))
-        s *= 1.0 - prm.jam_relax * mean_rel
+        s_next = s * (1.0 - prm.jam_relax * mean_rel)
+        # not below the floor, unless the state stays jammed there (then it jams below
+        # jam_fit: decompress on)
+        s = floor if s_next < floor < s else s_next
     s_in, snap = best
     eng.restore(snap)
     eng.scale = s_in
