@@ -152,7 +152,7 @@ radii drawn from the law and kept (the count adapts: random spheres are removed 
 bed is jammed at the drawn radii); numba kernels compiled or loaded beforehand
 ({warm:.1f} s). "jamming fraction" is where the bed jams (the fraction at the largest
 overlap-free scale of its radii); the bed returned has the drawn radii and the volume
-fraction of the column before. `resolve_jamming=False` relaxes the first quench less,
+fraction of the column before. `resolve_jamming=False` relaxes the quenches less,
 draws the radii 0.0005 looser and stops decompressing once they fit: its jamming fraction
 is only a lower bound (">="). The peer: FBA, contraction rate {args.contraction:g},
 diameters from the same law (it rescales all of them by one factor at the end); its

@@ -38,8 +38,9 @@ DRAW_BELOW_FAST = 0.0025
 #: The protocol of ``resolve_jamming=False`` (driver ``Protocol`` fields): the first quench
 #: balanced less (rms net / contact force 2e-2, not 1e-2), the later ones to 5e-2 (not
 #: 3e-2), decompressed by the whole mean overlap (not 0.8 of it), stopped at the first
-#: balanced state the drawn radii fit. Measured, N = 10^4, seeds 1-3, CPU time against the
-#: default: monodisperse 1.34 / 2.09 s, log-normal sigma 0.2 1.28 / 2.2 s.
+#: balanced state the drawn radii fit. Measured, N = 10^4 periodic, seeds 1-3, CPU time
+#: against the default: monodisperse 1.27-1.34 / 1.86-2.13 s, log-normal sigma 0.2
+#: 1.21-1.34 / 1.93-2.19 s; N = 3000, 8 seeds of each, and the dense_dw laws: no removal.
 FAST_PROTOCOL = {"jam_ratio_first": 2e-2, "jam_ratio": 5e-2, "jam_relax": 1.0}
 #: Volume fraction of the quench from random centres that jams a bed from above.
 QUENCH_FRACTION = 0.75
