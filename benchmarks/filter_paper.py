@@ -376,7 +376,11 @@ def report(args):
                f"peak-to-mean ratio ({lim}), so the three compare at "
                f"{r0['target_fraction']}. The paper does not state the fraction of its "
                "Table 5; its k values match Kozeny-Carman near a solid fraction of 0.5, which "
-               "its own filter cannot reach with the normal and exponential densities.", "",
+               "its own filter cannot reach with the normal and exponential densities. "
+               f"tau {TAU_DILUTE} for these dilute beds (the main job's 48^3 uses 1.5): they "
+               "settle viscously, in steps growing as the grid squared; on the exponential "
+               "bed at 48^3, 1.5 -> 2.5 halved the steps (1850 -> 900) and moved k by "
+               "-0.8 %, less than the resolution's error.", "",
                "| density | spheres | solid fraction | k LBM (m2) | k Kozeny-Carman (m2) | "
                "paper k (m2) | mean pore velocity (m/s) | paper velocity (m/s) | tau | steps | "
                "LBM wall (s) | LBM CPU (s) |",
