@@ -217,23 +217,29 @@ def lattice_bytes(n, precision):
 
 def projection(rows10, n, precision):
     """Steps, CPU hours on one core and memory (GiB) of an n^3 run, from the measured points:
-    steps grown as between the two finest converged grids, the CPU rate of the finest
-    measured point of that precision (the kernel is memory bound: the rate hardly moves
-    with the grid), links at the finest point's count per cell scaled by 1/n (surface)."""
+    steps grown as between the two finest converged grids (never fewer than the finest's),
+    the CPU rate of the finest converged float64 point (memory bound: it hardly moves with
+    the grid), times the float32 / float64 rate ratio measured on a grid run in both."""
     done = [r for r in rows10 if r["converged"] and r.get("cpu_time")
             and r.get("precision", "float64") == "float64"]
-    same = [r for r in rows10 if r.get("cpu_time") and r.get("precision", "float64") == precision]
-    if len(done) < 2 or not same:
+    if len(done) < 2:
         return None
     a, b = done[-2], done[-1]
-    steps = b["steps"] * (b["steps"] / a["steps"]) ** (np.log2(n / b["resolution"])
-                                                       / np.log2(b["resolution"] / a["resolution"]))
-    c = same[-1]
-    rate = cpu_mlups(c)
+    growth = max(1.0, b["steps"] / a["steps"])
+    steps = b["steps"] * growth ** (np.log2(n / b["resolution"])
+                                    / np.log2(b["resolution"] / a["resolution"]))
+    rate = cpu_mlups(b)
+    if precision != "float64":
+        pairs = [(r, q) for r in rows10 for q in done if r.get("precision") == precision
+                 and r["resolution"] == q["resolution"] and r.get("cpu_time")]
+        if not pairs:
+            return None
+        r, q = pairs[-1]
+        rate *= cpu_mlups(r) / cpu_mlups(q)
     cells = n * n * (n + 2 * (2 + n // 32))
     hours = steps * cells / (rate * 1e6) / 3600
     gib = lattice_bytes(n, precision) / 2 ** 30
-    return {"steps": steps, "rate": rate, "from": c, "hours": hours, "gib": gib,
+    return {"steps": steps, "rate": rate, "from": b, "hours": hours, "gib": gib,
             "grown": (a, b)}
 
 
@@ -298,9 +304,10 @@ def figure10(rows10, store, plt):
             c = est["from"]
             md += [f"Projection, not a measurement: {n}^3 in {precision} would need about "
                    f"{est['steps']:.0f} steps (grown as from {a['resolution']}^3 to "
-                   f"{b['resolution']}^3: {a['steps']} -> {b['steps']}), at the "
-                   f"{est['rate']:.1f} MLUPS per CPU second of the {c['resolution']}^3 "
-                   f"{precision} run {est['hours']:.1f} h on one core, "
+                   f"{b['resolution']}^3: {a['steps']} -> {b['steps']}, never fewer), at "
+                   f"{est['rate']:.1f} MLUPS per CPU second (the {c['resolution']}^3 float64 "
+                   f"run's{', times the float32 gain measured at 64^3' if precision != 'float64' else ''}) "
+                   f"{est['hours']:.1f} h on one core, "
                    f"{est['hours'] / 2:.1f} h on two at perfect scaling (measured 1 -> 2 "
                    "ranks here: 0.68 efficiency at 192^3, docs/performance.md), and "
                    f"{est['gib']:.1f} GiB for the two lattices, plus "
