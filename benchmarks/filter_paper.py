@@ -307,7 +307,7 @@ def figure10(rows10, store, plt):
                    f"{b['resolution']}^3: {a['steps']} -> {b['steps']}, never fewer), at "
                    f"{est['rate']:.1f} MLUPS per CPU second (the {c['resolution']}^3 float64 "
                    f"run's{', times the float32 gain measured at 64^3' if precision != 'float64' else ''}) "
-                   f"{est['hours']:.1f} h on one core, "
+                   f": {est['hours']:.1f} h on one core, "
                    f"{est['hours'] / 2:.1f} h on two at perfect scaling (measured 1 -> 2 "
                    "ranks here: 0.68 efficiency at 192^3, docs/performance.md), and "
                    f"{est['gib']:.1f} GiB for the two lattices, plus "
@@ -385,9 +385,10 @@ def report(args):
                "Table 5; its k values match Kozeny-Carman near a solid fraction of 0.5, which "
                "its own filter cannot reach with the normal and exponential densities. "
                f"tau {TAU_DILUTE} for these dilute beds (the main job's 48^3 uses 1.5): they "
-               "settle viscously, in steps growing as the grid squared; on the exponential "
-               "bed at 48^3, 1.5 -> 2.5 halved the steps (1850 -> 900) and moved k by "
-               "-0.8 %, less than the resolution's error.", "",
+               "settle viscously, in steps growing as the grid squared (exponential bed at tau "
+               "2.5: 900 steps at 48^3, 6450 here, (128/48)^2 = 7.1); on that bed at 48^3, "
+               "1.5 -> 2.5 halved the steps (1850 -> 900) and moved k by -0.8 %, less than "
+               "the resolution's error.", "",
                "| density | spheres | solid fraction | k LBM (m2) | k Kozeny-Carman (m2) | "
                "paper k (m2) | mean pore velocity (m/s) | paper velocity (m/s) | tau | steps | "
                "LBM wall (s) | LBM CPU (s) |",
