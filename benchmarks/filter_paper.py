@@ -110,12 +110,13 @@ def save(key, row):
     write_atomic(STORE, json.dumps(store, indent=1, sort_keys=True) + "\n")
 
 
-def flow(p, n, max_steps, tau, precision="float64"):
+def flow(p, n, max_steps, tau, precision="float64", tolerance=None):
     t, c = time.perf_counter(), time.process_time()
+    opts = dict(LBM, tolerance=tolerance or LBM["tolerance"])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ds = porosim.solver("lbm", resolution=n, max_steps=max_steps, tau=tau,
-                            precision=precision, **LBM).run(p)
+                            precision=precision, **opts).run(p)
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     row = {"resolution": n, "cells_per_diameter": cells_per_diameter(n),
            "permeability": float(ds["permeability"]), "porosity_voxels": float(ds["porosity"]),
@@ -124,6 +125,7 @@ def flow(p, n, max_steps, tau, precision="float64"):
            "steps": int(ds.attrs["steps"]), "converged": int(ds.attrs["converged"]),
            "mlups": float(ds.attrs["mlups"]), "lbm_wall_time": float(ds.attrs["lbm_wall_time"]),
            "wall_time": wall, "cpu_time": cpu, "tau": tau, "precision": precision,
+           "tolerance": opts["tolerance"],
            "threads": LBM["threads"], "cells": lattice_cells(ds),
            "history_k": [float(k) for k in ds["permeability_history"].values],
            "warnings": [str(w.message) for w in caught]}
@@ -148,8 +150,9 @@ def dense_bed(fraction, seed=0):
     return p, time.perf_counter() - t
 
 
-def point(key, p, pack_time, n, max_steps, tau=TAU_DENSE, precision="float64", **extra):
-    row = {**bed_row(p, pack_time), **flow(p, n, max_steps, tau, precision), **extra}
+def point(key, p, pack_time, n, max_steps, tau=TAU_DENSE, precision="float64", tolerance=None,
+          **extra):
+    row = {**bed_row(p, pack_time), **flow(p, n, max_steps, tau, precision, tolerance), **extra}
     save(key, row)
     print(f"{key}: {row['spheres']} spheres, fraction {row['volume_fraction']:.4f}, "
           f"k = {row['permeability']:.4e} m2 (KC {row['kozeny_carman']:.4e}), "
@@ -159,9 +162,12 @@ def point(key, p, pack_time, n, max_steps, tau=TAU_DENSE, precision="float64", *
 
 
 def run_fig9(args):
-    for f in FIG9:
+    """The Figure 9 points; with ``--tolerance`` a convergence check, stored apart."""
+    fractions = FIG9 if args.fractions is None else [float(f) for f in args.fractions.split(",")]
+    for f in fractions:
         p, tp = dense_bed(f)
-        point(f"fig9/{f}/{args.n}", p, tp, args.n, args.max_steps)
+        key = f"fig9/{f}/{args.n}" + (f"/tol{args.tolerance:g}" if args.tolerance else "")
+        point(key, p, tp, args.n, args.max_steps, tolerance=args.tolerance)
 
 
 def run_fig10(args):
@@ -334,8 +340,9 @@ def report(args):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     store = load()
-    rows9 = sorted((v for k, v in store.items() if k.startswith("fig9/")),
+    rows9 = sorted((v for k, v in store.items() if k.startswith("fig9/") and "/tol" not in k),
                    key=lambda r: r["volume_fraction"])
+    checks = [(k, v) for k, v in sorted(store.items()) if k.startswith("fig9/") and "/tol" in k]
     rows10 = sorted((v for k, v in store.items() if k.startswith("fig10/")),
                     key=lambda r: r["resolution"])
     rows5 = [store[k] for k in (f"table5/{n}/{args.n}" for n in PAPER_TABLE5) if k in store]
@@ -372,6 +379,14 @@ def report(args):
         fig.savefig(OUT / "filter_fig9.png", dpi=120)
         plt.close(fig)
         md += ["", "![Figure 9](filter_fig9.png)", ""]
+        for key, c in checks:
+            base = store.get(key.rsplit("/tol", 1)[0])
+            if base:
+                md += [f"Convergence check: the {c['volume_fraction']:.2f} bed at tolerance "
+                       f"{c['tolerance']:g} took {c['steps']} steps (against {base['steps']} at "
+                       f"{base.get('tolerance', LBM['tolerance']):g}) and gave k = "
+                       f"{c['permeability']:.5e} m2, {c['permeability'] / base['permeability'] - 1:+.2%} "
+                       "from the table's value.", ""]
     if rows10:
         md += figure10(rows10, store, plt)
     if rows5:
@@ -411,6 +426,9 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=128, help="grid of Figure 9 and Table 5")
     ap.add_argument("--grids", default="64,128,256", help="grids of Figure 10")
     ap.add_argument("--max-steps", type=int, default=200_000, help="cap of one LBM run")
+    ap.add_argument("--fractions", help="Figure 9 fractions, comma-separated (default: the paper's)")
+    ap.add_argument("--tolerance", type=float, help="LBM tolerance for a convergence check "
+                    "(points stored apart)")
     ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
                     help="population storage of the Figure 10 runs")
     args = ap.parse_args(argv)
