@@ -9,18 +9,22 @@ porosim's default; the paper's BGK tau = 1 differs by the wall placement only).
   ``dense`` beds (jammed random packings grown to the target), with Kozeny-Carman
   k = d^2 e^3 / (180 (1 - e)^2) beside it (d the Sauter mean diameter 2 <r^3> / <r^2> of
   the bed, e its porosity);
-* Figure 10: 0.60 at 64^3, 128^3 and 256^3 (wall time per point measured);
+* Figure 10: 0.60 at 64^3, 128^3 and 256^3 with Kozeny-Carman (wall and CPU time per point
+  measured; 512^3 projected from the measured steps and rate, with its memory);
 * Table 5: the paper's uniform, normal (along x, mean 3 mm, sd 0.5 mm) and exponential
   (rate 2 /mm along x) centre densities, realised by grid-compact's Algorithm 3 on a
   ``dense`` base bed of 0.63, at the highest mean fraction all three reach (the base
   bed's fraction over the largest density's peak-to-mean ratio).
 
 Each point is stored in docs/benchmarks/filter_paper.json as soon as it is done, so parts
-can run one after another in the background (one LBM at a time on a shared machine):
+can run one after another in the background (one LBM thread each on a shared machine):
 
-    .venv/bin/python benchmarks/filter_paper.py fig9
-    .venv/bin/python benchmarks/filter_paper.py fig10 --grids 64,128,256
-    .venv/bin/python benchmarks/filter_paper.py table5
+    export NUMBA_NUM_THREADS=1
+    nice -n 10 .venv/bin/python benchmarks/filter_paper.py fig9
+    nice -n 10 .venv/bin/python benchmarks/filter_paper.py fig9 --fractions 0.57 --tolerance 1e-5
+    nice -n 10 .venv/bin/python benchmarks/filter_paper.py fig10 --grids 64,128,256
+    nice -n 10 .venv/bin/python benchmarks/filter_paper.py fig10 --grids 64 --precision float32
+    nice -n 10 .venv/bin/python benchmarks/filter_paper.py table5
     .venv/bin/python benchmarks/filter_paper.py report    # filter_paper.md and the figures
 
 ``--max-steps`` caps a run (e.g. a 256^3 point that cannot finish): the point is then
