@@ -1,4 +1,5 @@
-"""Numba kernels of the dense packer: cell lists, Verlet lists, soft-sphere forces, FIRE.
+"""Numba kernels of the dense packer: soft-sphere forces and FIRE (the neighbour lists are
+in :mod:`._lists`, re-exported here).
 
 Plain arrays in, preallocated arrays out; lengths in units of the mean diameter (the
 driver scales). Positions live in the box ``[0, L)`` (periodic axes are wrapped at every
@@ -24,6 +25,8 @@ from collections import namedtuple
 import numba as nb
 import numpy as np
 
+from ._lists import cell_sort, gather_rows, verlet_build, wrap_into  # noqa: F401 (re-exported)
+
 # the records the kernels take (numba types a namedtuple of arrays and scalars statically)
 Cell = namedtuple("Cell", "L per wall")                  # box lengths, periodic and wall axes
 Planes = namedtuple("Planes", "idx g0 normal x0")        # tangent planes of a generic boundary
@@ -34,8 +37,12 @@ Fire = namedtuple("Fire", "state counter dt_max")        # FIRE's adaptive state
 # status codes of _relax
 CONVERGED = 0   # every relative overlap below the tolerance
 JAMMED = 1      # forces balanced while overlaps remain (a jammed, mechanically stable state)
-REBUILD = 2     # some sphere moved by half the skin: rebuild the Verlet list
+REBUILD = 2     # the two largest displacements add up to the skin: rebuild the Verlet list
 MAX_ITER = 3    # iteration budget of the call used up
+
+#: Floating-point licences of the force kernel: reassociation, contraction and
+#: reciprocals, never "no NaN / no inf" (measured: 10^4 spheres at 0.70, 0.56 -> 0.49 ms)
+FAST = {"reassoc", "contract", "arcp", "nsz", "afn"}
 
 # FIRE parameters (Bitzek et al. 2006; Guénolé et al. 2020, Table 1)
 FIRE_NDELAY = 5
@@ -43,65 +50,6 @@ FIRE_FINC = 1.1
 FIRE_FDEC = 0.5
 FIRE_ALPHA0 = 0.1
 FIRE_FALPHA = 0.99
-
-
-@nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def _cell_of(x, n, h):
-    c = int(math.floor(x / h))
-    if c < 0:
-        return 0
-    if c >= n:
-        return n - 1
-    return c
-
-
-@nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def cell_sort(x, ncell, h):
-    """Counting sort of the centres ``x`` (N, 3) into a grid of ``ncell`` (3,) cells of
-    sides ``h`` (3,): returns ``start`` (cells + 1,) and ``order`` (N,), the spheres of
-    cell ``c`` being ``order[start[c]:start[c + 1]]`` (cells numbered x fastest)."""
-    n = x.shape[0]
-    nc = ncell[0] * ncell[1] * ncell[2]
-    cell = np.empty(n, np.int64)
-    start = np.zeros(nc + 1, np.int64)
-    for i in range(n):
-        cx = _cell_of(x[i, 0], ncell[0], h[0])
-        cy = _cell_of(x[i, 1], ncell[1], h[1])
-        cz = _cell_of(x[i, 2], ncell[2], h[2])
-        c = cx + ncell[0] * (cy + ncell[1] * cz)
-        cell[i] = c
-        start[c + 1] += 1
-    for c in range(nc):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(n, np.int64)
-    for i in range(n):
-        c = cell[i]
-        order[fill[c]] = i
-        fill[c] += 1
-    return start, order
-
-
-@nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def _axis_cells(c, n, periodic, out):
-    """The distinct neighbour cells of cell ``c`` along one axis (into ``out``); count."""
-    if periodic and n < 3:
-        for k in range(n):
-            out[k] = k
-        return n
-    m = 0
-    for d in range(-1, 2):
-        k = c + d
-        if periodic:
-            if k < 0:
-                k += n
-            elif k >= n:
-                k -= n
-        elif k < 0 or k >= n:
-            continue
-        out[m] = k
-        m += 1
-    return m
 
 
 @nb.njit(cache=True, inline="always")
@@ -117,98 +65,32 @@ def _delta(xi, xj, L, per, a):
             d += L[a]
     return d
 
-
-@nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def verlet_build(x, rs, L, per, ncell, h, skin, nbr):
-    """Half Verlet list: for each ``i`` the ``j > i`` with ``d_ij < rs_i + rs_j + skin``.
-
-    ``nbr`` is a preallocated int64 array of some capacity; returns ``(start, m)`` with
-    ``start`` (N + 1,) the CSR offsets, or ``m = -1`` when ``nbr`` is too small (the
-    caller grows it and calls again). Cells must be at least ``2 max(rs) + skin`` wide.
-    """
-    n = x.shape[0]
-    cstart, order = cell_sort(x, ncell, h)
-    start = np.zeros(n + 1, np.int64)
-    ax = np.empty(3, np.int64)
-    ay = np.empty(3, np.int64)
-    az = np.empty(3, np.int64)
-    cap = nbr.shape[0]
-    m = 0
-    Lx, Ly, Lz = L[0], L[1], L[2]
-    hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
-    px, py, pz = per[0], per[1], per[2]
-    for i in range(n):
-        start[i] = m
-        xi0 = x[i, 0]
-        xi1 = x[i, 1]
-        xi2 = x[i, 2]
-        ri = rs[i]
-        cx = _cell_of(x[i, 0], ncell[0], h[0])
-        cy = _cell_of(x[i, 1], ncell[1], h[1])
-        cz = _cell_of(x[i, 2], ncell[2], h[2])
-        nx = _axis_cells(cx, ncell[0], per[0], ax)
-        ny = _axis_cells(cy, ncell[1], per[1], ay)
-        nz = _axis_cells(cz, ncell[2], per[2], az)
-        for kz in range(nz):
-            for ky in range(ny):
-                for kx in range(nx):
-                    c = ax[kx] + ncell[0] * (ay[ky] + ncell[1] * az[kz])
-                    for q in range(cstart[c], cstart[c + 1]):
-                        j = order[q]
-                        if j <= i:
-                            continue
-                        dx = x[j, 0] - xi0
-                        dy = x[j, 1] - xi1
-                        dz = x[j, 2] - xi2
-                        if px:
-                            if dx > hx:
-                                dx -= Lx
-                            elif dx < -hx:
-                                dx += Lx
-                        if py:
-                            if dy > hy:
-                                dy -= Ly
-                            elif dy < -hy:
-                                dy += Ly
-                        if pz:
-                            if dz > hz:
-                                dz -= Lz
-                            elif dz < -hz:
-                                dz += Lz
-                        cut = ri + rs[j] + skin
-                        if dx * dx + dy * dy + dz * dz < cut * cut:
-                            if m >= cap:
-                                start[n] = m
-                                return start, -1
-                            nbr[m] = j
-                            m += 1
-    start[n] = m
-    return start, m
-
-
-@nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def forces(x, rs, start, nbr, cell, planes, F, stats):
+@nb.njit(cache=True, error_model="numpy", boundscheck=False, fastmath=FAST)
+def forces(x, v, rs, start, nbr, cell, planes, F, stats):
     """Harmonic soft-sphere forces into ``F`` (N, 3) (overwritten).
 
     ``cell`` is a :data:`Cell`, ``planes`` :data:`Planes` (``idx, g0, normal, x0``:
     ``bidx, bg0, bn, bx0`` below). ``wall[a]`` puts plane walls at 0 and ``L[a]`` on axis ``a``. A generic boundary is
     given by its tangent planes near the spheres ``bidx``: the signed distance of sphere
     ``bidx[k]`` is taken as ``bg0[k] + bn[k] . (x - bx0[k])`` (its value and unit
-    gradient at ``bx0[k]``; the driver refreshes them). ``stats`` (5,) gets
+    gradient at ``bx0[k]``; the driver refreshes them). ``stats`` (6,) gets
     ``U`` (energy), the largest relative overlap (pair depth / (rs_i + rs_j), wall depth /
-    rs_i), the sum of squared contact forces, the number of contacts and the sum of
-    squared net forces.
+    rs_i), the sum of squared contact forces, the number of contacts, the sum of
+    squared net forces and FIRE's power ``P = F . v`` with the velocities ``v``.
     """
     L, per, wall = cell
     bidx, bg0, bn, bx0 = planes
     n = x.shape[0]
     U = 0.0
+    Uw = 0.0
     worst = 0.0
-    fc2 = 0.0
     nc = 0
+    f2 = 0.0
+    P = 0.0
     Lx, Ly, Lz = L[0], L[1], L[2]
     hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
     px, py, pz = per[0], per[1], per[2]
+    walls = wall[0] or wall[1] or wall[2]
     F[:, :] = 0.0
     for i in range(n):
         xi0 = x[i, 0]
@@ -238,55 +120,56 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
                     dz -= Lz
                 elif dz < -hz:
                     dz += Lz
+            # branch-free on contact / no contact (about half the listed pairs touch: a
+            # branch would be mispredicted often); zero force for pairs that do not touch
             sig = ri + rs[j]
             d2 = dx * dx + dy * dy + dz * dz
-            if d2 < sig * sig:
-                d = math.sqrt(d2)
-                dep = sig - d
-                U += 0.5 * dep * dep
-                nc += 1
-                if dep > worst * sig:
-                    worst = dep / sig
-                if d > 0.0:
-                    f = dep / d
-                    ex = f * dx
-                    ey = f * dy
-                    ez = f * dz
-                else:   # coincident centres: push apart along x, deterministically
-                    ex = dep
-                    ey = 0.0
-                    ez = 0.0
-                fx -= ex
-                fy -= ey
-                fz -= ez
-                F[j, 0] += ex
-                F[j, 1] += ey
-                F[j, 2] += ez
-        F[i, 0] += fx
-        F[i, 1] += fy
-        F[i, 2] += fz
-    fc2 = 2.0 * U
-    if wall[0] or wall[1] or wall[2]:
-        for i in range(n):
-            ri = rs[i]
+            d = math.sqrt(d2)
+            dep = max(sig - d, 0.0)
+            U += 0.5 * dep * dep
+            nc += dep > 0.0
+            worst = max(worst, dep / sig)
+            f = dep / max(d, 1e-300)
+            ex = f * dx
+            ey = f * dy
+            ez = f * dz
+            # coincident centres: push apart along x, deterministically (a select, no branch)
+            ex = dep if d2 == 0.0 else ex
+            fx -= ex
+            fy -= ey
+            fz -= ez
+            F[j, 0] += ex
+            F[j, 1] += ey
+            F[j, 2] += ez
+        if walls:
             for a in range(3):
                 if wall[a]:
+                    fa = 0.0
                     dep = ri - x[i, a]
                     if dep > 0.0:
-                        U += 0.5 * dep * dep
-                        F[i, a] += dep
-                        fc2 += dep * dep
+                        Uw += 0.5 * dep * dep
+                        fa += dep
                         nc += 1
                         if dep > worst * ri:
                             worst = dep / ri
                     dep = ri - (L[a] - x[i, a])
                     if dep > 0.0:
-                        U += 0.5 * dep * dep
-                        F[i, a] -= dep
-                        fc2 += dep * dep
+                        Uw += 0.5 * dep * dep
+                        fa -= dep
                         nc += 1
                         if dep > worst * ri:
                             worst = dep / ri
+                    if a == 0:
+                        fx += fa
+                    elif a == 1:
+                        fy += fa
+                    else:
+                        fz += fa
+        F[i, 0] += fx
+        F[i, 1] += fy
+        F[i, 2] += fz
+    fc2 = 2.0 * U + 2.0 * Uw
+    U += Uw
     for k in range(bidx.shape[0]):
         i = bidx[k]
         g = bg0[k]
@@ -305,10 +188,12 @@ def forces(x, rs, start, nbr, cell, planes, F, stats):
     stats[1] = worst
     stats[2] = fc2
     stats[3] = nc
-    f2 = 0.0
+    # (a big sphere's list holds partners of lower index too: F[i] is final only here)
     for i in range(n):
         f2 += F[i, 0] * F[i, 0] + F[i, 1] * F[i, 1] + F[i, 2] * F[i, 2]
+        P += F[i, 0] * v[i, 0] + F[i, 1] * v[i, 1] + F[i, 2] * v[i, 2]
     stats[4] = f2
+    stats[5] = P
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
@@ -316,14 +201,28 @@ def fire_step(x, v, F, inv_m, fire, fire_n, dt_max):
     """One FIRE 2.0 step (Guénolé et al. 2020, Algorithm 2) with forces ``F`` at ``x``.
 
     ``fire`` (2,) holds ``dt, alpha`` and ``fire_n`` (1,) the count of steps since the
-    power ``P = F . v`` was last negative; all three are updated in place.
+    power ``P = F . v`` was last negative; all three are updated in place. (The relaxation
+    loop calls :func:`fire_move` with ``P`` and ``|F|^2`` from :func:`forces`.)
     """
+    P = 0.0
+    f2 = 0.0
+    for i in range(x.shape[0]):
+        for a in range(3):
+            P += F[i, a] * v[i, a]
+            f2 += F[i, a] * F[i, a]
+    fire_move(x, v, F, inv_m, fire, fire_n, dt_max, P, f2, x.copy(),
+              np.ones(3), np.zeros(3, np.bool_))
+
+
+@nb.njit(cache=True, error_model="numpy", boundscheck=False)
+def fire_move(x, v, F, inv_m, fire, fire_n, dt_max, P, f2, xref, L, per):
+    """:func:`fire_step` given the power ``P`` and ``f2 = |F|^2``; returns
+    ``((d1 + d2) / 2)^2`` with ``d1 >= d2`` the two largest displacements (minimum image)
+    of the new ``x`` since ``xref``: no pair has closed in by more than ``d1 + d2``, so the
+    Verlet list of skin ``b`` holds while this is below ``(b / 2)^2``."""
     n = x.shape[0]
     dt = fire[0]
     alpha = fire[1]
-    P = 0.0
-    for i in range(n):
-        P += F[i, 0] * v[i, 0] + F[i, 1] * v[i, 1] + F[i, 2] * v[i, 2]
     if P > 0.0:
         fire_n[0] += 1
         if fire_n[0] > FIRE_NDELAY:
@@ -333,56 +232,40 @@ def fire_step(x, v, F, inv_m, fire, fire_n, dt_max):
         fire_n[0] = 0
         dt *= FIRE_FDEC
         alpha = FIRE_ALPHA0
-        for i in range(n):      # correction of the overshoot: half a step back
-            for a in range(3):
-                x[i, a] -= 0.5 * dt * v[i, a]
-                v[i, a] = 0.0
+    back = P <= 0.0
     v2 = 0.0
-    f2 = 0.0
     for i in range(n):
         for a in range(3):
+            if back:            # correction of the overshoot: half a step back
+                x[i, a] -= 0.5 * dt * v[i, a]
+                v[i, a] = 0.0
             v[i, a] += dt * F[i, a] * inv_m[i]
             v2 += v[i, a] * v[i, a]
-            f2 += F[i, a] * F[i, a]
     mix = alpha * math.sqrt(v2 / f2) if f2 > 0.0 else 0.0
+    first = 0.0
+    second = 0.0
     for i in range(n):
+        d2 = 0.0
         for a in range(3):
             v[i, a] = (1.0 - alpha) * v[i, a] + mix * F[i, a]
             x[i, a] += dt * v[i, a]
+            d = x[i, a] - xref[i, a]
+            if per[a]:
+                if d > 0.5 * L[a]:
+                    d -= L[a]
+                elif d < -0.5 * L[a]:
+                    d += L[a]
+            d2 += d * d
+        if d2 > second:
+            if d2 > first:
+                second = first
+                first = d2
+            else:
+                second = d2
     fire[0] = dt
     fire[1] = alpha
-
-
-@nb.njit(cache=True, error_model="numpy", boundscheck=False)
-def max_disp2(x, xref, L, per):
-    """Largest squared displacement (minimum image) since ``xref``."""
-    worst = 0.0
-    Lx, Ly, Lz = L[0], L[1], L[2]
-    hx, hy, hz = 0.5 * Lx, 0.5 * Ly, 0.5 * Lz
-    px, py, pz = per[0], per[1], per[2]
-    for i in range(x.shape[0]):
-        dx = x[i, 0] - xref[i, 0]
-        dy = x[i, 1] - xref[i, 1]
-        dz = x[i, 2] - xref[i, 2]
-        if px:
-            if dx > hx:
-                dx -= Lx
-            elif dx < -hx:
-                dx += Lx
-        if py:
-            if dy > hy:
-                dy -= Ly
-            elif dy < -hy:
-                dy += Ly
-        if pz:
-            if dz > hz:
-                dz -= Lz
-            elif dz < -hz:
-                dz += Lz
-        s = dx * dx + dy * dy + dz * dz
-        if s > worst:
-            worst = s
-    return worst
+    half = 0.5 * (math.sqrt(first) + math.sqrt(second))
+    return half * half
 
 
 @nb.njit(cache=True, error_model="numpy", boundscheck=False)
@@ -391,8 +274,8 @@ def relax(motion, rs, verlet, cell, planes, fire, max_iter, tol, jam_ratio, stat
 
     ``tol`` bounds the largest relative overlap of a converged state. Jammed: the rms net
     force is below ``jam_ratio`` times the rms contact force (a mechanically balanced
-    state with overlaps). ``budget2`` is the squared displacement allowed since ``xref``
-    before the Verlet list is stale. Returns ``(status, iterations)``; ``stats`` as in
+    state with overlaps). ``budget2`` bounds ``((d1 + d2) / 2)^2`` (the two largest
+    displacements since ``xref``, see :func:`fire_move`) before the Verlet list is stale. Returns ``(status, iterations)``; ``stats`` as in
     :func:`forces`, at the last ``x`` checked. The records: :data:`Motion`,
     :data:`Verlet`, :data:`Cell`, :data:`Planes`, :data:`Fire`.
     """
@@ -402,14 +285,14 @@ def relax(motion, rs, verlet, cell, planes, fire, max_iter, tol, jam_ratio, stat
     fire_state, fire_n, dt_max = fire
     n = x.shape[0]
     for it in range(max_iter + 1):
-        forces(x, rs, start, nbr, cell, planes, F, stats)
+        forces(x, v, rs, start, nbr, cell, planes, F, stats)
         if stats[1] < tol:
             return CONVERGED, it
         if stats[3] > 0 and stats[4] / n < jam_ratio * jam_ratio * stats[2] / stats[3]:
             return JAMMED, it
         if it == max_iter:
             break
-        fire_step(x, v, F, inv_m, fire_state, fire_n, dt_max)
-        if max_disp2(x, xref, L, per) > budget2:
+        if fire_move(x, v, F, inv_m, fire_state, fire_n, dt_max, stats[5], stats[4],
+                     xref, L, per) > budget2:
             return REBUILD, it + 1
     return MAX_ITER, max_iter

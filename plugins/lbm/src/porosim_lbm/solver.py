@@ -23,6 +23,7 @@ from porosim.errors import ConvergenceError, ParameterError
 
 from . import _comm, connectivity
 from ._driver import Diverged, FlowProblem, solve
+from ._pores import PoreProblem
 from .lattice import CS2, MAGIC, viscosity
 from .reference import kozeny_carman
 from .voxel import voxelise
@@ -40,9 +41,19 @@ ADVISED_CELLS = 18.0  # the resolution advised in the warning gives at least thi
 # With TRT, steps to converge grow as tau -> 1/2 (about 0.5 / (tau - 0.5) times those at
 # tau = 1): below this a SlowConvergenceWarning says so.  Measured fewest steps (24^3,
 # tolerance 1e-5): tau = 1 in a 40-sphere periodic bed (200 steps; 650 at tau = 0.6) and
-# in the pressure drive, tau = 2-4 in dilute sphere arrays.
+# in the pressure drive, tau = 2-4 in dilute sphere arrays; the main job's pressure-driven
+# filter beds (48^3 and 128^3, tolerance 1e-4): tau = 0.6 for dense beds (850 steps at 0.63
+# against 4000 at tau = 1), 1.5 for dilute ones (400 against 700).
 NEAR_HALF = 0.6
 FASTEST_TAU = 1.0
+
+# kernel="auto" takes the pore list up to this porosity.  Measured (one core): on a 128^3
+# bed of 16-cell grains at porosity 0.4 the list's time step is 2.1-2.4x shorter; on a
+# 64^3 RSA bed at porosity 0.70 (CLI, the whole solver run) the two kernels took the same
+# time (4.5-6.3 s of CPU each, interleaved).
+PORES_UP_TO = 0.6
+_PORES_PRESSURE = ("kernel='pores' is invalid with the pressure drive (the pore list has "
+                   "the body-force drive only): use kernel='dense' or 'auto', or drive='force'")
 
 
 class ResolutionWarning(UserWarning):
@@ -81,9 +92,11 @@ class LBMSolver(porosim.Solver):
         sits at a tau-dependent place (slit error (16 (tau - 1/2)^2 - 3) / (2 h^2 + 1)).
     tau : float
         Relaxation time (> 0.5; viscosity (tau - 1/2)/3 in lattice units).  With TRT it only
-        sets how fast the run converges: tau = 1 takes the fewest steps on packed beds,
-        and below ``NEAR_HALF`` (0.6) a :class:`SlowConvergenceWarning` says so; the paper
-        uses 1.
+        sets how fast the run converges, and which tau is fastest depends on the bed
+        (measured: tau = 1 in a 40-sphere periodic bed at 24^3; 0.6 for the main job's dense
+        beds in the pressure drive at 48^3, 850 steps against 4000 at tau = 1; 1.5-4 for
+        dilute beds and sphere arrays, porosim/data/default_scene.toml).  Below
+        ``NEAR_HALF`` (0.6) a :class:`SlowConvergenceWarning` is given; the paper uses 1.
     tolerance : float
         Convergence: with ``criterion="permeability"``, the estimated remaining relative
         change of k (last change over ``check_every`` steps, extrapolated geometrically);
@@ -95,7 +108,8 @@ class LBMSolver(porosim.Solver):
         remaining change of k.  A negative, non-finite or still-growing k is a
         divergence: :class:`porosim.errors.ConvergenceError` says what was seen.
     precision : {"float64", "float32"}
-        Population storage; float32 stores f - w so that it keeps about 1e-6 accuracy.
+        Population storage; float32 stores f - w so that k keeps about 1e-5 (tested: 1e-5
+        on a plane slit, 1e-4 on a sphere array at 12 cells).
     threads : int or None
         Threads for the stream-collide kernel (None: all numba threads for grids of 64^3
         cells or more, one below that).
@@ -122,10 +136,15 @@ class LBMSolver(porosim.Solver):
         number at ``reynolds`` (the Darcy regime) and the achieved value is reported.
     reynolds : float
         Target lattice pore Reynolds number (mean pore speed x mean sphere diameter / nu).
-    kernel : {"dense", "sparse"}
-        ``dense`` updates every cell; ``sparse`` only aligned chunks of each row that hold
-        fluid (same numbers; on this machine it saves no time in random beds: short runs
-        break the vectorised loop and the prefetch streams).
+    kernel : {"auto", "pores", "dense"}
+        ``pores`` stores and updates only the fluid cells (a list with a neighbour table,
+        in place, :mod:`porosim_lbm._pores`): memory per fluid cell instead of per cell of
+        the box, and less than half the time of ``dense`` on a porosity-0.4 bed (measured
+        2.1x with CLI links, 2.35x half-way; docs/benchmarks/lbm_speed.md); same numbers to
+        round-off; body-force drive in one process only.  ``dense`` updates every cell of
+        the box.  ``auto``: ``pores``
+        for the force drive in one process when the porosity is at most
+        ``PORES_UP_TO`` (0.6), else ``dense``.
     streaming : {"auto", "aa", "two"}
         ``aa``: one lattice updated in place (AA pattern, Bailey et al. 2009) - half the
         memory and two thirds of the memory traffic of ``two`` (two lattices, pull), same
@@ -160,6 +179,12 @@ class LBMSolver(porosim.Solver):
         (:mod:`porosim_lbm.warmstart`).  Off by default: measured, it does not pay yet
         (the interpolated field's divergence next to walls leaves a slowly decaying
         pressure mode that costs steps and fools the stopping rule; docs/plugins/lbm.md).
+
+    Notes
+    -----
+    The ``mlups`` attribute counts every cell of the box (``lattice_shape``, buffer layers
+    included) for both kernels: steps x box cells / ``lbm_wall_time`` / 1e6.  The pore list
+    updates only the fluid cells, so its rate per fluid cell is ``mlups / porosity``.
     """
 
     name = "lbm"
@@ -172,7 +197,7 @@ class LBMSolver(porosim.Solver):
     def __init__(self, *, resolution=64, axis="z", collision="trt", tau=1.0, tolerance=1e-5,
                  criterion="permeability", max_steps=200000, precision="float64",
                  threads=None, boundary="cli", drive="auto", buffer=None,
-                 equilibrium="stokes", reynolds=0.01, kernel="dense", streaming="auto",
+                 equilibrium="stokes", reynolds=0.01, kernel="auto", streaming="auto",
                  check_every=50,
                  viscosity=1.0016e-3, fluid_density=998.2, pressure_gradient=1.0e3,
                  mpi="auto", mpi_timeout=300.0, decomposition=None, balance="fluid",
@@ -193,8 +218,11 @@ class LBMSolver(porosim.Solver):
         self.buffer = None if buffer is None else check_int("buffer", buffer, minimum=2)
         self.equilibrium = check_choice("equilibrium", equilibrium, ("stokes", "navier-stokes"))
         self.reynolds = check_positive("reynolds", reynolds)
-        self.kernel = check_choice("kernel", kernel, ("sparse", "dense"))
+        self.kernel = check_choice("kernel", kernel, ("auto", "pores", "dense"))
         self.streaming = check_choice("streaming", streaming, ("auto", "aa", "two"))
+        if self.kernel == "pores" and self.streaming == "two":
+            raise ParameterError("kernel='pores' is invalid with streaming='two': the pore list "
+                                 "is updated in place; use streaming='aa' or 'auto'")
         self.check_every = check_int("check_every", check_every, minimum=1)
         self.viscosity = check_positive("viscosity", viscosity)
         self.fluid_density = check_positive("fluid_density", fluid_density)
@@ -261,9 +289,13 @@ class LBMSolver(porosim.Solver):
             if self.streaming == "aa" and drive != "force":
                 raise ParameterError("streaming='aa' is invalid with the pressure drive: use "
                                      "streaming='two' or 'auto'")
+            if self.kernel == "pores" and drive != "force":
+                raise ParameterError(_PORES_PRESSURE)
         elif self.streaming == "aa" and self.drive == "pressure":
             raise ParameterError("streaming='aa' is invalid with drive='pressure': use "
                                  "streaming='two' or 'auto'")
+        elif self.kernel == "pores" and self.drive == "pressure":
+            raise ParameterError(_PORES_PRESSURE)
         return effects
 
     def _choose_drive(self, periodic):
@@ -320,7 +352,8 @@ class LBMSolver(porosim.Solver):
             if self.collision == "trt":
                 msg = (f"tau={self.tau} is near 1/2: with collision='trt' k does not depend on tau, "
                        f"only the number of steps does (about {0.5 / (self.tau - 0.5):.3g} times "
-                       f"those at tau={FASTEST_TAU:g}, which converges fastest on packed beds)")
+                       f"those at tau={FASTEST_TAU:g}; the fewest steps were measured between tau=0.6 on "
+                       "dense beds and 1.5 on dilute ones, docs/plugins/lbm.md)")
             else:
                 msg = (f"tau={self.tau} is near 1/2, the stability limit of collision='bgk': the run "
                        f"is slow (about {0.5 / (self.tau - 0.5):.3g} times the steps at tau=1) and "
@@ -382,11 +415,17 @@ class LBMSolver(porosim.Solver):
             if streaming == "aa" and drive != "force":
                 raise ParameterError("streaming='aa' is invalid with the pressure drive: use "
                                      "streaming='two' or 'auto'")
-            problem = FlowProblem(isolid, iper, drive=drive, collision=self.collision,
-                                  tau=self.tau, magic=MAGIC, precision=self.precision,
-                                  equilibrium=self.equilibrium, kernel=self.kernel,
-                                  spheres=(icentres, radii), boundary=self.boundary,
-                                  threads=threads, streaming=streaming)
+            kernel = self.kernel
+            if kernel == "auto":
+                kernel = ("pores" if drive == "force" and streaming == "aa"
+                          and porosity <= PORES_UP_TO else "dense")
+            if kernel == "pores" and drive != "force":
+                raise ParameterError(_PORES_PRESSURE)
+            cls = PoreProblem if kernel == "pores" else FlowProblem
+            problem = cls(isolid, iper, drive=drive, collision=self.collision, tau=self.tau,
+                          magic=MAGIC, precision=self.precision, equilibrium=self.equilibrium,
+                          kernel=kernel, spheres=(icentres, radii), boundary=self.boundary,
+                          threads=threads, streaming=streaming)
             drho = min(force * isolid.shape[0] / CS2, 1e-2)
             start, warm = None, None
             if self.warm_start and self.resolution // 2 >= 8:
@@ -413,6 +452,7 @@ class LBMSolver(porosim.Solver):
             if not result["converged"]:
                 warnings.warn(self._not_converged(result, dx), SlowConvergenceWarning, stacklevel=3)
             result["streaming"] = problem.streaming
+            result["kernel"] = problem.kernel
             result["warm"] = warm
             rho, u = problem.fields(force if drive == "force" else 0.0)
         else:
@@ -550,6 +590,6 @@ class LBMSolver(porosim.Solver):
             "method": (f"D3Q19 {self.collision.upper()} (magic 3/16)" if self.collision == "trt"
                        else "D3Q19 BGK") + f", tau={self.tau}, {self.equilibrium} equilibrium, "
                        f"{self.boundary} bounce-back, {drive} drive, {self.precision}"
-                       + (f", {result['streaming']} streaming, {self.kernel} kernel" if result else ""),
+                       + (f", {result['streaming']} streaming, {result['kernel']} kernel" if result else ""),
         })
         return ds
