@@ -331,11 +331,15 @@ def figure10(rows10, store, plt):
            f"{4 * 8 * 512 ** 3 / 2 ** 30:.0f}, and the projected time, "
            f"{est['hours'] / 2:.1f} h on two free cores at perfect scaling, is "
            f"{'above' if est['hours'] / 2 > 1 else 'within'} the target's hour. What "
-           "would make it fit: the in-place (AA) layout for the pressure drive (the solver "
-           "has it for the body-force drive only: half the population memory and two thirds "
-           "of the traffic) or pore-only storage (this bed is 60 % solid), and bounce-back "
-           "folded into the stream-collide kernel (docs/benchmarks/lbm_step_parts.md: the "
-           "separate link pass costs more than the kernel).", ""]
+           "would make it fit: the pressure drive in the layouts the solver has for the "
+           "body-force drive only - in place (AA: half the population memory, two thirds "
+           "of the traffic) or the pore list (`kernel=\"pores\"`: 170 B per fluid cell in "
+           "float32, docs/plugins/lbm.md; this bed's fluid "
+           f"{est['from']['porosity_voxels']:.0%} of the cells, about "
+           f"{170 * est['from']['porosity_voxels'] * 512 ** 3 / 2 ** 30:.0f} GiB at 512^3) - "
+           "and bounce-back folded into the stream-collide kernel "
+           "(docs/benchmarks/lbm_step_parts.md: the separate link pass costs more than the "
+           "kernel).", ""]
     return md
 
 
