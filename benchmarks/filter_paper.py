@@ -9,18 +9,22 @@ porosim's default; the paper's BGK tau = 1 differs by the wall placement only).
   ``dense`` beds (jammed random packings grown to the target), with Kozeny-Carman
   k = d^2 e^3 / (180 (1 - e)^2) beside it (d the Sauter mean diameter 2 <r^3> / <r^2> of
   the bed, e its porosity);
-* Figure 10: 0.60 at 64^3, 128^3 and 256^3 (wall time per point measured);
+* Figure 10: 0.60 at 64^3, 128^3 and 256^3 with Kozeny-Carman (wall and CPU time per point
+  measured; 512^3 projected from the measured steps and rate, with its memory);
 * Table 5: the paper's uniform, normal (along x, mean 3 mm, sd 0.5 mm) and exponential
   (rate 2 /mm along x) centre densities, realised by grid-compact's Algorithm 3 on a
   ``dense`` base bed of 0.63, at the highest mean fraction all three reach (the base
   bed's fraction over the largest density's peak-to-mean ratio).
 
 Each point is stored in docs/benchmarks/filter_paper.json as soon as it is done, so parts
-can run one after another in the background (one LBM at a time on a shared machine):
+can run one after another in the background (one LBM thread each on a shared machine):
 
-    .venv/bin/python benchmarks/filter_paper.py fig9
-    .venv/bin/python benchmarks/filter_paper.py fig10 --grids 64,128,256
-    .venv/bin/python benchmarks/filter_paper.py table5
+    export NUMBA_NUM_THREADS=1
+    nice -n 10 .venv/bin/python benchmarks/filter_paper.py fig9
+    nice -n 10 .venv/bin/python benchmarks/filter_paper.py fig9 --fractions 0.57 --tolerance 1e-5
+    nice -n 10 .venv/bin/python benchmarks/filter_paper.py fig10 --grids 64,128,256
+    nice -n 10 .venv/bin/python benchmarks/filter_paper.py fig10 --grids 64 --precision float32
+    nice -n 10 .venv/bin/python benchmarks/filter_paper.py table5
     .venv/bin/python benchmarks/filter_paper.py report    # filter_paper.md and the figures
 
 ``--max-steps`` caps a run (e.g. a 256^3 point that cannot finish): the point is then
@@ -110,12 +114,13 @@ def save(key, row):
     write_atomic(STORE, json.dumps(store, indent=1, sort_keys=True) + "\n")
 
 
-def flow(p, n, max_steps, tau, precision="float64"):
+def flow(p, n, max_steps, tau, precision="float64", tolerance=None):
     t, c = time.perf_counter(), time.process_time()
+    opts = dict(LBM, tolerance=tolerance or LBM["tolerance"])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ds = porosim.solver("lbm", resolution=n, max_steps=max_steps, tau=tau,
-                            precision=precision, **LBM).run(p)
+                            precision=precision, **opts).run(p)
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     row = {"resolution": n, "cells_per_diameter": cells_per_diameter(n),
            "permeability": float(ds["permeability"]), "porosity_voxels": float(ds["porosity"]),
@@ -124,6 +129,7 @@ def flow(p, n, max_steps, tau, precision="float64"):
            "steps": int(ds.attrs["steps"]), "converged": int(ds.attrs["converged"]),
            "mlups": float(ds.attrs["mlups"]), "lbm_wall_time": float(ds.attrs["lbm_wall_time"]),
            "wall_time": wall, "cpu_time": cpu, "tau": tau, "precision": precision,
+           "tolerance": opts["tolerance"],
            "threads": LBM["threads"], "cells": lattice_cells(ds),
            "history_k": [float(k) for k in ds["permeability_history"].values],
            "warnings": [str(w.message) for w in caught]}
@@ -148,8 +154,9 @@ def dense_bed(fraction, seed=0):
     return p, time.perf_counter() - t
 
 
-def point(key, p, pack_time, n, max_steps, tau=TAU_DENSE, precision="float64", **extra):
-    row = {**bed_row(p, pack_time), **flow(p, n, max_steps, tau, precision), **extra}
+def point(key, p, pack_time, n, max_steps, tau=TAU_DENSE, precision="float64", tolerance=None,
+          **extra):
+    row = {**bed_row(p, pack_time), **flow(p, n, max_steps, tau, precision, tolerance), **extra}
     save(key, row)
     print(f"{key}: {row['spheres']} spheres, fraction {row['volume_fraction']:.4f}, "
           f"k = {row['permeability']:.4e} m2 (KC {row['kozeny_carman']:.4e}), "
@@ -159,9 +166,12 @@ def point(key, p, pack_time, n, max_steps, tau=TAU_DENSE, precision="float64", *
 
 
 def run_fig9(args):
-    for f in FIG9:
+    """The Figure 9 points; with ``--tolerance`` a convergence check, stored apart."""
+    fractions = FIG9 if args.fractions is None else [float(f) for f in args.fractions.split(",")]
+    for f in fractions:
         p, tp = dense_bed(f)
-        point(f"fig9/{f}/{args.n}", p, tp, args.n, args.max_steps)
+        key = f"fig9/{f}/{args.n}" + (f"/tol{args.tolerance:g}" if args.tolerance else "")
+        point(key, p, tp, args.n, args.max_steps, tolerance=args.tolerance)
 
 
 def run_fig10(args):
@@ -217,23 +227,29 @@ def lattice_bytes(n, precision):
 
 def projection(rows10, n, precision):
     """Steps, CPU hours on one core and memory (GiB) of an n^3 run, from the measured points:
-    steps grown as between the two finest converged grids, the CPU rate of the finest
-    measured point of that precision (the kernel is memory bound: the rate hardly moves
-    with the grid), links at the finest point's count per cell scaled by 1/n (surface)."""
+    steps grown as between the two finest converged grids (never fewer than the finest's),
+    the CPU rate of the finest converged float64 point (memory bound: it hardly moves with
+    the grid), times the float32 / float64 rate ratio measured on a grid run in both."""
     done = [r for r in rows10 if r["converged"] and r.get("cpu_time")
             and r.get("precision", "float64") == "float64"]
-    same = [r for r in rows10 if r.get("cpu_time") and r.get("precision", "float64") == precision]
-    if len(done) < 2 or not same:
+    if len(done) < 2:
         return None
     a, b = done[-2], done[-1]
-    steps = b["steps"] * (b["steps"] / a["steps"]) ** (np.log2(n / b["resolution"])
-                                                       / np.log2(b["resolution"] / a["resolution"]))
-    c = same[-1]
-    rate = cpu_mlups(c)
+    growth = max(1.0, b["steps"] / a["steps"])
+    steps = b["steps"] * growth ** (np.log2(n / b["resolution"])
+                                    / np.log2(b["resolution"] / a["resolution"]))
+    rate = cpu_mlups(b)
+    if precision != "float64":
+        pairs = [(r, q) for r in rows10 for q in done if r.get("precision") == precision
+                 and r["resolution"] == q["resolution"] and r.get("cpu_time")]
+        if not pairs:
+            return None
+        r, q = pairs[-1]
+        rate *= cpu_mlups(r) / cpu_mlups(q)
     cells = n * n * (n + 2 * (2 + n // 32))
     hours = steps * cells / (rate * 1e6) / 3600
     gib = lattice_bytes(n, precision) / 2 ** 30
-    return {"steps": steps, "rate": rate, "from": c, "hours": hours, "gib": gib,
+    return {"steps": steps, "rate": rate, "from": b, "hours": hours, "gib": gib,
             "grown": (a, b)}
 
 
@@ -298,9 +314,10 @@ def figure10(rows10, store, plt):
             c = est["from"]
             md += [f"Projection, not a measurement: {n}^3 in {precision} would need about "
                    f"{est['steps']:.0f} steps (grown as from {a['resolution']}^3 to "
-                   f"{b['resolution']}^3: {a['steps']} -> {b['steps']}), at the "
-                   f"{est['rate']:.1f} MLUPS per CPU second of the {c['resolution']}^3 "
-                   f"{precision} run {est['hours']:.1f} h on one core, "
+                   f"{b['resolution']}^3: {a['steps']} -> {b['steps']}, never fewer), at "
+                   f"{est['rate']:.1f} MLUPS per CPU second (the {c['resolution']}^3 float64 "
+                   f"run's{', times the float32 gain measured at 64^3' if precision != 'float64' else ''}) "
+                   f": {est['hours']:.1f} h on one core, "
                    f"{est['hours'] / 2:.1f} h on two at perfect scaling (measured 1 -> 2 "
                    "ranks here: 0.68 efficiency at 192^3, docs/performance.md), and "
                    f"{est['gib']:.1f} GiB for the two lattices, plus "
@@ -314,11 +331,15 @@ def figure10(rows10, store, plt):
            f"{4 * 8 * 512 ** 3 / 2 ** 30:.0f}, and the projected time, "
            f"{est['hours'] / 2:.1f} h on two free cores at perfect scaling, is "
            f"{'above' if est['hours'] / 2 > 1 else 'within'} the target's hour. What "
-           "would make it fit: the in-place (AA) layout for the pressure drive (the solver "
-           "has it for the body-force drive only: half the population memory and two thirds "
-           "of the traffic) or pore-only storage (this bed is 60 % solid), and bounce-back "
-           "folded into the stream-collide kernel (docs/benchmarks/lbm_step_parts.md: the "
-           "separate link pass costs more than the kernel).", ""]
+           "would make it fit: the pressure drive in the layouts the solver has for the "
+           "body-force drive only - in place (AA: half the population memory, two thirds "
+           "of the traffic) or the pore list (`kernel=\"pores\"`: 170 B per fluid cell in "
+           "float32, docs/plugins/lbm.md; this bed's fluid "
+           f"{est['from']['porosity_voxels']:.0%} of the cells, about "
+           f"{170 * est['from']['porosity_voxels'] * 512 ** 3 / 2 ** 30:.0f} GiB at 512^3) - "
+           "and bounce-back folded into the stream-collide kernel "
+           "(docs/benchmarks/lbm_step_parts.md: the separate link pass costs more than the "
+           "kernel).", ""]
     return md
 
 
@@ -327,8 +348,9 @@ def report(args):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     store = load()
-    rows9 = sorted((v for k, v in store.items() if k.startswith("fig9/")),
+    rows9 = sorted((v for k, v in store.items() if k.startswith("fig9/") and "/tol" not in k),
                    key=lambda r: r["volume_fraction"])
+    checks = [(k, v) for k, v in sorted(store.items()) if k.startswith("fig9/") and "/tol" in k]
     rows10 = sorted((v for k, v in store.items() if k.startswith("fig10/")),
                     key=lambda r: r["resolution"])
     rows5 = [store[k] for k in (f"table5/{n}/{args.n}" for n in PAPER_TABLE5) if k in store]
@@ -365,6 +387,14 @@ def report(args):
         fig.savefig(OUT / "filter_fig9.png", dpi=120)
         plt.close(fig)
         md += ["", "![Figure 9](filter_fig9.png)", ""]
+        for key, c in checks:
+            base = store.get(key.rsplit("/tol", 1)[0])
+            if base:
+                md += [f"Convergence check: the {c['volume_fraction']:.2f} bed at tolerance "
+                       f"{c['tolerance']:g} took {c['steps']} steps (against {base['steps']} at "
+                       f"{base.get('tolerance', LBM['tolerance']):g}) and gave k = "
+                       f"{c['permeability']:.5e} m2, {c['permeability'] / base['permeability'] - 1:+.2%} "
+                       "from the table's value.", ""]
     if rows10:
         md += figure10(rows10, store, plt)
     if rows5:
@@ -376,7 +406,12 @@ def report(args):
                f"peak-to-mean ratio ({lim}), so the three compare at "
                f"{r0['target_fraction']}. The paper does not state the fraction of its "
                "Table 5; its k values match Kozeny-Carman near a solid fraction of 0.5, which "
-               "its own filter cannot reach with the normal and exponential densities.", "",
+               "its own filter cannot reach with the normal and exponential densities. "
+               f"tau {TAU_DILUTE} for these dilute beds (the main job's 48^3 uses 1.5): they "
+               "settle viscously, in steps growing as the grid squared (exponential bed at tau "
+               "2.5: 900 steps at 48^3, 6450 here, (128/48)^2 = 7.1); on that bed at 48^3, "
+               "1.5 -> 2.5 halved the steps (1850 -> 900) and moved k by -0.8 %, less than "
+               "the resolution's error.", "",
                "| density | spheres | solid fraction | k LBM (m2) | k Kozeny-Carman (m2) | "
                "paper k (m2) | mean pore velocity (m/s) | paper velocity (m/s) | tau | steps | "
                "LBM wall (s) | LBM CPU (s) |",
@@ -399,6 +434,9 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=128, help="grid of Figure 9 and Table 5")
     ap.add_argument("--grids", default="64,128,256", help="grids of Figure 10")
     ap.add_argument("--max-steps", type=int, default=200_000, help="cap of one LBM run")
+    ap.add_argument("--fractions", help="Figure 9 fractions, comma-separated (default: the paper's)")
+    ap.add_argument("--tolerance", type=float, help="LBM tolerance for a convergence check "
+                    "(points stored apart)")
     ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
                     help="population storage of the Figure 10 runs")
     args = ap.parse_args(argv)
