@@ -302,3 +302,26 @@ def test_auto_kernel_switches_at_the_porosity_threshold():
             ds = solver.run(_ball(by_porosity[eps]))
             assert ds.attrs["method"].endswith(f"{want} kernel")
             assert float(ds["porosity"]) == pytest.approx(eps)
+
+
+def test_bgk_at_tau_near_one_half_diverges_the_same_on_both_kernels():
+    # 10^3, r = 0.45 L: BGK at tau = 0.5001 turns k negative after 950 steps on both
+    # kernels, a ConvergenceError naming tau; TRT on the same bed converges to one k
+    from porosim.errors import ConvergenceError
+    import warnings
+    packing = _ball(0.45 * L_HARD)
+    messages = []
+    for kernel in ("pores", "dense"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with pytest.raises(ConvergenceError, match=r"diverged.*tau=0\.5001") as exc:
+                porosim.solver("lbm", kernel=kernel, resolution=10, tau=0.5001,
+                               collision="bgk", max_steps=3000).run(packing)
+        messages.append(str(exc.value))
+    assert messages[0] == messages[1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        k = [float(porosim.solver("lbm", kernel=kernel, resolution=10, tau=0.5001,
+                                  max_steps=3000).run(packing)["permeability"])
+             for kernel in ("pores", "dense")]
+    assert np.isfinite(k[0]) and k[0] > 0 and k[0] == pytest.approx(k[1], rel=1e-12)
