@@ -4,19 +4,26 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 PLUGINS := $(sort $(wildcard plugins/*))
 STAMP  := $(VENV)/.installed
+CORE   := $(VENV)/.core-installed
 
 .PHONY: demo test install benchmarks docs clean
 
-$(STAMP): pyproject.toml $(wildcard plugins/*/pyproject.toml)
+# The main job needs the core, PyVista (its 3-D picture) and the plugins (about a minute); the tests
+# also need the optional extras (PoreSpy, PyVista/VTK, Dask, LAMMPS, MPI: a few minutes).
+$(CORE): pyproject.toml $(wildcard plugins/*/pyproject.toml)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,dask,analysis,viz,lammps]' $(foreach p,$(filter-out plugins/lbm,$(PLUGINS)),-e ./$(p)) -e './plugins/lbm[mpi]'
+	$(BIN)/python -m pip install --quiet -e '.[viz]' $(foreach p,$(PLUGINS),-e ./$(p))
+	touch $(CORE)
+
+$(STAMP): $(CORE)
+	$(BIN)/python -m pip install --quiet -e '.[test,dask,analysis,viz,lammps]' -e './plugins/lbm[mpi]'
 	$(BIN)/porosim warm
 	touch $(STAMP)
 
 install: $(STAMP)
 
-demo: $(STAMP)
+demo: $(CORE)
 	$(BIN)/porosim run
 
 test: $(STAMP)
