@@ -319,7 +319,8 @@ def figure10(rows10, store, plt):
                    f"run's{', times the float32 gain measured at 64^3' if precision != 'float64' else ''}) "
                    f": {est['hours']:.1f} h on one core, "
                    f"{est['hours'] / 2:.1f} h on two at perfect scaling (measured 1 -> 2 "
-                   "ranks here: 0.68 efficiency at 192^3, docs/performance.md), and "
+                   "ranks here, quiet machine: 0.97 efficiency at 192^3, 0.89 at 256^3, "
+                   "docs/benchmarks/lbm_mpi.md), and "
                    f"{est['gib']:.1f} GiB for the two lattices, plus "
                    f"{4 * 8 * n ** 3 / 2 ** 30:.1f} GiB for the result's float64 velocity and "
                    "density fields, on a machine of 24 GiB shared with other jobs.", ""]

@@ -50,12 +50,20 @@ def project(ranks, nodes):
             "efficiency": t_update / t_step}
 
 
+def records(kind):
+    """The records ``benchmarks/lbm_mpi_scaling.py`` kept for ``kind``, one per grid, by grid."""
+    recs = [json.loads(p.read_text()) for p in DOCS.glob(f"lbm_mpi_{kind}_*.json")]
+    return sorted(recs, key=lambda rec: rec["n"])
+
+
 def measured(kind):
-    """The table of ``benchmarks/lbm_mpi_scaling.py`` (its JSON), or None."""
-    path = DOCS / f"lbm_mpi_{kind}.json"
-    if not path.exists():
-        return None
-    rec = json.loads(path.read_text())
+    """The tables of ``benchmarks/lbm_mpi_scaling.py`` (its JSON files), or None."""
+    tables = [table(kind, rec) for rec in records(kind)]
+    return "\n\n".join(tables) or None
+
+
+def table(kind, rec):
+    """One grid's measurement as a paragraph and a table."""
     rows = rec["rows"]
     base = rows[0]["mlups"]
     grid = (f"{rec['n']}^3" if kind == "strong"
@@ -78,10 +86,10 @@ def measured(kind):
 
 
 def halo_share():
-    path = DOCS / "lbm_mpi_strong.json"
-    if not path.exists():
+    strong = records("strong")
+    if not strong:
         return "the halo wait was not measured here"
-    rec = json.loads(path.read_text())
+    rec = strong[-1]                              # the largest grid measured
     two = [r for r in rec["rows"] if r["ranks"] == 2][0]
     return (f"the measured 2-rank halo wait here was {max(two['halo_wait']) / two['lbm_wall']:.0%} "
             f"of the run at {rec['n']}^3 (on one shared node, where the messages are copies)")

@@ -4,10 +4,11 @@ Runs ``mpiexec -n R python benchmarks/lbm_mpi_scaling.py --child N STEPS`` for R
 after the other: the same periodic RSA bed (solid fraction 0.3, radii redrawn when jammed), force drive, CLI walls,
 two-lattice streaming, one thread per rank, a fixed number of steps (the tolerance is out of
 reach).  Prints MLUPS (whole lattice), per-rank MLUPS, the halo wait and the efficiency, and
-keeps them in ``docs/benchmarks/lbm_mpi_{strong,weak}.json`` for
+keeps them in ``docs/benchmarks/lbm_mpi_{strong,weak}_N.json`` (one file per grid) for
 ``benchmarks/lbm_mpi_model.py``, which writes the docs section.
 
     nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 192 40          # strong
+    nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 256 40          # strong
     nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py 96 40 --weak    # weak
 
 Each is run twice, interleaved (1, 2, 1, 2 ranks); the faster of each is kept.
@@ -73,7 +74,7 @@ def main(n, steps, weak=False, repeats=2):
               "command": f"nice -n 10 .venv/bin/python benchmarks/lbm_mpi_scaling.py {n} {steps}"
                          + (" --weak" if weak else ""),
               "host": platform.node(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
-    out = Path(__file__).resolve().parents[1] / "docs" / "benchmarks" / f"lbm_mpi_{kind}.json"
+    out = Path(__file__).resolve().parents[1] / "docs" / "benchmarks" / f"lbm_mpi_{kind}_{n}.json"
     out.write_text(json.dumps(record, indent=1))
     base = rows[0]["mlups"]
     print(f"| ranks | MLUPS (lattice) | MLUPS per rank | halo wait (s) | LBM wall (s) | "
