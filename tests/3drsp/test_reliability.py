@@ -83,3 +83,14 @@ def test_check_inside_refuses_a_sphere_outside():
     bad = porosim.Packing([[0.5, 0.5, 0.5], [0.95, 0.5, 0.5]], [0.1, 0.1], box)
     with pytest.raises(PackingError, match=r"mine produced 1 of 2 spheres not inside Box.*sphere 1"):
         check_inside(bad, "mine")
+
+
+def test_a_box_narrower_than_a_mean_diameter_names_the_domain_not_bricks():
+    box = porosim.domain("box", lengths=(1.5 * WEIBULL.mean, 10 * WEIBULL.mean, 10 * WEIBULL.mean))
+    for name in ("3drsp-method1", "3drsp-method2"):
+        with pytest.raises(ParameterError, match=r"domain=Box\(.*too small for 3drsp-method.*one mean diameter"):
+            porosim.packer(name).pack(box, WEIBULL, seed=0)
+    with pytest.raises(ParameterError, match=r"bricks=\(2, 1, 1\) is invalid: the unit brick"):
+        porosim.packer("3drsp-method2", bricks=(2, 1, 1)).pack(
+            porosim.domain("box", lengths=(3 * WEIBULL.mean, 10 * WEIBULL.mean, 10 * WEIBULL.mean)),
+            WEIBULL, seed=0)

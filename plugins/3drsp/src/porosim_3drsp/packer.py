@@ -15,6 +15,20 @@ from ._driver import TINY
 from ._stages import contact_tolerance, fill_method1, fill_method2
 from ._tiling import reflect, translate
 
+
+def _unit_brick(name, domain, bricks, rbar):
+    """The unit brick's sides (m): the domain's bounds over ``bricks``; refused when a side
+    is under one mean diameter ``2 rbar``, naming the domain when no tiling was asked for."""
+    lo, hi = domain.bounds
+    unit = (hi - lo) / np.array(bricks)
+    if np.any(unit < 2 * rbar * (1 + 1e-9)):
+        if tuple(bricks) == (1, 1, 1):      # no tiling asked for: the domain itself is too small
+            raise ParameterError(f"domain={domain!r} is too small for {name}: each side must be "
+                                 f"at least one mean diameter ({2 * rbar!r} m)")
+        raise ParameterError(f"bricks={tuple(bricks)!r} is invalid: the unit brick {unit.tolist()} m "
+                             f"must be at least one mean diameter ({2 * rbar!r} m) along each side")
+    return unit
+
 class PartialPackingWarning(UserWarning):
     """Issued when a 3drsp packer returns a packing short of its ``body_goal``
     (``allow_partial=None``); the message gives the fraction reached."""
@@ -200,11 +214,8 @@ class Method1Packer(_Base):
             raise ParameterError(f"bricks={self.bricks!r} is invalid for a {type(domain).__name__} "
                                  "domain: only a domain that fills its bounding box (a Box) can "
                                  "be tiled; use (1, 1, 1)")
-        unit = (hi - lo) / bricks
         rbar = float(radii.mean)
-        if np.any(unit < 2 * rbar * (1 + 1e-9)):
-            raise ParameterError(f"bricks={self.bricks!r} is invalid: the unit brick {unit.tolist()} m "
-                                 f"must be at least one mean diameter ({2 * rbar!r} m) along each side")
+        unit = _unit_brick(self.name, domain, self.bricks, rbar)
         obstacles, obstacle_faces = [], []
         face_areas = None
         inside = None
@@ -273,11 +284,8 @@ class Method2Packer(_Base):
                                  "domain that fills its bounding box, a porosim Box (use "
                                  "3drsp-method1 for other domains)")
         lo, hi = domain.bounds
-        unit = (hi - lo) / np.array(self.bricks)
         rbar = float(radii.mean)
-        if np.any(unit < 2 * rbar * (1 + 1e-9)):
-            raise ParameterError(f"bricks={self.bricks!r} is invalid: the unit brick {unit.tolist()} m "
-                                 f"must be at least one mean diameter ({2 * rbar!r} m) along each side")
+        unit = _unit_brick(self.name, domain, self.bricks, rbar)
         t0 = time.perf_counter()
         pos, rad, stage, report = fill_method2(unit, radii, rng, **self._kw())
         t1 = time.perf_counter()

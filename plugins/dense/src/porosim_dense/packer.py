@@ -112,9 +112,10 @@ class DensePacker(porosim.Packer):
         Gap (m) below which two spheres touch in ``Packing.contacts()``; by default the
         gap that the bed's contacts have at the drawn radii (see Notes).
     allow_partial : bool
-        For a target above what the packer reaches, return the densest bed it reached
-        (``info["target_reached"] = False``) instead of raising
-        :class:`~porosim.errors.PackingError`.
+        For a target above what the packer reaches, return the bed where its protocol
+        stopped (jammed, ``info["target_reached"] = False``) instead of raising
+        :class:`~porosim.errors.PackingError`. That bed is not always the densest reachable:
+        a target far beyond jamming can end looser than a target just above it.
 
     Notes
     -----
