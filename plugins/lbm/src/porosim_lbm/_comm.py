@@ -38,6 +38,10 @@ def launched_size() -> int:
     return 1
 
 
+#: Seconds between printing the reason and aborting the MPI job (the output's way out).
+ABORT_GRACE = 1.0
+
+
 def world():
     """``MPI.COMM_WORLD`` when this process is one of several MPI ranks, else None."""
     if launched_size() <= 1 and "mpi4py.MPI" not in sys.modules:
@@ -66,6 +70,9 @@ def wait(requests, timeout: float, what: str, comm=None, abort: bool = True):
                               "or runs a different problem; aborting the MPI job")
             if abort:  # a hung rank would keep the job alive: end every rank
                 print(f"{type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+                # mpiexec forwards a rank's output through its proxy; an abort at once can
+                # kill the proxy before it has passed the message on (seen with MPICH)
+                time.sleep(ABORT_GRACE)
                 MPI.COMM_WORLD.Abort(3)
             raise exc
         time.sleep(delay)
