@@ -94,22 +94,9 @@ def test_bricks_need_a_box(packed):
 
 
 # --- the tutorials' annulus (tutorials/custom_domain.py), through the declared interface ---
-def tutorial_annulus():
-    """The Annulus class of tutorials/custom_domain.py (its imports and class only)."""
-    import ast
-    from pathlib import Path
-    path = Path(__file__).resolve().parents[2] / "tutorials" / "custom_domain.py"
-    tree = ast.parse(path.read_text())
-    keep = [n for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom))
-            or (isinstance(n, ast.ClassDef) and n.name == "Annulus")]
-    ns: dict = {}
-    exec(compile(ast.Module(keep, type_ignores=[]), str(path), "exec"), ns)
-    return ns["Annulus"]
-
-
 @pytest.fixture(scope="module")
-def annulus_bed():
-    Annulus = tutorial_annulus()
+def annulus_bed(annulus_class):
+    Annulus = annulus_class
     law = porosim.distribution("uniform", low=25e-6, high=45e-6)
     rbar = law.mean
     dom = Annulus(inner=3 * rbar, outer=10 * rbar, height=8 * rbar)
@@ -117,8 +104,8 @@ def annulus_bed():
     return packer.pack(dom, law, seed=2)
 
 
-def test_annulus_declares_what_the_packer_asks():
-    Annulus = tutorial_annulus()
+def test_annulus_declares_what_the_packer_asks(annulus_class):
+    Annulus = annulus_class
     dom = Annulus(inner=1.0, outer=2.0, height=3.0)
     assert not dom.fills_bounds and dom.cavities == () and not dom.bounds_minus_cavities
     assert dom.plane_faces == () and dom.curved_faces == ("inner", "outer", "bottom", "top")

@@ -238,6 +238,15 @@ def test_hemisphere_domain():
     assert abs(p.volume_fraction - 0.5) <= 0.002
 
 
+def test_tutorial_annulus_domain(annulus_class):
+    # the tutorials' annulus (tutorials/custom_domain.py): curved faces only, through
+    # its signed distance
+    dom = annulus_class(inner=100 * UM, outer=300 * UM, height=250 * UM)
+    p = porosim.packer("dense", volume_fraction=0.5).pack(dom, RADII, seed=4)
+    assert_valid(p)
+    assert abs(p.volume_fraction - 0.5) <= 0.002
+
+
 def test_cylinder_domain():
     dom = Cylinder(200 * UM, 300 * UM)
     q = porosim.packer("dense", volume_fraction=0.5).pack(dom, RADII, seed=2)
