@@ -1,5 +1,6 @@
 """The fused explicit kernel against the unfused reference one: the same temperatures, peaks
-and bonds bit for bit, and the same energy budget up to the order of its sums."""
+and bonds bit for bit, and the same energy budget up to the order of its sums - serially and
+with the spheres cut into chunks stepped by numba threads (``threads``)."""
 
 import numpy as np
 import pytest
@@ -39,9 +40,10 @@ def run(net, src, ph, T0, h, steps, **kw):
 
 
 @given(seed=st.integers(0, 2 ** 31), n=st.integers(2, 60), fixed=st.booleans(),
-       radiation=st.booleans(), melting=st.booleans(), steps=st.integers(1, 40))
+       radiation=st.booleans(), melting=st.booleans(), steps=st.integers(1, 40),
+       threads=st.integers(1, 3))
 @settings(max_examples=30, deadline=None)
-def test_fused_equals_reference_bit_for_bit(seed, n, fixed, radiation, melting, steps):
+def test_fused_equals_reference_bit_for_bit(seed, n, fixed, radiation, melting, steps, threads):
     rng = np.random.default_rng(seed)
     net, pos, r = bed(rng, n, fixed)
     src = beam_source(raster((1.5e-4, 1.5e-4), 2e-4, 5e-5, speed=2.0), pos, r,
@@ -53,12 +55,30 @@ def test_fused_equals_reference_bit_for_bit(seed, n, fixed, radiation, melting, 
     h = 0.9 * net.explicit_limits()[1]
     steps = max(steps, int(np.ceil(2e-5 / h)))  # the beam reaches some spheres
     ref = run(net, src, ph, T0, h, steps, fused=False)
-    new = run(net, src, ph, T0, h, steps)
+    new = run(net, src, ph, T0, h, steps, threads=threads)
     for name in ("temperature", "peak", "final", "bond_time", "sphere_bond_time"):
         np.testing.assert_array_equal(getattr(new, name), getattr(ref, name), err_msg=name)
     # stored and radiated energies are summed in another order: round-off of N terms
     scale = np.abs(ref.budget).max() + 1e-300
     np.testing.assert_allclose(new.budget, ref.budget, rtol=0, atol=4 * n * 2.3e-16 * scale)
+
+
+def test_chunks_change_only_the_budget_round_off():
+    """Without a beam a serial run sums in the reference order (the budget bit for bit);
+    cut into chunks, the temperatures stay bit for bit and the budget moves by round-off."""
+    rng = np.random.default_rng(7)
+    net, _, _ = bed(rng, 200, True)
+    T0 = rng.uniform(300, 1200, 200)
+    h = 0.9 * net.explicit_limits()[1]
+    ref = run(net, Source.none(200), Physics(), T0, h, 30, fused=False)
+    for threads in (1, 2, 5):
+        new = run(net, Source.none(200), Physics(), T0, h, 30, threads=threads)
+        np.testing.assert_array_equal(new.temperature, ref.temperature)
+        if threads == 1:
+            np.testing.assert_array_equal(new.budget, ref.budget)
+        else:
+            scale = np.abs(ref.budget).max()
+            np.testing.assert_allclose(new.budget, ref.budget, rtol=0, atol=4 * 200 * 2.3e-16 * scale)
 
 
 def test_overflow_rows_give_the_same_result():

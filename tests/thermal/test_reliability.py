@@ -206,7 +206,8 @@ KEYWORDS = ["path", "scan_speed", "duration", "dt", "integrator", "output_times"
             "ambient_temperature", "sintering_temperature", "mean_radius",
             "convection_conductance", "contact_conductance", "contact_model",
             "contact_radius_ratio", "emissivity", "solidus_temperature", "liquidus_temperature",
-            "latent_heat", "fixed_spheres", "initial_temperature", "contact_tolerance", "max_steps"]
+            "latent_heat", "fixed_spheres", "initial_temperature", "contact_tolerance", "max_steps",
+            "threads"]
 
 
 @given(name=st.sampled_from(KEYWORDS), value=JUNK)

@@ -269,12 +269,15 @@ def _run_explicit(net, rec, blocks, bar=None, threads=1, fused=True):
     links = _links(net, gfull, c0)
     rows = rows_layout(net, st.bond_time) if fused else None
     chunks = [(a, n, h) for (a0, n0, h) in blocks for (a, n) in _chunks(a0, n0, h, bar)]
+    # one chunk per requested thread, whatever the threads available: the sums (and so
+    # the energy budget's round-off) depend on the chunks only
+    cuts = np.linspace(0, net.n, max(1, int(threads)) + 1).round().astype(np.int64)
     with _numba_threads(threads):
         for (a, n, h) in chunks:
             if bar is not None:
                 bar.update(n)
             if fused:
-                K._explicit_fused(n, a, h, links, rows, beam, nl, st, out)
+                K._explicit_fused(n, a, h, links, rows, beam, nl, st, out, cuts)
             else:
                 K._explicit_steps(n, a, h, links, beam, nl, st, out)
             if not np.all(np.isfinite(st.T)):
@@ -283,7 +286,8 @@ def _run_explicit(net, rec, blocks, bar=None, threads=1, fused=True):
 
 @contextlib.contextmanager
 def _numba_threads(threads):
-    """Run numba's parallel loops on ``threads`` threads (restored after)."""
+    """Run numba's parallel loops on ``threads`` threads (at most ``NUMBA_NUM_THREADS``;
+    restored after)."""
     import numba
     before = numba.get_num_threads()
     numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))

@@ -36,7 +36,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 _OPTS = dict(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 
@@ -428,28 +428,75 @@ def _bonds_unbonded(t0, h, T, Told, net, Ts, bond_time, sphere_bond_time, unbond
 
 
 @njit(**_OPTS)
-def _explicit_fused(n_steps, t_start, h, net, rows, beam, nl, st, out):
+def _sphere_pass(lo, hi, h, a, b, net, rows, nl, peak):
+    """One explicit step of spheres ``lo..hi-1`` (from ``a`` into ``b``, K) for
+    :func:`_explicit_fused`: the linear update, and for the spheres the beam does not heat
+    the radiation, melting and peak. Returns the step's (convected W, boundary W, stored J,
+    radiated J) sums over these spheres, in sphere order."""
+    C, kb, T_R, free, g_fix = net.C, net.kb, net.T_R, net.free, net.g_fix
+    W, ridx, rk, xptr, xidx, xk, mark = rows.W, rows.idx, rows.k, rows.xptr, rows.xidx, rows.xk, rows.mark
+    rad_on, hr, melt_on, mL, Tsol, Tliq = nl[:6]
+    linear = not (rad_on or melt_on)
+    overflow = xidx.shape[0] > 0
+    conv = 0.0
+    bnd = 0.0
+    stored = 0.0
+    radiated = 0.0
+    for i in range(lo, hi):
+        Ti = a[i]
+        if not free[i]:
+            b[i] = Ti
+            continue
+        q = kb[i] * (T_R - Ti)
+        conv -= q
+        base = i * W
+        for w in range(W):
+            q += rk[base + w] * (a[ridx[base + w]] - Ti)
+        if overflow:
+            for e in range(xptr[i], xptr[i + 1]):
+                q += xk[e] * (a[xidx[e]] - Ti)
+        x = Ti + h * q / C[i]
+        if g_fix[i] != 0.0:
+            bnd += g_fix[i] * Ti
+        if not mark[i]:
+            if linear:
+                stored += C[i] * (x - T_R)
+            else:
+                x, s_i, r_i = _post_one(x, Ti, C[i], h, hr[i], mL[i], T_R, rad_on, melt_on, Tsol, Tliq)
+                stored += s_i
+                radiated += r_i
+            if x > peak[i]:
+                peak[i] = x
+        b[i] = x
+    return conv, bnd, stored, radiated
+
+
+@njit(parallel=True, **_OPTS)
+def _explicit_fused(n_steps, t_start, h, net, rows, beam, nl, st, out, cuts):
     """The steps of :func:`_explicit_steps` with every per-sphere pass fused into one.
 
-    One pass over the spheres per step computes the
+    One pass over the spheres per step (:func:`_sphere_pass`) computes the
     linear update (fixed-width rows: the inner loop's trip count is constant, so it is
     predicted), the convection and boundary rates, and the radiation, melting, stored
     energy and peak of every sphere the beam does not heat this step; the few it heats get
     their energy and then the same post-step afterwards, in the same order of operations.
+    ``cuts`` (chunks + 1,) splits the spheres into chunks stepped in parallel (numba
+    threads; each chunk's sums are added in chunk order, so a run is reproducible for a
+    given number of chunks); one chunk runs serially.
     ``st.T`` and ``st.Told`` swap roles each step instead of being copied; the bond search
     skips spheres with every contact bonded. Temperatures, peaks, bond times and the
     budget equal :func:`_explicit_steps`' bit for bit, except the stored and radiated
-    energies of a step, summed in another order when the beam heats spheres (round-off,
-    about N x 1e-16 relative).
+    energies of a step, summed in another order when the beam heats spheres or when there
+    are several chunks (round-off, about N x 1e-16 relative).
     """
-    C, kb, T_R, free, g_fix, c_fix = net.C, net.kb, net.T_R, net.free, net.g_fix, net.c_fix
-    W, ridx, rk, xptr, xidx, xk, mark, unbonded = rows
+    C, free, c_fix = net.C, net.free, net.c_fix
+    mark, unbonded = rows.mark, rows.unbonded
     peak, acc, acc_old = st.peak, st.acc, st.acc_old
     rad_on, hr, melt_on, mL, Tsol, Tliq = nl[:6]
-    linear = not (rad_on or melt_on)
-    overflow = xidx.shape[0] > 0
     src_idx, src_E = beam.idx, beam.E
     N = C.shape[0]
+    chunks = cuts.shape[0] - 1
+    part = np.zeros((chunks, 4))
     a = st.T
     b = st.Told
     for n in range(n_steps):
@@ -459,36 +506,18 @@ def _explicit_fused(n_steps, t_start, h, net, rows, beam, nl, st, out):
         cnt = _source_step(t0, t0 + h, beam)
         for k in range(cnt):
             mark[src_idx[k]] = True
-        conv = 0.0
-        bnd = 0.0
-        stored = 0.0
-        radiated = 0.0
-        for i in range(N):
-            Ti = a[i]
-            if not free[i]:
-                b[i] = Ti
-                continue
-            q = kb[i] * (T_R - Ti)
-            conv -= q
-            base = i * W
-            for w in range(W):
-                q += rk[base + w] * (a[ridx[base + w]] - Ti)
-            if overflow:
-                for e in range(xptr[i], xptr[i + 1]):
-                    q += xk[e] * (a[xidx[e]] - Ti)
-            x = Ti + h * q / C[i]
-            if g_fix[i] != 0.0:
-                bnd += g_fix[i] * Ti
-            if not mark[i]:
-                if linear:
-                    stored += C[i] * (x - T_R)
-                else:
-                    x, s_i, r_i = _post_one(x, Ti, C[i], h, hr[i], mL[i], T_R, rad_on, melt_on, Tsol, Tliq)
-                    stored += s_i
-                    radiated += r_i
-                if x > peak[i]:
-                    peak[i] = x
-            b[i] = x
+        if chunks == 1:
+            conv, bnd, stored, radiated = _sphere_pass(0, N, h, a, b, net, rows, nl, peak)
+        else:
+            for c in prange(chunks):
+                part[c, 0], part[c, 1], part[c, 2], part[c, 3] = _sphere_pass(
+                    cuts[c], cuts[c + 1], h, a, b, net, rows, nl, peak)
+            conv, bnd, stored, radiated = 0.0, 0.0, 0.0, 0.0
+            for c in range(chunks):
+                conv += part[c, 0]
+                bnd += part[c, 1]
+                stored += part[c, 2]
+                radiated += part[c, 3]
         acc[CONVECTED] += h * conv
         acc[BOUNDARY] += h * (bnd - c_fix)
         absorbed = 0.0
@@ -503,7 +532,7 @@ def _explicit_fused(n_steps, t_start, h, net, rows, beam, nl, st, out):
             if mark[p]:
                 mark[p] = False
                 if free[p]:
-                    x, s_i, r_i = _post_one(b[p], a[p], C[p], h, hr[p], mL[p], T_R, rad_on, melt_on, Tsol, Tliq)
+                    x, s_i, r_i = _post_one(b[p], a[p], C[p], h, hr[p], mL[p], net.T_R, rad_on, melt_on, Tsol, Tliq)
                     stored += s_i
                     radiated += r_i
                     b[p] = x

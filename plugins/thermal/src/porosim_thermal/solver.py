@@ -137,6 +137,11 @@ class ThermalSolver(porosim.Solver):
     that no sphere can reach) gives an :class:`EffectWarning` before the run.
     max_steps : int
         Refuse runs that would need more steps than this.
+    threads : int
+        Numba threads of the explicit integrator's sphere pass (>= 1; capped at
+        ``NUMBA_NUM_THREADS``): the spheres are cut into that many chunks stepped in
+        parallel. Temperatures, peaks and bonds are the same bit for bit for any value; the
+        energy budget's sums differ by round-off. The implicit integrators ignore it.
     """
 
     name = "thermal"
@@ -171,7 +176,7 @@ class ThermalSolver(porosim.Solver):
                  solidus_temperature: float = 1658.0, liquidus_temperature: float = 1723.0,
                  latent_heat: float = 2.7e5, fixed_spheres: Any = None,
                  initial_temperature: float | None = None, contact_tolerance: float | None = None,
-                 max_steps: int = 100_000_000) -> None:
+                 max_steps: int = 100_000_000, threads: int = 1) -> None:
         self.path = path
         self.scan_speed = check_positive("scan_speed", scan_speed)
         self._path = None if path is None else LaserPath.coerce(path, self.scan_speed)
@@ -231,6 +236,7 @@ class ThermalSolver(porosim.Solver):
             contact_tolerance = check_positive("contact_tolerance", contact_tolerance, allow_zero=True)
         self.contact_tolerance = contact_tolerance
         self.max_steps = check_int("max_steps", max_steps, minimum=1)
+        self.threads = check_int("threads", threads, minimum=1)
         self._bonds = None
         self._bond_graph = None
 
@@ -428,7 +434,7 @@ class ThermalSolver(porosim.Solver):
             out_t = np.asarray(self.output_times, float)
         res = integrate(net, src, ph, T0, duration=duration, dt=dt, integrator=self.integrator,
                         output_times=out_t, linear_solver=self.linear_solver, max_steps=self.max_steps,
-                        progress=progress)
+                        progress=progress, threads=self.threads)
         return self._dataset(packing, effects, res, net, path, i, j, duration)
 
     def _dataset(self, packing, effects, res, net, path, i, j, duration) -> xr.Dataset:
