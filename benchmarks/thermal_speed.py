@@ -140,7 +140,7 @@ def figures(bed, ds, t2, tl, path):
     plt.close(fig)
 
 
-def big_run(n_spheres, n_steps, integrator, threads=1):
+def big_run(n_spheres, n_steps, integrator):
     side = int(np.sqrt(n_spheres / 2))
     p = lattice_bed(side, side, 2, spacing=28.28e-6,
                     radii=lambda n, rng: rng.uniform(0.65, 1.0, n) * 14.14e-6, jitter=0.5)
@@ -150,13 +150,12 @@ def big_run(n_spheres, n_steps, integrator, threads=1):
     mono = float(probe["monotone_limit"])
     dt = 0.9 * mono if integrator == "explicit" else 10 * mono
     s = porosim.solver("thermal", integrator=integrator, path=path, duration=n_steps * dt, dt=dt,
-                       output_times=11, threads=threads)
+                       output_times=11)
     t = time.perf_counter()
     ds = s.run(p, EFFECTS)
     wall = time.perf_counter() - t
-    bound = matvec_bound(p, int(ds["steps"])) if integrator == "explicit" and threads == 1 else math.nan
+    bound = matvec_bound(p, int(ds["steps"])) if integrator == "explicit" else math.nan
     return {"spheres": len(p), "steps": int(ds["steps"]), "integrator": integrator, "dt": dt,
-            "threads": threads,
             "bound": bound,
             "wall": wall, "integration": float(ds["integrator_wall_time"]),
             "psps": len(p) * int(ds["steps"]) / float(ds["integrator_wall_time"]), "cpu": float(ds["integrator_cpu_time"]),
@@ -180,40 +179,6 @@ def matvec_bound(p, steps, reps=200):
     for _ in range(reps):
         A @ x
     return (time.process_time() - c) / reps * steps
-
-
-def thread_runs(sizes, n_steps, rounds=3):
-    """Explicit runs on 1 and 2 threads, interleaved ``rounds`` times per size: the median
-    integration wall and CPU time of each, and the wall-time speed-up of two threads."""
-    out = []
-    for n in sizes:
-        times = {1: [], 2: []}
-        for _ in range(rounds):
-            for th in (1, 2):
-                r = big_run(n, n_steps, "explicit", threads=th)
-                times[th].append((r["integration"], r["cpu"]))
-                print(f"threads {th}, {r['spheres']} spheres: {r['integration']:.2f} s wall, {r['cpu']:.2f} s CPU",
-                      flush=True)
-        w1, w2 = (float(np.median([w for w, _ in times[t]])) for t in (1, 2))
-        c1, c2 = (float(np.median([c for _, c in times[t]])) for t in (1, 2))
-        out.append({"spheres": r["spheres"], "steps": r["steps"], "wall1": w1, "wall2": w2,
-                    "cpu1": c1, "cpu2": c2, "speedup": w1 / w2})
-    return out
-
-
-def thread_lines(runs, load):
-    lines = ["", "### Threads (explicit integrator, `threads=1` against `threads=2`)", "",
-             "The spheres are cut into one chunk per thread, stepped in parallel (numba `prange`); "
-             "temperatures, peaks and bonds are the same bit for bit (`tests/thermal/test_fused.py`). "
-             f"Interleaved, median of the rounds; load average {load:.1f} on {os.cpu_count()} cores "
-             "when it ran. Speed-up in wall time (CPU time counts both threads, their waits included).", "",
-             "| spheres | steps | 1 thread wall (s) | 2 threads wall (s) | speed-up (wall) "
-             "| 1 thread CPU (s) | 2 threads CPU (s) |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
-    for t in runs:
-        lines.append(f"| {t['spheres']} | {t['steps']} | {t['wall1']:.2f} | {t['wall2']:.2f} | "
-                     f"{t['speedup']:.2f} | {t['cpu1']:.2f} | {t['cpu2']:.2f} |")
-    return lines
 
 
 def main():
@@ -243,7 +208,6 @@ def main():
     for integ in ("backward-euler", "crank-nicolson"):
         big.append(big_run(n_big, n_imp, integ))
         print(big[-1], flush=True)
-    threads = thread_runs((2_000, 20_000) if QUICK else (10_000, 100_000), s_big)
     lines = ["## Speed", "",
              f"Produced by `benchmarks/thermal_speed.py`{' (POROSIM_QUICK)' if QUICK else ''} on "
              f"{platform.processor() or platform.machine()}, Python {platform.python_version()}, "
@@ -287,16 +251,15 @@ def main():
               f"{e['cpu']:.1f} s CPU (target 10 s: {'met' if e['integration'] < 10 else 'missed'} in wall time, "
               f"{'met' if e['cpu'] < 10 else 'missed'} in CPU time); the bound is {e['bound']:.1f} s of "
               f"scipy CSR mat-vecs of the same matrix, measured in the same run, so the step runs at "
-              f"{e['bound'] / e['cpu']:.2f} of it, on one thread (`threads=1`, the default; two threads "
-              "below). Wall time is CPU time plus the time waiting for a core "
+              f"{e['bound'] / e['cpu']:.2f} of it, on one thread (`threads=1`, the default; two threads: "
+              "docs/benchmarks/thermal_threads.md, `benchmarks/thermal_threads.py`). Wall time is CPU time plus the time waiting for a core "
               f"on this shared machine (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end).",
               "", "Implicit integrators: CPU per step against the explicit step in the column \"per step / "
               "explicit's\"; they take steps 10 x longer (an explicit step is bound by stability, an "
               "implicit one by accuracy), so per simulated second they cost the ratio divided by 10."]
-    lines += thread_lines(threads, os.getloadavg()[0])
     lines += [""]
     write_section("speed", "\n".join(lines))
-    (OUT / "thermal_speed.json").write_text(json.dumps({"print": [(i, w) for i, w, _ in rows], "big": big, "threads": threads}, indent=1))
+    (OUT / "thermal_speed.json").write_text(json.dumps({"print": [(i, w) for i, w, _ in rows], "big": big}, indent=1))
     print("\n".join(lines))
 
 
