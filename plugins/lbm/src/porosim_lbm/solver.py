@@ -21,7 +21,7 @@ import porosim
 from porosim.validate import check_choice, check_int, check_positive
 from porosim.errors import ConvergenceError, ParameterError
 
-from . import _comm, connectivity
+from . import _comm, _fields, connectivity
 from ._driver import Diverged, FlowProblem, solve
 from ._pores import PoreProblem
 from .lattice import CS2, MAGIC, viscosity
@@ -481,58 +481,39 @@ class LBMSolver(porosim.Solver):
     # ------------------------------------------------------------------------------------
     def _dataset(self, packing, dx, solid, porosity, drive, sample, nb, perm, order, rho, u,
                  result, force, nu, mean_d, connected):
+        """The result of one process: fields and scalars from the whole lattice."""
         z0, z1 = sample
-        rho = rho[z0:z1]
-        u = u[:, z0:z1]
+        rho, u = rho[z0:z1], u[:, z0:z1]
         fluid = ~solid.transpose(perm)
         k_lat = result["permeability"] if result else 0.0
-        k = k_lat * dx * dx
-        # lattice pressure gradient (per cell) across the sample, to scale the fields to
-        # physical units: the force, or (pressure drive) Darcy's nu q / k of the sample
-        if result is None or k_lat <= 0:
-            g_lat = 1.0
-        elif drive == "force":
-            g_lat = force
-        else:
-            g_lat = nu * float(u[2].mean()) / k_lat
-        s_u = dx * dx * self.pressure_gradient * nu / (self.viscosity * g_lat)
-        s_p = self.pressure_gradient * dx / g_lat
-        zc = np.arange(rho.shape[0]) + 0.5
-        if drive == "force":
-            p_lat = CS2 * (rho - 1.0) - g_lat * (zc - rho.shape[0] / 2)[:, None, None]
-        else:
-            p_lat = CS2 * (rho - 1.0)
-        p_lat = np.where(fluid, p_lat, np.nan)
-        p_lat = p_lat - np.nanmean(p_lat) if fluid.any() else p_lat
-        # back to the physical frame: arrays [z, y, x], components (x, y, z)
-        u_phys = np.empty_like(u)
-        for i in range(3):
-            u_phys[order[i]] = u[i]
-        u_phys = np.ascontiguousarray(u_phys.transpose((0,) + tuple(1 + p for p in perm))) * s_u
-        pressure = np.ascontiguousarray(p_lat.transpose(perm)) * s_p
+        n = rho.shape[0]
+        sums = _fields.plane_sums(rho, u, fluid, drive, _fields.force_gradient(force, k_lat), 0, n)
+        sc = self._scale(sums, drive, force, k_lat, nu, dx, fluid.size)
+        velocity, pressure = _fields.physical(rho, u, fluid, sc, drive, 0, n, perm, order)
         lo = np.asarray(packing.domain.bounds[0], dtype=float)
-        nz, ny, nx = solid.shape
-        coords = {
-            "x": ("x", lo[0] + (np.arange(nx) + 0.5) * dx,
-                  {"units": "m", "long_name": "cell centre x", "axis": "X"}),
-            "y": ("y", lo[1] + (np.arange(ny) + 0.5) * dx,
-                  {"units": "m", "long_name": "cell centre y", "axis": "Y"}),
-            "z": ("z", lo[2] + (np.arange(nz) + 0.5) * dx,
-                  {"units": "m", "long_name": "cell centre z", "axis": "Z"}),
-            "component": ("component", list(_AXES), {"long_name": "velocity component"}),
-        }
-        ax = _AXES.index(self.axis)
-        ufl = u_phys[:, ~solid]
-        u_axis = ufl[ax].mean() if ufl.size else 0.0
-        darcy = u_phys[ax].mean()
-        speed = np.sqrt((ufl ** 2).sum(axis=0)).mean() if ufl.size else 0.0
+        fields = _fields.field_dataset(lo, dx, velocity, pressure, solid.astype(np.int8), self.axis)
+        return self._assemble(packing, dx, fields, sc, porosity, drive, nb, result, force, nu,
+                              mean_d, connected)
+
+    def _scale(self, sums, drive, force, k_lat, nu, dx, n_cells):
+        return _fields.scale(sums, drive, force, k_lat, nu, dx, self.pressure_gradient,
+                             self.viscosity, n_cells)
+
+    def _assemble(self, packing, dx, fields, sc, porosity, drive, nb, result, force, nu, mean_d,
+                  connected):
+        """The Dataset: ``fields`` (velocity, pressure, solid: in memory or lazy) and the
+        scalars of :class:`porosim_lbm._fields.Scale` ``sc``."""
+        k_lat = result["permeability"] if result else 0.0
+        k = k_lat * dx * dx
+        u_axis = sc.s_u * sc.uz_fluid if sc.n_fluid else 0.0
+        darcy = sc.s_u * sc.uz_all
+        speed = sc.s_u * sc.speed_fluid if sc.n_fluid else 0.0
         tort = float(speed / u_axis) if u_axis > 0 else float("nan")
         hist_steps = result["history_steps"] if result else np.zeros(0, dtype=int)
         hist_k = result["history_k"] * dx * dx if result else np.zeros(0)
         reynolds_phys = self.fluid_density * float(u_axis) * mean_d * dx / self.viscosity
-        umax_lat = float(np.sqrt((u ** 2).sum(axis=0)).max()) if result else 0.0
-        re_lat = (float(np.abs(u[2][fluid]).mean()) * mean_d / nu
-                  if result and fluid.any() else 0.0)
+        umax_lat = sc.speed_max if result else 0.0
+        re_lat = sc.abs_uz_fluid * mean_d / nu if result and sc.n_fluid else 0.0
         if self.equilibrium == "navier-stokes" and (re_lat > 0.1 or umax_lat > 0.1):
             warnings.warn(f"lbm: lattice pore Reynolds number {re_lat:.3g}, Mach "
                           f"{umax_lat / math.sqrt(CS2):.3g}: beyond the Darcy regime; lower "
@@ -544,13 +525,9 @@ class LBMSolver(porosim.Solver):
                 "porosity": ((), porosity, {"units": "1", "long_name": "porosity of the voxel image"}),
                 "packing_porosity": ((), 1.0 - float(packing.volume_fraction),
                                      {"units": "1", "long_name": "porosity of the packing (exact)"}),
-                "velocity": (("component", "z", "y", "x"), u_phys,
-                             {"units": "m s-1", "long_name": "fluid velocity"}),
-                "pressure": (("z", "y", "x"), pressure,
-                             {"units": "Pa", "long_name": "pressure relative to its mean "
-                              "(NaN in solids)"}),
-                "solid": (("z", "y", "x"), solid.astype(np.int8),
-                          {"units": "1", "long_name": "voxel is solid (1) or pore (0)"}),
+                "velocity": fields["velocity"],
+                "pressure": fields["pressure"],
+                "solid": fields["solid"],
                 "darcy_velocity": ((), float(darcy), {"units": "m s-1",
                                                       "long_name": f"superficial velocity along {self.axis}"}),
                 "mean_pore_velocity": ((), float(u_axis), {"units": "m s-1",
@@ -560,7 +537,7 @@ class LBMSolver(porosim.Solver):
                 "permeability_history": (("step",), hist_k, {"units": "m2",
                                                             "long_name": "permeability during the run"}),
             },
-            coords={**coords, "step": ("step", hist_steps, {"units": "1", "long_name": "time step"})},
+            coords={"step": ("step", hist_steps, {"units": "1", "long_name": "time step"})},
         )
         ds.attrs.update({
             "Conventions": "CF-1.8",
@@ -572,7 +549,7 @@ class LBMSolver(porosim.Solver):
             "connected": int(connected),
             "drive": drive,
             "lattice_spacing": dx,
-            "lattice_shape": list(solid.shape),
+            "lattice_shape": [int(v) for v in fields["solid"].shape],
             "buffer_layers": int(nb),
             "lattice_force": float(force) if drive == "force" else 0.0,
             "lattice_density_drop": float(result["drho"]) if result and drive == "pressure" else 0.0,
@@ -585,7 +562,7 @@ class LBMSolver(porosim.Solver):
             "warm_start_resolution": int(result["warm"][0]) if result and result.get("warm") else 0,
             "warm_start_steps": int(result["warm"][1]) if result and result.get("warm") else 0,
             "warm_start_wall_time": float(result["warm"][2]) if result and result.get("warm") else 0.0,
-            "voxel_solid_fraction": float(solid.mean()),
+            "voxel_solid_fraction": (sc.n_cells - sc.n_fluid) / sc.n_cells,
             "packing_volume_fraction": float(packing.volume_fraction),
             "method": (f"D3Q19 {self.collision.upper()} (magic 3/16)" if self.collision == "trt"
                        else "D3Q19 BGK") + f", tau={self.tau}, {self.equilibrium} equilibrium, "
