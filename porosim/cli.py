@@ -65,7 +65,8 @@ def _run_case(label: str, config: dict, out: Path, progress: bool, tag: str) -> 
         print(scene.plan())
         ds = scene.run(progress=progress)
         result_file = out / f"result{tag}.nc"
-        write_result(ds, result_file)
+        if _launcher_rank() == 0:  # the other ranks' copies would only go to scratch
+            write_result(ds, result_file)
         print("\n".join(_summary_result(ds)))
         print(f"wrote {result_file}")
         row.update({name: float(v.values) for name, v in ds.data_vars.items()

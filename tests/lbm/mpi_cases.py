@@ -71,6 +71,8 @@ def main(argv):
     rank = MPI.COMM_WORLD.Get_rank()
     fault = kw.pop("fault", None)
     extra = {k: float(v) for k, v in kw.items()}
+    if fault == "pieces":
+        return pieces(out, rank)
     if fault == "unseeded":  # every rank packs its own spheres
         import numpy as np
         box = porosim.domain("box", lengths=(L, L, L), periodic=(True,) * 3)
@@ -97,6 +99,49 @@ def main(argv):
         ds = solve(name, **extra)
         if rank == 0:
             ds.to_netcdf(os.path.join(out, f"{name}.nc"))
+
+
+PIECES = {"force-cli": "pieces", "pressure-halfway-x": "gather"}
+
+
+def pieces(out, rank):
+    """Each case of PIECES with its fields gathered or left in pieces, written as a parallel
+    VTK image (``<case>.pvti``); rank 0 saves the Dataset (``<case>.nc``) and what it held
+    (``<case>.json``).  Then failures, each printed by every rank: a fields folder under a
+    file, and a piece that rank 1 cannot write (a file-size limit, as a full disk)."""
+    import json
+    import resource
+    from pathlib import Path
+    from porosim.errors import WriteError
+    from porosim_lbm.vtk import write_pvti
+    out = Path(out)
+    for name, fields in PIECES.items():
+        ds = solve(name, fields=fields, fields_folder=str(out / f"{name}-fields"))
+        write_pvti(ds, out / f"{name}.pvti")
+        if rank == 0:
+            data = ds["velocity"].data
+            held = {"type": f"{type(data).__module__}.{type(data).__name__}",
+                    "chunks": [list(c) for c in getattr(data, "chunks", ())],
+                    "mpi_fields": ds.attrs["mpi_fields"],
+                    "bounds": [int(b) for b in ds.attrs["mpi_piece_bounds"]]}
+            (out / f"{name}.json").write_text(json.dumps(held))
+            ds.to_netcdf(out / f"{name}.nc")
+    blocker = out / "blocker"
+    if rank == 0:
+        blocker.write_text("a file, not a folder")
+    from mpi4py import MPI
+    MPI.COMM_WORLD.Barrier()
+    try:
+        solve("force-cli", fields="pieces", fields_folder=str(blocker / "fields"), max_steps=1)
+    except WriteError as exc:
+        print(f"rank {rank} refused: {exc}", flush=True)
+    (out / "full").mkdir(exist_ok=True)
+    if rank == 1:  # rank 1's disk is "full": writes beyond 4 kB fail
+        resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+    try:
+        write_pvti(ds, out / "full" / "flow.pvti")
+    except WriteError as exc:
+        print(f"rank {rank} failed: {exc}", flush=True)
 
 
 if __name__ == "__main__":

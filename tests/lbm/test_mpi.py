@@ -138,6 +138,69 @@ def test_dead_rank_ends_the_job(tmp_path):
     assert run.returncode != 0
 
 
+@pytest.fixture(scope="module")
+def pieces_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pieces")
+    run = mpirun(2, out, "fault=pieces")
+    assert run.returncode == 0, run.stderr[-4000:]
+    return out, run.stdout
+
+
+@needs_mpi
+@pytest.mark.parametrize("name", list(mpi_cases.PIECES))
+def test_parallel_vtk_reads_back_as_the_one_process_image(pieces_run, name, tmp_path):
+    pv = pytest.importorskip("pyvista")
+    from porosim_lbm.vtk import write_vti
+    out, _ = pieces_run
+    one = mpi_cases.solve(name, mpi="off", streaming="two")
+    a = pv.read(write_vti(one, tmp_path / "one.vti"))
+    b = pv.read(out / f"{name}.pvti")
+    assert a.dimensions == b.dimensions and a.origin == b.origin and a.spacing == b.spacing
+    assert np.array_equal(a.cell_data["solid"], b.cell_data["solid"])
+    for v in ("velocity", "pressure"):
+        if one.attrs["drive"] == "force":  # bitwise, as the Dataset
+            assert np.array_equal(a.cell_data[v], b.cell_data[v], equal_nan=True), v
+        else:  # scaled by k (a sum in another order)
+            np.testing.assert_allclose(b.cell_data[v], a.cell_data[v], rtol=1e-12, atol=0,
+                                       equal_nan=True, err_msg=v)
+    # one piece per rank; neighbouring pieces share the point plane of their cut
+    axis = mpi_cases.options(name).get("axis", "z")
+    ext = {"z": ["0 16 0 16 0 8", "0 16 0 16 8 16"], "x": ["0 8 0 16 0 16", "8 16 0 16 0 16"]}
+    text = (out / f"{name}.pvti").read_text()
+    for r, e in enumerate(ext[axis]):
+        assert f'<Piece Extent="{e}" Source="{name}/{name}_{r}.vti"/>' in text
+
+
+@needs_mpi
+def test_fields_left_in_pieces_are_lazy_and_equal(pieces_run):
+    import json
+    out, _ = pieces_run
+    par = _compare("force-cli", out)  # the Dataset rank 0 returned, saved: bitwise
+    assert par.attrs["mpi_fields"] == "pieces"
+    held = json.loads((out / "force-cli.json").read_text())
+    # rank 0 held a dask array of one chunk per rank's slab, never the whole field
+    assert held["type"] == "dask.array.core.Array"
+    assert held["chunks"] == [[3], [8, 8], [16], [16]]
+    assert sorted(p.name for p in (out / "force-cli-fields").iterdir()) == ["fields_0.nc",
+                                                                          "fields_1.nc"]
+    gathered = json.loads((out / "pressure-halfway-x.json").read_text())
+    assert gathered["type"] == "numpy.ndarray" and gathered["mpi_fields"] == "gathered"
+    _compare("pressure-halfway-x", out)
+
+
+@needs_mpi
+def test_unwritable_pieces_fail_on_every_rank(pieces_run):
+    out, stdout = pieces_run
+    for r in (0, 1):  # a fields folder under a file: refused before the run, on both ranks
+        assert (f"rank {r} refused: lbm: fields_folder='{out / 'blocker' / 'fields'}'" in stdout)
+        # rank 1 cannot write its piece: both ranks raise, naming the path and rank 1's error
+        assert (f"rank {r} failed: writing the parallel VTK image '{out / 'full' / 'flow.pvti'}' "
+                "failed (rank 1: OSError: [Errno 27] File too large)") in stdout
+    # nothing half-written: no index, no piece, no temporary
+    assert [p.name for p in (out / "full").iterdir()] == ["flow"]
+    assert list((out / "full" / "flow").iterdir()) == []
+
+
 # -- pieces, in one process ------------------------------------------------------------
 def test_balanced_cuts_share_the_weight():
     w = np.r_[np.full(10, 100.0), np.full(10, 10.0)]

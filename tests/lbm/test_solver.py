@@ -193,6 +193,30 @@ def test_vti_file_and_progress_bar(tmp_path, capsys):
     assert len(raw) > (8 + 8 * n) + (8 + 24 * n) + (8 + n)
 
 
+def test_parallel_vti_pieces_are_the_image(tmp_path):
+    # three slabs along z, read back by VTK as one image equal to the single .vti; the
+    # pieces' point extents share their boundary planes (cell data)
+    pv = pytest.importorskip("pyvista")
+    from porosim_lbm.vtk import write_pvti, write_vti
+    packing, a = sc_array(0.343)
+    ds = porosim.solver("lbm", resolution=8, tau=1.5).run(packing)
+    one = pv.read(write_vti(ds, tmp_path / "flow.vti"))
+    index = write_pvti(ds, tmp_path / "flow.pvti", pieces=3)
+    text = index.read_text()
+    assert 'Extent="0 8 0 8 0 3" Source="flow/flow_0.vti"' in text
+    assert 'Extent="0 8 0 8 3 5" Source="flow/flow_1.vti"' in text
+    assert 'Extent="0 8 0 8 5 8" Source="flow/flow_2.vti"' in text
+    par = pv.read(index)
+    assert par.dimensions == one.dimensions and par.origin == one.origin
+    for name in ("pressure", "velocity", "solid"):
+        assert np.array_equal(par.cell_data[name], one.cell_data[name], equal_nan=True), name
+    assert sorted(p.name for p in (tmp_path / "flow").iterdir()) == [f"flow_{i}.vti" for i in range(3)]
+    with pytest.raises(porosim.WriteError, match="no piece and no index"):
+        write_pvti(ds, tmp_path / "no-such-folder" / "flow.pvti")
+    with pytest.raises(porosim.ParameterError, match="pieces=9 is invalid"):
+        write_pvti(ds, tmp_path / "flow.pvti", pieces=9)
+
+
 def test_result_round_trips_through_netcdf(tmp_path):
     packing, a = sc_array(0.343)
     ds = porosim.solver("lbm", resolution=8, tau=1.5).run(packing)

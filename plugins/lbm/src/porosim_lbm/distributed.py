@@ -12,7 +12,9 @@ seeing R > 1 ranks, runs here instead of in one process:
    joined across the cuts on rank 0 - label numbers, never voxels);
 3. the run (:class:`porosim_lbm._slab.SlabProblem`): halo exchange overlapped with the
    inner update; every convergence decision is taken from sums every rank holds equally;
-4. the result: rank 0 gathers the fields and builds the Dataset; the others receive it.
+4. the result (:mod:`porosim_lbm._results`): scalars from per-plane sums every rank holds;
+   the fields gathered to rank 0 (small runs) or left in per-rank netCDF pieces that every
+   rank's Dataset reads lazily (``fields``).
 
 Same result as one process: populations and fields bitwise, k within a few ulp (sums
 added in another order; the tests ask for 1e-12).
@@ -35,7 +37,7 @@ from scipy import ndimage
 import porosim
 from porosim.errors import ParameterError, PorosimError
 
-from . import _comm, decomposition
+from . import _comm, _results, decomposition
 from ._driver import Diverged, solve
 from ._slab import SlabProblem, _voxelise_slab, near_slab
 from .connectivity import _STRUCT
@@ -294,6 +296,9 @@ def run(solver, packing, progress, comm):
     force = min(u_pore * eps * nu / max(k_est, 1e-12), 1e-3)
     result = None
     icentres = centres[:, order] + np.array([0.0, 0.0, nb])
+    folder = None
+    if _results.mode(solver, n_sample) == "pieces":  # checked before the run
+        folder = _results.prepare_folder(comm, solver.fields_folder, T)
     if connected:
         if rank == 0:
             solver._warn_accuracy(packing, dx, radii)
@@ -333,24 +338,22 @@ def run(solver, packing, progress, comm):
         rho = np.ones(solid.shape)
         u = np.zeros((3,) + solid.shape)
         timing = (0.0, 0.0, 0.0)
-    pieces = _comm.allgather(comm, None, T, "the result fields")  # barrier with a deadline
-    del pieces
-    gathered = comm.gather((solid, rho, u, timing), root=0)
-    ds = None
-    if rank == 0:
-        isolid = np.concatenate([g[0] for g in gathered], axis=0)
-        rho_all = np.concatenate([g[1] for g in gathered], axis=0)
-        u_all = np.concatenate([g[2] for g in gathered], axis=1)
-        solid_phys = np.ascontiguousarray(isolid[nb: nz - nb].transpose(perm))
-        ds = solver._dataset(packing, dx, solid_phys, porosity, drive, sample, nb, perm, order,
-                             rho_all, u_all, result, force, nu, mean_d, connected)
-        rates = [g[3][0] for g in gathered]
-        ds.attrs.update({
-            "mpi_ranks": size,
-            "mpi_decomposition": [int(v) for v in np.diff(bounds)],
-            "mpi_fluid_cells": [int(s[1]) for s in stats],
-            "mpi_hosts": sorted({s[3] for s in stats}),
-            "mpi_mlups_per_rank": [float(r) for r in rates],
-            "mpi_halo_wait_time": [float(g[3][1]) for g in gathered],
-        })
-    return _comm.bcast(comm, ds, T, "the result Dataset")
+    geo = {"packing": packing, "dx": dx, "axis": axis, "perm": perm, "order": order,
+           "drive": drive, "force": force, "nu": nu, "mean_d": mean_d, "porosity": porosity,
+           "nb": nb, "n_sample": n_axis, "plane_cells": plane_cells, "connected": connected}
+    z_first = max(z0, nb) - nb
+    ds = _results.dataset(comm, solver, geo, (rho[a:b], u[:, a:b], solid[a:b], z_first), result,
+                          T, folder)
+    timings = _comm.allgather(comm, timing, T, "the timings")
+    cuts = np.clip(np.asarray(bounds) - nb, 0, n_axis)
+    ds.attrs.update({
+        "mpi_ranks": size,
+        "mpi_decomposition": [int(v) for v in np.diff(bounds)],
+        "mpi_fluid_cells": [int(s[1]) for s in stats],
+        "mpi_hosts": sorted({s[3] for s in stats}),
+        "mpi_mlups_per_rank": [float(t[0]) for t in timings],
+        "mpi_halo_wait_time": [float(t[1]) for t in timings],
+        "mpi_piece_axis": axis,
+        "mpi_piece_bounds": [int(c) for c in cuts],
+    })
+    return ds

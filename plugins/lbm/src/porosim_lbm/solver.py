@@ -9,7 +9,9 @@ for accuracy.  Units: SI throughout (m, s, Pa, kg); the lattice is an internal d
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import os
 import time
 import warnings
 from typing import ClassVar
@@ -46,6 +48,10 @@ ADVISED_CELLS = 18.0  # the resolution advised in the warning gives at least thi
 # against 4000 at tau = 1), 1.5 for dilute ones (400 against 700).
 NEAR_HALF = 0.6
 FASTEST_TAU = 1.0
+
+# fields="auto" (MPI) gathers the result fields on rank 0 up to this many bytes (33 per
+# cell: velocity, pressure, solid), and above it leaves them in per-rank pieces.
+GATHER_UP_TO = 2 ** 30
 
 # kernel="auto" takes the pore list up to this porosity.  Measured (one core): on a 128^3
 # bed of 16-cell grains at porosity 0.4 the list's time step is 2.1-2.4x shorter; on a
@@ -174,6 +180,17 @@ class LBMSolver(porosim.Solver):
     balance : {"fluid", "volume"}
         What the automatic cuts share equally between ranks: fluid cells (default) or
         planes.
+    fields : {"auto", "gather", "pieces"}
+        Where an MPI run's result fields (velocity, pressure, solid) live.  ``gather``: rank
+        0 gathers them and every rank returns them in memory.  ``pieces``: every rank writes
+        its slab to ``fields_folder/fields_<rank>.nc`` and every rank returns a Dataset that
+        reads them lazily (dask, one chunk per rank), so no process ever holds the whole
+        fields.  ``auto``: ``pieces`` when the fields would exceed ``GATHER_UP_TO`` bytes
+        (1 GiB, about 320^3 cells), else ``gather``.  One process: always in memory.
+    fields_folder : str or None
+        Folder for the pieces (created; its parent must exist).  None: a new temporary folder
+        (``$TMPDIR``), made by rank 0.  Every rank must see it: on a cluster give a folder on
+        the shared file system.  The pieces stay there (the Dataset reads them).
     warm_start : bool
         Start from the interpolated converged flow at half the resolution
         (:mod:`porosim_lbm.warmstart`).  Off by default: measured, it does not pay yet
@@ -201,7 +218,7 @@ class LBMSolver(porosim.Solver):
                  check_every=50,
                  viscosity=1.0016e-3, fluid_density=998.2, pressure_gradient=1.0e3,
                  mpi="auto", mpi_timeout=300.0, decomposition=None, balance="fluid",
-                 warm_start=False):
+                 fields="auto", fields_folder=None, warm_start=False):
         self.resolution = check_int("resolution", resolution, minimum=4)
         self.axis = check_choice("axis", axis, _AXES)
         self.collision = check_choice("collision", collision, ("trt", "bgk"))
@@ -240,6 +257,14 @@ class LBMSolver(porosim.Solver):
             decomposition = counts
         self.decomposition = decomposition
         self.balance = check_choice("balance", balance, ("fluid", "volume"))
+        self.fields = check_choice("fields", fields, ("auto", "gather", "pieces"))
+        if self.fields == "pieces" and importlib.util.find_spec("dask") is None:
+            raise ParameterError("fields='pieces' needs dask, which is not installed: pip "
+                                 "install 'porosim-lbm[mpi]' (or dask), or use fields='gather'")
+        if fields_folder is not None and not isinstance(fields_folder, (str, os.PathLike)):
+            raise ParameterError(f"fields_folder={fields_folder!r} is invalid: give None or a "
+                                 "folder path (str)")
+        self.fields_folder = None if fields_folder is None else os.fspath(fields_folder)
         if warm_start not in (True, False):
             raise ParameterError(f"warm_start={warm_start!r} is invalid: give True or False")
         self.warm_start = warm_start

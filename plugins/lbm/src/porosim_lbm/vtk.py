@@ -1,48 +1,199 @@
-"""Write an lbm result as a VTK XML image (``.vti``) for ParaView - no VTK needed.
+"""Write an lbm result for ParaView as VTK XML images - no VTK needed.
 
 Cell data: ``pressure`` (Pa), ``velocity`` (m/s, 3 components) and ``solid`` (0/1), on
 the voxel grid with its origin and spacing in metres.
+
+- :func:`write_vti`: one image (``.vti``) of the whole result.
+- :func:`write_pvti`: a parallel image - an index ``NAME.pvti`` (``PImageData``) and one
+  piece ``NAME/NAME_<i>.vti`` per slab along the flow axis, which ParaView (or
+  ``pyvista.read``) opens as one image.  Extents count points, so for cell data two
+  neighbouring pieces share the point plane between them: cells ``a:b`` along an axis are
+  the point extent ``a b`` (the VTK file-format spec, and what VTK's own
+  ``vtkXMLPImageDataWriter`` writes).  A result of R MPI ranks is written by its ranks,
+  each its own slab (every rank calls it), as waLBerla and Palabos write per-rank pieces;
+  rank 0 writes the index.  Any other result is written by the calling process, one slab
+  in memory at a time.
+
+Every file is complete or absent: pieces are written to temporaries beside their names and
+renamed only when every piece is complete; the index is written last
+(:func:`porosim.io.atomic_write`).  A failure on any rank raises
+:class:`porosim.errors.WriteError` on every rank, naming the path, and leaves any older
+set of files as it was.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 
+from porosim.errors import WriteError
+from porosim.io import atomic_write
+
+from . import _comm
+
 _TYPES = {np.dtype("float64"): "Float64", np.dtype("float32"): "Float32",
           np.dtype("int8"): "Int8"}
+_XYZ = ("x", "y", "z")
 
 
-def write_vti(ds, path) -> Path:
-    """Write ``ds`` (a Dataset from the lbm solver) to ``path`` (.vti, raw appended data)."""
-    path = Path(path)
-    nz, ny, nx = ds["pressure"].shape
-    dx = float(ds.attrs["lattice_spacing"])
-    origin = [float(ds[c][0]) - dx / 2 for c in ("x", "y", "z")]
-    arrays = [
+def _arrays(ds):
+    """(name, array in VTK order - x fastest, components last -, components)."""
+    return [
         ("pressure", np.ascontiguousarray(ds["pressure"].values, dtype=np.float64), 1),
         ("velocity", np.ascontiguousarray(np.moveaxis(ds["velocity"].values, 0, -1),
                                           dtype=np.float64), 3),
         ("solid", np.ascontiguousarray(ds["solid"].values, dtype=np.int8), 1),
     ]
+
+
+def _grid(ds):
+    """(origin (x, y, z) of the whole image in m, spacing in m, cells (nx, ny, nz))."""
+    dx = float(ds.attrs["lattice_spacing"])
+    origin = [float(ds[c][0]) - dx / 2 for c in _XYZ]
+    nz, ny, nx = ds["pressure"].shape
+    return origin, dx, (nx, ny, nz)
+
+
+def _extent(lo, hi):
+    return " ".join(f"{a} {b}" for a, b in zip(lo, hi))
+
+
+def _image(ds, origin, dx, extent) -> bytes:
+    """One ``ImageData`` file (raw appended data) of ``ds``, covering point ``extent``."""
     header, blobs, offset = [], [], 0
-    for name, arr, ncomp in arrays:
+    for name, arr, ncomp in _arrays(ds):
         header.append(f'<DataArray type="{_TYPES[arr.dtype]}" Name="{name}" '
                       f'NumberOfComponents="{ncomp}" format="appended" offset="{offset}"/>')
         raw = arr.tobytes()
         blobs.append(np.uint64(len(raw)).tobytes() + raw)
         offset += 8 + len(raw)
-    ext = f"0 {nx} 0 {ny} 0 {nz}"
     text = ('<?xml version="1.0"?>\n<VTKFile type="ImageData" version="1.0" '
             'byte_order="LittleEndian" header_type="UInt64">\n'
-            f'<ImageData WholeExtent="{ext}" Origin="{origin[0]!r} {origin[1]!r} {origin[2]!r}" '
-            f'Spacing="{dx!r} {dx!r} {dx!r}">\n<Piece Extent="{ext}">\n'
+            f'<ImageData WholeExtent="{extent}" Origin="{origin[0]!r} {origin[1]!r} {origin[2]!r}" '
+            f'Spacing="{dx!r} {dx!r} {dx!r}">\n<Piece Extent="{extent}">\n'
             '<CellData Scalars="pressure" Vectors="velocity">\n' + "\n".join(header)
             + '\n</CellData>\n</Piece>\n</ImageData>\n<AppendedData encoding="raw">\n_')
-    with open(path, "wb") as fh:
-        fh.write(text.encode())
-        for b in blobs:
-            fh.write(b)
-        fh.write(b"\n</AppendedData>\n</VTKFile>\n")
+    return text.encode() + b"".join(blobs) + b"\n</AppendedData>\n</VTKFile>\n"
+
+
+def write_vti(ds, path) -> Path:
+    """Write ``ds`` (a Dataset from the lbm solver) to ``path`` (.vti), atomically."""
+    origin, dx, n = _grid(ds)
+    data = _image(ds, origin, dx, _extent((0, 0, 0), n))
+    return atomic_write(Path(path), lambda tmp: tmp.write_bytes(data))
+
+
+def _index(ds, origin, dx, n, pieces) -> bytes:
+    rows = [f'<PDataArray type="{_TYPES[arr.dtype]}" Name="{name}" NumberOfComponents="{nc}"/>'
+            for name, arr, nc in _arrays(ds.isel(z=slice(0, 0)))]
+    rows += [f'<Piece Extent="{ext}" Source="{src}"/>' for ext, src in pieces]
+    return ('<?xml version="1.0"?>\n<VTKFile type="PImageData" version="1.0" '
+            'byte_order="LittleEndian" header_type="UInt64">\n'
+            f'<PImageData WholeExtent="{_extent((0, 0, 0), n)}" GhostLevel="0" '
+            f'Origin="{origin[0]!r} {origin[1]!r} {origin[2]!r}" Spacing="{dx!r} {dx!r} {dx!r}">\n'
+            '<PCellData Scalars="pressure" Vectors="velocity">\n' + "\n".join(rows[:3])
+            + "\n</PCellData>\n" + "\n".join(rows[3:]) + "\n</PImageData>\n</VTKFile>\n").encode()
+
+
+def piece_bounds(ds, pieces=None):
+    """(axis, cell boundaries along it) of the pieces: an MPI result's slabs (its
+    ``mpi_piece_axis`` and ``mpi_piece_bounds`` attributes), else ``pieces`` (default 1)
+    slabs of nearly equal thickness along z."""
+    if pieces is None and "mpi_piece_bounds" in ds.attrs:
+        return str(ds.attrs["mpi_piece_axis"]), [int(b) for b in ds.attrs["mpi_piece_bounds"]]
+    n = int(ds.sizes["z"])
+    pieces = 1 if pieces is None else int(pieces)
+    if not 1 <= pieces <= n:
+        from porosim.errors import ParameterError
+        raise ParameterError(f"pieces={pieces!r} is invalid: must be 1 to {n} (the planes along z)")
+    return "z", [round(i * n / pieces) for i in range(pieces + 1)]
+
+
+def _distributed(ds):
+    """``MPI.COMM_WORLD`` when ``ds`` is the result of this MPI job's ranks, else None."""
+    ranks = int(ds.attrs.get("mpi_ranks", 1))
+    if ranks <= 1:
+        return None
+    comm = _comm.world()
+    return comm if comm is not None and comm.Get_size() == ranks else None
+
+
+def _agree(comm, error, timeout, what):
+    """Every rank's error message (None: success), the same list on every rank."""
+    if comm is None:
+        return [error]
+    return _comm.allgather(comm, error, timeout, what)
+
+
+def _raise_any(errors, path, left="no piece and no index were changed"):
+    bad = [(r, e) for r, e in enumerate(errors) if e]
+    if bad:
+        where = "; ".join(f"rank {r}: {e}" if len(errors) > 1 else e for r, e in bad[:4])
+        raise WriteError(f"writing the parallel VTK image {str(path)!r} failed ({where}); {left}")
+
+
+def write_pvti(ds, path, *, pieces=None, timeout=300.0) -> Path:
+    """Write ``ds`` (a Dataset from the lbm solver) as ``path`` (.pvti) and its pieces
+    ``<stem>/<stem>_<i>.vti``; return ``path``.
+
+    The pieces are the MPI ranks' slabs for a result of an MPI run (written by the ranks:
+    every rank must call this, with the same ``path``), else ``pieces`` slabs along z written
+    here.  ``timeout``: seconds a rank waits for the others."""
+    path = Path(path)
+    comm = _distributed(ds)
+    rank = comm.Get_rank() if comm is not None else None
+    axis, bounds = piece_bounds(ds, pieces)
+    ai = _XYZ.index(axis)
+    origin, dx, n = _grid(ds)
+    folder = path.parent / path.stem
+    mine = [i for i in range(len(bounds) - 1) if bounds[i + 1] > bounds[i]
+            and (rank is None or i == rank)]
+    staged, error = [], None
+    try:
+        if not path.parent.is_dir():
+            raise FileNotFoundError(f"folder {str(path.parent)!r} does not exist")
+        folder.mkdir(exist_ok=True)
+        for i in mine:
+            lo, hi = [0, 0, 0], list(n)
+            lo[ai], hi[ai] = bounds[i], bounds[i + 1]
+            part = ds.isel({axis: slice(bounds[i], bounds[i + 1])})
+            target = folder / f"{path.stem}_{i}.vti"
+            tmp = folder / f".{target.name}.{os.getpid()}.tmp"
+            staged.append((tmp, target))
+            tmp.write_bytes(_image(part, origin, dx, _extent(lo, hi)))
+    except Exception as exc:  # OSError, a full disk, a failed read of a lazy slab ...
+        error = f"{type(exc).__name__}: {exc}"
+    errors = _agree(comm, error, timeout, "the VTK pieces")
+    if any(errors):
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
+        _raise_any(errors, path)
+    error = None
+    try:
+        for tmp, target in staged:
+            os.replace(tmp, target)
+    except OSError as exc:
+        error = f"{type(exc).__name__}: {exc}"
+    errors = _agree(comm, error, timeout, "the VTK pieces' renames")
+    if any(errors):
+        for tmp, _ in staged:
+            tmp.unlink(missing_ok=True)
+        _raise_any(errors, path, "the index was not changed")
+    error = None
+    if rank in (None, 0):
+        index = []
+        for i in range(len(bounds) - 1):
+            if bounds[i + 1] > bounds[i]:
+                lo, hi = [0, 0, 0], list(n)
+                lo[ai], hi[ai] = bounds[i], bounds[i + 1]
+                index.append((_extent(lo, hi), f"{path.stem}/{path.stem}_{i}.vti"))
+        data = _index(ds, origin, dx, n, index)
+        try:
+            atomic_write(path, lambda tmp: tmp.write_bytes(data))
+        except Exception as exc:
+            error = f"{type(exc).__name__}: {exc}"
+    _raise_any(_agree(comm, error, timeout, "the VTK index"), path,
+               "the pieces are new, the index was not changed")
     return path

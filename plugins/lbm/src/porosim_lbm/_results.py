@@ -1,0 +1,135 @@
+"""The result of an MPI run: each rank's slab of the fields, gathered or left in pieces.
+
+Every rank turns its sample planes into SI fields (:mod:`porosim_lbm._fields`) from
+scalars that every rank computes identically (per-plane sums, all-gathered: one vector of
+a few numbers per plane).  Then either
+
+- ``gather``: rank 0 concatenates the slabs and every rank receives the Dataset (the whole
+  fields, 33 bytes per cell, in every process), or
+- ``pieces``: every rank writes its slab to ``<folder>/fields_<rank>.nc`` (atomically) and
+  every rank opens the pieces lazily (``xarray.open_mfdataset``, dask, one chunk per rank):
+  no process holds the whole fields; reading or writing the result (``porosim run``'s
+  result.nc on rank 0) streams them a slab at a time.
+
+A failure on any rank (an unwritable folder) is raised on every rank, naming the path.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from porosim.errors import WriteError
+from porosim.io import write_dataset
+
+from . import _comm, _fields
+
+BYTES_PER_CELL = 3 * 8 + 8 + 1  # velocity, pressure, solid
+
+
+def mode(solver, cells: int) -> str:
+    """``gather`` or ``pieces`` for a result of ``cells`` sample cells."""
+    if solver.fields != "auto":
+        return solver.fields
+    from .solver import GATHER_UP_TO
+    import importlib.util
+    big = cells * BYTES_PER_CELL > GATHER_UP_TO
+    return "pieces" if big and importlib.util.find_spec("dask") is not None else "gather"
+
+
+def _errors(comm, error, timeout, what):
+    return [(r, e) for r, e in enumerate(_comm.allgather(comm, error, timeout, what)) if e]
+
+
+def prepare_folder(comm, folder, timeout) -> Path:
+    """The pieces' folder, made by rank 0 (``folder``, or a new temporary one for None) and
+    checked writable by every rank before any work; else WriteError on every rank."""
+    made, error = None, None
+    if comm.Get_rank() == 0:
+        try:
+            if folder is None:
+                made = tempfile.mkdtemp(prefix="porosim-lbm-fields-")
+            else:
+                Path(folder).mkdir(exist_ok=True)
+                made = str(Path(folder).resolve())
+        except OSError as exc:
+            error = f"{type(exc).__name__}: {exc}"
+    made, error = _comm.bcast(comm, (made, error), timeout, "the fields folder")
+    if error is None:
+        probe = Path(made) / f".probe.{comm.Get_rank()}.{os.getpid()}"
+        try:
+            if not Path(made).is_dir():
+                raise FileNotFoundError(f"folder {made!r} is not visible from this rank's host; "
+                                        "give fields_folder on a file system every rank sees")
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as exc:
+            error = f"{type(exc).__name__}: {exc}"
+    bad = _errors(comm, error, timeout, "the fields folder check")
+    if bad:
+        where = "; ".join(f"rank {r}: {e}" for r, e in bad[:4])
+        raise WriteError(f"lbm: fields_folder={folder if folder is None else str(folder)!r}: the "
+                         f"pieces of the result cannot be written ({where}); give a writable "
+                         "folder (fields_folder=...) or fields='gather'")
+    return Path(made)
+
+
+def dataset(comm, solver, geo, slab, result, timeout, folder=None):
+    """The Dataset on every rank.  ``geo``: dict of the run's geometry (packing, dx, axis,
+    perm, order, drive, force, nu, mean_d, porosity, nb, n_sample, plane_cells, connected);
+    ``slab``: (rho, u, solid) of this rank's sample planes (internal frame) and the sample
+    plane of its first plane; ``folder``: the pieces' folder, None to gather."""
+    rank = comm.Get_rank()
+    rho, u, solid, z_first = slab
+    fluid = ~solid
+    k_lat = result["permeability"] if result else 0.0
+    n_sample, drive = geo["n_sample"], geo["drive"]
+    g_force = _fields.force_gradient(geo["force"], k_lat)
+    sums = _fields.plane_sums(rho, u, fluid, drive, g_force, z_first, n_sample)
+    sums = np.concatenate(_comm.allgather(comm, sums, timeout, "the result's plane sums"))
+    sc = solver._scale(sums, drive, geo["force"], k_lat, geo["nu"], geo["dx"],
+                       n_sample * geo["plane_cells"])
+    lo = np.asarray(geo["packing"].domain.bounds[0], dtype=float)
+    piece = None
+    if rho.shape[0]:
+        velocity, pressure = _fields.physical(rho, u, fluid, sc, drive, z_first, n_sample,
+                                              geo["perm"], geo["order"])
+        solid_phys = np.ascontiguousarray(solid.transpose(geo["perm"])).astype(np.int8)
+        piece = _fields.field_dataset(lo, geo["dx"], velocity, pressure, solid_phys,
+                                      geo["axis"], start=z_first)
+    args = (sc, geo["porosity"], drive, geo["nb"], result, geo["force"], geo["nu"],
+            geo["mean_d"], geo["connected"])
+    if folder is None:
+        _comm.barrier(comm, timeout, "the result fields")
+        gathered = comm.gather(piece, root=0)
+        ds = None
+        if rank == 0:
+            import xarray as xr
+            fields = xr.concat([g for g in gathered if g is not None], dim=geo["axis"])
+            ds = solver._assemble(geo["packing"], geo["dx"], fields, *args)
+        ds = _comm.bcast(comm, ds, timeout, "the result Dataset")
+        ds.attrs["mpi_fields"] = "gathered"
+        return ds
+    path, error = folder / f"fields_{rank}.nc", None
+    if piece is not None:
+        try:
+            write_dataset(piece, path)
+        except Exception as exc:  # WriteError, ParameterError (the folder went away) ...
+            error = str(exc)
+    piece = None  # the slab's arrays are in the file now
+    bad = _errors(comm, error, timeout, "the result's pieces")
+    if bad:
+        where = "; ".join(f"rank {r}: {e}" for r, e in bad[:4])
+        raise WriteError(f"lbm: writing the result's pieces in {str(folder)!r} failed ({where})")
+    ranks = [r for r, n in enumerate(_comm.allgather(comm, rho.shape[0], timeout,
+                                                     "the pieces' sizes")) if n]
+    import xarray as xr
+    fields = xr.open_mfdataset([folder / f"fields_{r}.nc" for r in ranks], combine="nested",
+                               concat_dim=geo["axis"], data_vars="minimal", coords="minimal",
+                               compat="override", engine="netcdf4", chunks={})
+    ds = solver._assemble(geo["packing"], geo["dx"], fields, *args)
+    ds.attrs.update({"mpi_fields": "pieces", "fields_folder": str(folder)})
+    return ds
