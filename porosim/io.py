@@ -1,5 +1,8 @@
 """Files: packings and results as netCDF4 (CF conventions), written atomically; ASE interop.
 
+For plugins (docs/plugins.md): :func:`atomic_write` (any file, through a temporary beside
+it) and :func:`write_dataset` (netCDF4).
+
 A packing file holds ``positions`` (sphere, xyz) and ``radii`` (sphere) in metres, one
 variable ``array_<name>`` per per-sphere array, and in its global attributes the domain and
 ``info`` as exact JSON, ``porosim_format = "packing"`` and ``porosim_format_version``.

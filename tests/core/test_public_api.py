@@ -14,7 +14,7 @@ REPO = Path(__file__).resolve().parents[2]
 WALKED = ("plugins", "docs", "tutorials")
 # what a plugin may import from the core (docs/plugins.md, "The public API")
 PLUGIN_API = {"porosim", "porosim.validate", "porosim.errors", "porosim.units", "porosim.testing",
-              "porosim.image", "porosim.analysis", "porosim.jit"}
+              "porosim.image", "porosim.analysis", "porosim.jit", "porosim.io"}
 
 _DOTTED = re.compile(r"(?<![\w.])porosim((?:\.[A-Za-z_]\w*)+)")
 _FENCE = re.compile(r"```(?:python|py)\n(.*?)```", re.S)

@@ -331,6 +331,7 @@ def run(solver, packing, progress, comm):
         rho, u = problem.fields(force if drive == "force" else 0.0)
         rate = result["steps"] * solid.size / result["wall_time"] / 1e6
         timing = (rate, problem.comm_time, result["wall_time"])
+        del problem  # the lattice (38 values per cell) is freed before the result is built
     else:
         if rank == 0:
             warnings.warn("lbm: the pore space has no connected path along "
