@@ -51,8 +51,11 @@ def cell_span(c, r):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _voxelise(centres, radii, shape, periodic, solid):
+def _voxelise(centres, radii, shape, periodic, axis, lo, solid):
+    """Solid cells of the window ``lo : lo + m`` along ``axis`` (0 = x, 1 = y, 2 = z; m the
+    extent of ``solid`` along it) of the grid ``shape``; the whole grid is axis 2, lo 0."""
     nz, ny, nx = shape[0], shape[1], shape[2]
+    m = solid.shape[2 - axis]
     for s in range(radii.size):
         cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
         r = radii[s]
@@ -62,11 +65,19 @@ def _voxelise(centres, radii, shape, periodic, solid):
             kw = wrap_index(k, nz, periodic[2])
             if kw < 0:
                 continue
+            if axis == 2:
+                kw -= lo
+                if kw < 0 or kw >= m:
+                    continue
             dz = k + 0.5 - cz
             for j in range(y0, y1 + 1):
                 jw = wrap_index(j, ny, periodic[1])
                 if jw < 0:
                     continue
+                if axis == 1:
+                    jw -= lo
+                    if jw < 0 or jw >= m:
+                        continue
                 dy = j + 0.5 - cy
                 rem = r2 - dy * dy - dz * dz
                 if rem <= 0.0:
@@ -80,6 +91,10 @@ def _voxelise(centres, radii, shape, periodic, solid):
                     iw = wrap_index(i, nx, periodic[0])
                     if iw < 0:
                         continue
+                    if axis == 0:
+                        iw -= lo
+                        if iw < 0 or iw >= m:
+                            continue
                     dx = i + 0.5 - cx
                     if dx * dx + dy * dy + dz * dz < r2:
                         solid[kw, jw, iw] = True
@@ -145,18 +160,34 @@ def _fractions(centres, radii, shape, periodic, samples, frac):
     return frac
 
 
-def voxelise(centres, radii, shape, periodic=(False, False, False)):
+def voxelise(centres, radii, shape, periodic=(False, False, False), *, window=None):
     """Solid mask ``[z, y, x]`` of ``shape`` for spheres given in lattice units.
 
     ``centres`` (N, 3) are (x, y, z) positions measured from the grid origin in cells,
     ``radii`` (N,) in cells, ``periodic`` per axis (x, y, z). A cell is solid when its
-    centre lies strictly inside a sphere.
+    centre lies strictly inside a sphere.  ``window=(axis, start, stop)`` (axis "x", "y" or
+    "z") gives only the cells ``start:stop`` along that axis - the same cells as the slice
+    of the whole mask (an MPI rank's slab).
     """
     centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 3)
     radii = np.ascontiguousarray(radii, dtype=np.float64).ravel()
-    solid = np.zeros(tuple(int(s) for s in shape), dtype=np.bool_)
+    shape = tuple(int(s) for s in shape)
+    axis, lo, hi = 2, 0, shape[0]
+    if window is not None:
+        try:
+            name, lo, hi = window
+        except (TypeError, ValueError):
+            raise ParameterError(f"window={window!r} is invalid: give (axis, start, stop), e.g. "
+                                 "('z', 0, 16)") from None
+        axis = AXES.index(check_choice("window axis", name, AXES))
+        n = shape[2 - axis]
+        lo = check_int("window start", lo, minimum=0, maximum=n)
+        hi = check_int("window stop", hi, minimum=lo, maximum=n)
+    out = list(shape)
+    out[2 - axis] = hi - lo
+    solid = np.zeros(tuple(out), dtype=np.bool_)
     return _voxelise(centres, radii, np.array(shape, dtype=np.int64),
-                     np.array(periodic, dtype=np.bool_), solid)
+                     np.array(periodic, dtype=np.bool_), axis, lo, solid)
 
 
 def solid_fractions(centres, radii, shape, periodic=(False, False, False), samples=4):

@@ -38,6 +38,32 @@ def test_voxelise_matches_its_numpy_twin(n, shape, periodic, data):
     assert np.array_equal(got, naive_voxelise(centres, radii, shape, periodic))
 
 
+@given(n=st.integers(0, 6), shape=st.tuples(*(st.integers(1, 12),) * 3),
+       periodic=st.tuples(*(st.booleans(),) * 3), axis=st.sampled_from("xyz"), data=st.data())
+def test_voxelise_windows_are_slices_of_the_whole(n, shape, periodic, axis, data):
+    # an MPI rank voxelises only its slab: window=(axis, a, b) is the whole mask's slice
+    nz, ny, nx = shape
+    centres = data.draw(arrays(np.float64, (n, 3), elements=st.floats(-0.2, 1.2))) * [nx, ny, nz]
+    radii = data.draw(arrays(np.float64, n, elements=st.floats(0.1, 5.0)))
+    whole = voxelise(centres, radii, shape, periodic)
+    m = shape[2 - "xyz".index(axis)]
+    a = data.draw(st.integers(0, m))
+    b = data.draw(st.integers(a, m))
+    cut = [slice(None)] * 3
+    cut[2 - "xyz".index(axis)] = slice(a, b)
+    got = voxelise(centres, radii, shape, periodic, window=(axis, a, b))
+    assert np.array_equal(got, whole[tuple(cut)])
+
+
+def test_voxelise_refuses_a_bad_window():
+    with pytest.raises(ParameterError, match="window axis='w' is invalid"):
+        voxelise([[1.0, 1, 1]], [1.0], (4, 4, 4), window=("w", 0, 2))
+    with pytest.raises(ParameterError, match="window stop=5 is invalid"):
+        voxelise([[1.0, 1, 1]], [1.0], (4, 4, 4), window=("z", 0, 5))
+    with pytest.raises(ParameterError, match="window=3 is invalid"):
+        voxelise([[1.0, 1, 1]], [1.0], (4, 4, 4), window=3)
+
+
 @given(r=st.floats(0.5, 6.0), c=arrays(np.float64, 3, elements=st.floats(5.0, 11.0)))
 def test_partial_volume_is_the_sphere_volume_and_brackets_the_binary_image(r, c):
     shape = (16, 16, 16)

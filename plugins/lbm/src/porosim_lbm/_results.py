@@ -7,9 +7,10 @@ a few numbers per plane).  Then either
 - ``gather``: rank 0 concatenates the slabs and every rank receives the Dataset (the whole
   fields, 33 bytes per cell, in every process), or
 - ``pieces``: every rank writes its slab to ``<folder>/fields_<rank>.nc`` (atomically) and
-  every rank opens the pieces lazily (``xarray.open_mfdataset``, dask, one chunk per rank):
-  no process holds the whole fields; reading or writing the result (``porosim run``'s
-  result.nc on rank 0) streams them a slab at a time.
+  every rank opens the pieces lazily (``xarray.open_mfdataset``, dask: chunks of at most a
+  rank's slab and ``CHUNK_BYTES`` of velocity): no process holds the whole fields; reading
+  or writing the result (``porosim run``'s result.nc on rank 0) streams them a few chunks
+  (one per dask thread) at a time.
 
 A failure on any rank (an unwritable folder) is raised on every rank, naming the path.
 """
@@ -28,6 +29,9 @@ from porosim.io import write_dataset
 from . import _comm, _fields
 
 BYTES_PER_CELL = 3 * 8 + 8 + 1  # velocity, pressure, solid
+#: largest chunk of the lazy velocity (bytes): dask reads or writes a few chunks at once (one
+#: per thread), so this, not a rank's slab, bounds the memory of streaming the result
+CHUNK_BYTES = 64 * 2 ** 20
 
 
 def mode(solver, cells: int) -> str:
@@ -127,9 +131,10 @@ def dataset(comm, solver, geo, slab, result, timeout, folder=None):
     ranks = [r for r, n in enumerate(_comm.allgather(comm, rho.shape[0], timeout,
                                                      "the pieces' sizes")) if n]
     import xarray as xr
+    planes = max(1, CHUNK_BYTES // (3 * 8 * geo["plane_cells"]))
     fields = xr.open_mfdataset([folder / f"fields_{r}.nc" for r in ranks], combine="nested",
                                concat_dim=geo["axis"], data_vars="minimal", coords="minimal",
-                               compat="override", engine="netcdf4", chunks={})
+                               compat="override", engine="netcdf4", chunks={geo["axis"]: planes})
     ds = solver._assemble(geo["packing"], geo["dx"], fields, *args)
     ds.attrs.update({"mpi_fields": "pieces", "fields_folder": str(folder)})
     return ds

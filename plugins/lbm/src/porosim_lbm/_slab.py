@@ -20,125 +20,15 @@ the convergence monitor are added in another order (per rank, then over ranks).
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
-
-from porosim.image import cell_span, wrap_index
 
 from . import _comm, _kernels
 from ._driver import FlowProblem, _plane_drho
 from .lattice import C
+from .voxel import link_fractions
 
 UP, DOWN = 11, 12  # message tags: populations going to the rank above / below
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _voxelise_slab(centres, radii, shape, periodic, axis, lo, solid):
-    """:func:`porosim.image.voxelise` restricted to cells ``lo:lo + m`` along physical
-    ``axis`` (0 = x): the same arithmetic per cell, written to ``solid`` (``[z, y, x]`` with
-    ``m`` cells along that axis)."""
-    nz, ny, nx = shape[0], shape[1], shape[2]
-    m = solid.shape[2 - axis]
-    for s in range(radii.size):
-        cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
-        r = radii[s]
-        r2 = r * r
-        (x0, x1), (y0, y1), (z0, z1) = cell_span(cx, r), cell_span(cy, r), cell_span(cz, r)
-        for k in range(z0, z1 + 1):
-            kw = wrap_index(k, nz, periodic[2])
-            if kw < 0:
-                continue
-            if axis == 2:
-                kw -= lo
-                if kw < 0 or kw >= m:
-                    continue
-            dz = k + 0.5 - cz
-            for j in range(y0, y1 + 1):
-                jw = wrap_index(j, ny, periodic[1])
-                if jw < 0:
-                    continue
-                if axis == 1:
-                    jw -= lo
-                    if jw < 0 or jw >= m:
-                        continue
-                dy = j + 0.5 - cy
-                rem = r2 - dy * dy - dz * dz
-                if rem <= 0.0:
-                    continue
-                h = math.sqrt(rem)
-                a0 = max(x0, math.floor(cx - h - 0.5) - 1)
-                a1 = min(x1, math.ceil(cx + h - 0.5) + 1)
-                for i in range(a0, a1 + 1):
-                    iw = wrap_index(i, nx, periodic[0])
-                    if iw < 0:
-                        continue
-                    if axis == 0:
-                        iw -= lo
-                        if iw < 0 or iw >= m:
-                            continue
-                    dx = i + 0.5 - cx
-                    if dx * dx + dy * dy + dz * dz < r2:
-                        solid[kw, jw, iw] = True
-    return solid
-
-
-@numba.njit(cache=True, error_model="numpy")
-def _link_fractions_slab(centres, radii, nzg, z0, periodic, fluid, keys, npad, sy, sz, cvec, qw):
-    """:func:`porosim_lbm.voxel._link_fractions` for the slab ``z0:z0 + nzl`` of a lattice of
-    ``nzg`` planes: global coordinates and wrap, fluid cells looked up in the slab."""
-    nzl, ny, nx = fluid.shape
-    for s in range(radii.size):
-        cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
-        r = radii[s]
-        r2 = r * r
-        (x0, x1), (y0, y1), (zz0, zz1) = cell_span(cx, r), cell_span(cy, r), cell_span(cz, r)
-        for k in range(zz0, zz1 + 1):
-            for j in range(y0, y1 + 1):
-                for i in range(x0, x1 + 1):
-                    dx = i + 0.5 - cx
-                    dy = j + 0.5 - cy
-                    dz = k + 0.5 - cz
-                    if dx * dx + dy * dy + dz * dz >= r2:
-                        continue
-                    for q in range(1, 19):
-                        a = i + cvec[q, 0]
-                        b = j + cvec[q, 1]
-                        c = k + cvec[q, 2]
-                        aw = wrap_index(a, nx, periodic[0])
-                        bw = wrap_index(b, ny, periodic[1])
-                        cw = wrap_index(c, nzg, periodic[2])
-                        if aw < 0 or bw < 0 or cw < 0:
-                            continue
-                        cw -= z0
-                        if cw < 0 or cw >= nzl:
-                            continue
-                        if not fluid[cw, bw, aw]:
-                            continue
-                        px = a + 0.5 - cx
-                        py = b + 0.5 - cy
-                        pz = c + 0.5 - cz
-                        ddx = -cvec[q, 0]
-                        ddy = -cvec[q, 1]
-                        ddz = -cvec[q, 2]
-                        aa = ddx * ddx + ddy * ddy + ddz * ddz
-                        bb = px * ddx + py * ddy + pz * ddz
-                        cc = px * px + py * py + pz * pz - r2
-                        disc = bb * bb - aa * cc
-                        if disc < 0.0:
-                            disc = 0.0
-                        t = (-bb - math.sqrt(disc)) / aa
-                        if t < 0.0:
-                            t = 0.0
-                        if t > 1.0:
-                            t = 1.0
-                        npadded = (cw + 1) * sz + (bw + 1) * sy + aw + 1
-                        key = q * npad + npadded - (cvec[q, 0] + cvec[q, 1] * sy + cvec[q, 2] * sz)
-                        m = np.searchsorted(keys, key)
-                        if m < keys.size and keys[m] == key and t < qw[m]:
-                            qw[m] = t
-    return qw
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -250,13 +140,8 @@ class SlabProblem(FlowProblem):
         sz = (ny + 2) * sy
         per = np.array([self.periodic[0], self.periodic[1],
                         self.drive == "force" and self.periodic[2]], dtype=np.bool_)
-        qw = np.full(keys.size, 2.0)
-        qw = _link_fractions_slab(np.ascontiguousarray(spheres[0], dtype=np.float64).reshape(-1, 3),
-                                  np.ascontiguousarray(spheres[1], dtype=np.float64).ravel(),
-                                  self.nz_global, self.z0, per, self.fluid, keys, self.np_, sy, sz,
-                                  C, qw)
-        qw[qw > 1.0] = 0.5
-        return qw
+        return link_fractions(spheres[0], spheres[1], self.fluid, per, keys, self.np_,
+                              z0=self.z0, nz=self.nz_global)
 
     def _split(self):
         """Links and row runs of the inner planes (no ghost read) and of the edge planes."""

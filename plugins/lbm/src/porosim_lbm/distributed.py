@@ -36,10 +36,11 @@ from scipy import ndimage
 
 import porosim
 from porosim.errors import ParameterError, PorosimError
+from porosim.image import voxelise
 
 from . import _comm, _results, decomposition
 from ._driver import Diverged, solve
-from ._slab import SlabProblem, _voxelise_slab, near_slab
+from ._slab import SlabProblem, near_slab
 from .connectivity import _STRUCT
 from .lattice import CS2, MAGIC, viscosity
 from .reference import kozeny_carman
@@ -66,9 +67,7 @@ def slab_solid(packing, dx, shape, centres, radii, periodic, axis, nb, z0, z1):
     solid = np.zeros(local_shape, dtype=np.bool_)
     if m:
         keep = near_slab(centres[:, ax], radii, s0, s1, n_axis, periodic[ax], margin=0)
-        _voxelise_slab(np.ascontiguousarray(centres[keep]), np.ascontiguousarray(radii[keep]),
-                       np.array(shape, dtype=np.int64), np.array(periodic, dtype=np.bool_),
-                       ax, s0, solid)
+        solid = voxelise(centres[keep], radii[keep], shape, periodic, window=(axis, s0, s1))
         domain = packing.domain
         if not isinstance(domain, porosim.Box):  # curved domains: outside counts as solid
             lo = np.asarray(domain.bounds[0], dtype=float)

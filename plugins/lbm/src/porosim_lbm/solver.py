@@ -184,8 +184,8 @@ class LBMSolver(porosim.Solver):
         Where an MPI run's result fields (velocity, pressure, solid) live.  ``gather``: rank
         0 gathers them and every rank returns them in memory.  ``pieces``: every rank writes
         its slab to ``fields_folder/fields_<rank>.nc`` and every rank returns a Dataset that
-        reads them lazily (dask, one chunk per rank), so no process ever holds the whole
-        fields.  ``auto``: ``pieces`` when the fields would exceed ``GATHER_UP_TO`` bytes
+        reads them lazily (dask, chunks of at most a slab and 64 MiB), so no process holds
+        the whole fields.  ``auto``: ``pieces`` when the fields would exceed ``GATHER_UP_TO`` bytes
         (1 GiB, about 320^3 cells), else ``gather``.  One process: always in memory.
     fields_folder : str or None
         Folder for the pieces (created; its parent must exist).  None: a new temporary folder

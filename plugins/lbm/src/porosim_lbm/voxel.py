@@ -20,18 +20,19 @@ from .lattice import C
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _link_fractions(centres, radii, shape, periodic, fluid, keys, npad, sy, sz, cvec, qw):
+def _link_fractions(centres, radii, nzg, z0, periodic, fluid, keys, npad, sy, sz, cvec, qw):
     """For each link key (q * npad + padded index of the solid cell pulled from) found in
     the sorted ``keys``, the fraction of the link from the fluid cell to the first sphere
     surface it crosses; ``qw`` must come in filled with a value > 1 (then left for links
-    that no sphere cuts, such as walls)."""
-    nz, ny, nx = shape[0], shape[1], shape[2]
+    that no sphere cuts, such as walls).  ``fluid`` holds the planes ``z0 : z0 + nzl`` of a
+    lattice of ``nzg`` planes (an MPI slab; the whole lattice: z0 = 0, nzg = nzl)."""
+    nzl, ny, nx = fluid.shape
     for s in range(radii.size):
         cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
         r = radii[s]
         r2 = r * r
-        (x0, x1), (y0, y1), (z0, z1) = cell_span(cx, r), cell_span(cy, r), cell_span(cz, r)
-        for k in range(z0, z1 + 1):
+        (x0, x1), (y0, y1), (zz0, zz1) = cell_span(cx, r), cell_span(cy, r), cell_span(cz, r)
+        for k in range(zz0, zz1 + 1):
             for j in range(y0, y1 + 1):
                 for i in range(x0, x1 + 1):
                     dx = i + 0.5 - cx
@@ -46,8 +47,11 @@ def _link_fractions(centres, radii, shape, periodic, fluid, keys, npad, sy, sz, 
                         c = k + cvec[q, 2]
                         aw = wrap_index(a, nx, periodic[0])
                         bw = wrap_index(b, ny, periodic[1])
-                        cw = wrap_index(c, nz, periodic[2])
+                        cw = wrap_index(c, nzg, periodic[2])
                         if aw < 0 or bw < 0 or cw < 0:
+                            continue
+                        cw -= z0
+                        if cw < 0 or cw >= nzl:
                             continue
                         if not fluid[cw, bw, aw]:
                             continue
@@ -77,16 +81,17 @@ def _link_fractions(centres, radii, shape, periodic, fluid, keys, npad, sy, sz, 
     return qw
 
 
-def link_fractions(centres, radii, fluid, periodic, keys, npad):
+def link_fractions(centres, radii, fluid, periodic, keys, npad, *, z0=0, nz=None):
     """Wall fractions for the sorted link ``keys`` (see :func:`_link_fractions`); links no
-    sphere cuts (walls at domain faces) get 1/2, the half-way position."""
-    nz, ny, nx = fluid.shape
+    sphere cuts (walls at domain faces) get 1/2, the half-way position.  ``fluid`` is the
+    planes ``z0:`` of a lattice of ``nz`` planes (None: all of them)."""
+    nzl, ny, nx = fluid.shape
     sy = nx + 2
     sz = (ny + 2) * sy
     qw = np.full(keys.size, 2.0)
     qw = _link_fractions(np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 3),
                          np.ascontiguousarray(radii, dtype=np.float64).ravel(),
-                         np.array(fluid.shape, dtype=np.int64),
+                         nzl if nz is None else int(nz), int(z0),
                          np.array(periodic, dtype=np.bool_), fluid, keys, npad, sy, sz, C, qw)
     qw[qw > 1.0] = 0.5
     return qw
