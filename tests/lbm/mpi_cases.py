@@ -30,7 +30,10 @@ CASES = {
     "force-walls-xy": ("walls", {"boundary": "cli"}),
     "pressure-sealed": ("sealed", {"boundary": "cli"}),
 }
-THREE_RANKS = {"force-thin-slab": ("force", {"boundary": "cli", "decomposition": [9, 1, 6]})}
+THREE_RANKS = {"force-thin-slab": ("force", {"boundary": "cli", "decomposition": [9, 1, 6]}),
+               # ranks 0 and 2 hold only the pressure drive's buffer planes (2 each)
+               "pressure-buffer-slabs": ("pressure", {"boundary": "cli", "buffer": 2,
+                                                      "decomposition": [2, 16, 2]})}
 
 
 def packing(drive):

@@ -90,6 +90,14 @@ def test_one_plane_slab_among_three_ranks(mpi_results):
 
 
 @needs_mpi
+def test_slabs_of_buffer_planes_only(mpi_results):
+    out, _ = mpi_results
+    par = _compare("pressure-buffer-slabs", out)
+    assert list(par.attrs["mpi_decomposition"]) == [2, 16, 2]
+    assert list(par.attrs["mpi_piece_bounds"]) == [0, 0, 16, 16]
+
+
+@needs_mpi
 def test_decomposition_and_rank_lines_printed(mpi_results):
     _, err = mpi_results
     assert "lbm decomposition: 2 slabs along the flow axis" in err

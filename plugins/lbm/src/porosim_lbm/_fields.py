@@ -62,6 +62,8 @@ def plane_sums(rho, u, fluid, drive, g_force, z_first, n_sample):
     sample plane of the slab's first plane, ``n_sample``: planes of the whole sample;
     ``g_force``: :func:`force_gradient` (read in the force drive only)."""
     m = rho.shape[0]
+    if m == 0:  # a rank whose planes are all pressure buffers
+        return np.zeros((0, len(_COLUMNS)))
     flat = fluid.reshape(m, -1)
 
     def s(a, mask=None):
@@ -76,7 +78,7 @@ def plane_sums(rho, u, fluid, drive, g_force, z_first, n_sample):
     out[:, 3] = s(u[2], flat)
     out[:, 4] = s(np.abs(u[2]), flat)
     out[:, 5] = s(speed, flat)
-    out[:, 6] = speed.reshape(m, -1).max(axis=1) if speed.size else 0.0
+    out[:, 6] = speed.reshape(m, -1).max(axis=1)
     return out
 
 

@@ -36,16 +36,10 @@ from . import _comm
 _TYPES = {np.dtype("float64"): "Float64", np.dtype("float32"): "Float32",
           np.dtype("int8"): "Int8"}
 _XYZ = ("x", "y", "z")
-
-
-def _arrays(ds):
-    """(name, array in VTK order - x fastest, components last -, components)."""
-    return [
-        ("pressure", np.ascontiguousarray(ds["pressure"].values, dtype=np.float64), 1),
-        ("velocity", np.ascontiguousarray(np.moveaxis(ds["velocity"].values, 0, -1),
-                                          dtype=np.float64), 3),
-        ("solid", np.ascontiguousarray(ds["solid"].values, dtype=np.int8), 1),
-    ]
+#: (name, VTK type, components) of the cell data, in file order
+_ARRAYS = (("pressure", np.dtype("float64"), 1), ("velocity", np.dtype("float64"), 3),
+           ("solid", np.dtype("int8"), 1))
+_BLOCK = 2 ** 22  # cells per block written (32 MB of velocity)
 
 
 def _grid(ds):
@@ -60,34 +54,52 @@ def _extent(lo, hi):
     return " ".join(f"{a} {b}" for a, b in zip(lo, hi))
 
 
-def _image(ds, origin, dx, extent) -> bytes:
-    """One ``ImageData`` file (raw appended data) of ``ds``, covering point ``extent``."""
-    header, blobs, offset = [], [], 0
-    for name, arr, ncomp in _arrays(ds):
-        header.append(f'<DataArray type="{_TYPES[arr.dtype]}" Name="{name}" '
+def _write_image(fh, ds, origin, dx, extent):
+    """Write one ``ImageData`` file (raw appended data) of ``ds``, covering point ``extent``,
+    to the open binary file ``fh``: one variable in memory at a time, the velocity's
+    components-last copy a block of planes at a time."""
+    nz, ny, nx = ds["pressure"].shape
+    cells = nz * ny * nx
+    header, offset = [], 0
+    for name, dtype, ncomp in _ARRAYS:
+        header.append(f'<DataArray type="{_TYPES[dtype]}" Name="{name}" '
                       f'NumberOfComponents="{ncomp}" format="appended" offset="{offset}"/>')
-        raw = arr.tobytes()
-        blobs.append(np.uint64(len(raw)).tobytes() + raw)
-        offset += 8 + len(raw)
-    text = ('<?xml version="1.0"?>\n<VTKFile type="ImageData" version="1.0" '
-            'byte_order="LittleEndian" header_type="UInt64">\n'
-            f'<ImageData WholeExtent="{extent}" Origin="{origin[0]!r} {origin[1]!r} {origin[2]!r}" '
-            f'Spacing="{dx!r} {dx!r} {dx!r}">\n<Piece Extent="{extent}">\n'
-            '<CellData Scalars="pressure" Vectors="velocity">\n' + "\n".join(header)
-            + '\n</CellData>\n</Piece>\n</ImageData>\n<AppendedData encoding="raw">\n_')
-    return text.encode() + b"".join(blobs) + b"\n</AppendedData>\n</VTKFile>\n"
+        offset += 8 + cells * ncomp * dtype.itemsize
+    fh.write(('<?xml version="1.0"?>\n<VTKFile type="ImageData" version="1.0" '
+              'byte_order="LittleEndian" header_type="UInt64">\n'
+              f'<ImageData WholeExtent="{extent}" Origin="{origin[0]!r} {origin[1]!r} '
+              f'{origin[2]!r}" Spacing="{dx!r} {dx!r} {dx!r}">\n<Piece Extent="{extent}">\n'
+              '<CellData Scalars="pressure" Vectors="velocity">\n' + "\n".join(header)
+              + '\n</CellData>\n</Piece>\n</ImageData>\n<AppendedData encoding="raw">\n_'
+              ).encode())
+    step = max(1, _BLOCK // max(1, ny * nx))
+    for name, dtype, ncomp in _ARRAYS:
+        fh.write(np.uint64(cells * ncomp * dtype.itemsize).tobytes())
+        values = np.asarray(ds[name].values)  # x fastest ([z, y, x], C order)
+        for k in range(0, nz, step):
+            part = values[:, k:k + step] if ncomp == 3 else values[k:k + step]
+            if ncomp == 3:  # components last
+                part = np.moveaxis(part, 0, -1)
+            fh.write(np.ascontiguousarray(part, dtype=dtype).data)
+        del values
+    fh.write(b"\n</AppendedData>\n</VTKFile>\n")
+
+
+def _write_file(path, ds, origin, dx, extent):
+    with open(path, "wb") as fh:
+        _write_image(fh, ds, origin, dx, extent)
 
 
 def write_vti(ds, path) -> Path:
     """Write ``ds`` (a Dataset from the lbm solver) to ``path`` (.vti), atomically."""
     origin, dx, n = _grid(ds)
-    data = _image(ds, origin, dx, _extent((0, 0, 0), n))
-    return atomic_write(Path(path), lambda tmp: tmp.write_bytes(data))
+    return atomic_write(Path(path), lambda tmp: _write_file(tmp, ds, origin, dx,
+                                                            _extent((0, 0, 0), n)))
 
 
-def _index(ds, origin, dx, n, pieces) -> bytes:
-    rows = [f'<PDataArray type="{_TYPES[arr.dtype]}" Name="{name}" NumberOfComponents="{nc}"/>'
-            for name, arr, nc in _arrays(ds.isel(z=slice(0, 0)))]
+def _index(origin, dx, n, pieces) -> bytes:
+    rows = [f'<PDataArray type="{_TYPES[dtype]}" Name="{name}" NumberOfComponents="{nc}"/>'
+            for name, dtype, nc in _ARRAYS]
     rows += [f'<Piece Extent="{ext}" Source="{src}"/>' for ext, src in pieces]
     return ('<?xml version="1.0"?>\n<VTKFile type="PImageData" version="1.0" '
             'byte_order="LittleEndian" header_type="UInt64">\n'
@@ -162,7 +174,7 @@ def write_pvti(ds, path, *, pieces=None, timeout=300.0) -> Path:
             target = folder / f"{path.stem}_{i}.vti"
             tmp = folder / f".{target.name}.{os.getpid()}.tmp"
             staged.append((tmp, target))
-            tmp.write_bytes(_image(part, origin, dx, _extent(lo, hi)))
+            _write_file(tmp, part, origin, dx, _extent(lo, hi))
     except Exception as exc:  # OSError, a full disk, a failed read of a lazy slab ...
         error = f"{type(exc).__name__}: {exc}"
     errors = _agree(comm, error, timeout, "the VTK pieces")
@@ -189,7 +201,7 @@ def write_pvti(ds, path, *, pieces=None, timeout=300.0) -> Path:
                 lo, hi = [0, 0, 0], list(n)
                 lo[ai], hi[ai] = bounds[i], bounds[i + 1]
                 index.append((_extent(lo, hi), f"{path.stem}/{path.stem}_{i}.vti"))
-        data = _index(ds, origin, dx, n, index)
+        data = _index(origin, dx, n, index)
         try:
             atomic_write(path, lambda tmp: tmp.write_bytes(data))
         except Exception as exc:
