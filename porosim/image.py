@@ -55,7 +55,10 @@ def _voxelise(centres, radii, shape, periodic, axis, lo, solid):
     """Solid cells of the window ``lo : lo + m`` along ``axis`` (0 = x, 1 = y, 2 = z; m the
     extent of ``solid`` along it) of the grid ``shape``; the whole grid is axis 2, lo 0."""
     nz, ny, nx = shape[0], shape[1], shape[2]
-    m = solid.shape[2 - axis]
+    # per axis: the window's first cell and its width (the whole axis but along ``axis``);
+    # a wrapped index outside the grid is -1, so one test per index drops both
+    ox, oy, oz = (lo if axis == 0 else 0), (lo if axis == 1 else 0), (lo if axis == 2 else 0)
+    mz, my, mx = solid.shape[0], solid.shape[1], solid.shape[2]
     for s in range(radii.size):
         cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
         r = radii[s]
@@ -65,19 +68,17 @@ def _voxelise(centres, radii, shape, periodic, axis, lo, solid):
             kw = wrap_index(k, nz, periodic[2])
             if kw < 0:
                 continue
-            if axis == 2:
-                kw -= lo
-                if kw < 0 or kw >= m:
-                    continue
+            kw -= oz
+            if kw < 0 or kw >= mz:
+                continue
             dz = k + 0.5 - cz
             for j in range(y0, y1 + 1):
                 jw = wrap_index(j, ny, periodic[1])
                 if jw < 0:
                     continue
-                if axis == 1:
-                    jw -= lo
-                    if jw < 0 or jw >= m:
-                        continue
+                jw -= oy
+                if jw < 0 or jw >= my:
+                    continue
                 dy = j + 0.5 - cy
                 rem = r2 - dy * dy - dz * dz
                 if rem <= 0.0:
@@ -91,10 +92,9 @@ def _voxelise(centres, radii, shape, periodic, axis, lo, solid):
                     iw = wrap_index(i, nx, periodic[0])
                     if iw < 0:
                         continue
-                    if axis == 0:
-                        iw -= lo
-                        if iw < 0 or iw >= m:
-                            continue
+                    iw -= ox
+                    if iw < 0 or iw >= mx:
+                        continue
                     dx = i + 0.5 - cx
                     if dx * dx + dy * dy + dz * dz < r2:
                         solid[kw, jw, iw] = True

@@ -160,21 +160,25 @@ def write_pvti(ds, path, *, pieces=None, timeout=300.0) -> Path:
     ai = _XYZ.index(axis)
     origin, dx, n = _grid(ds)
     folder = path.parent / path.stem
-    mine = [i for i in range(len(bounds) - 1) if bounds[i + 1] > bounds[i]
-            and (rank is None or i == rank)]
+    filled = [i for i in range(len(bounds) - 1) if bounds[i + 1] > bounds[i]]
+    mine = [i for i in filled if rank is None or i == rank]
+
+    def extent(i):  # point extent of piece i: it shares its cut planes with its neighbours
+        lo, hi = [0, 0, 0], list(n)
+        lo[ai], hi[ai] = bounds[i], bounds[i + 1]
+        return _extent(lo, hi)
+
     staged, error = [], None
     try:
         if not path.parent.is_dir():
             raise FileNotFoundError(f"folder {str(path.parent)!r} does not exist")
         folder.mkdir(exist_ok=True)
         for i in mine:
-            lo, hi = [0, 0, 0], list(n)
-            lo[ai], hi[ai] = bounds[i], bounds[i + 1]
             part = ds.isel({axis: slice(bounds[i], bounds[i + 1])})
             target = folder / f"{path.stem}_{i}.vti"
             tmp = folder / f".{target.name}.{os.getpid()}.tmp"
             staged.append((tmp, target))
-            _write_file(tmp, part, origin, dx, _extent(lo, hi))
+            _write_file(tmp, part, origin, dx, extent(i))
     except Exception as exc:  # OSError, a full disk, a failed read of a lazy slab ...
         error = f"{type(exc).__name__}: {exc}"
     errors = _agree(comm, error, timeout, "the VTK pieces")
@@ -195,12 +199,7 @@ def write_pvti(ds, path, *, pieces=None, timeout=300.0) -> Path:
         _raise_any(errors, path, "the index was not changed")
     error = None
     if rank in (None, 0):
-        index = []
-        for i in range(len(bounds) - 1):
-            if bounds[i + 1] > bounds[i]:
-                lo, hi = [0, 0, 0], list(n)
-                lo[ai], hi[ai] = bounds[i], bounds[i + 1]
-                index.append((_extent(lo, hi), f"{path.stem}/{path.stem}_{i}.vti"))
+        index = [(extent(i), f"{path.stem}/{path.stem}_{i}.vti") for i in filled]
         data = _index(origin, dx, n, index)
         try:
             atomic_write(path, lambda tmp: tmp.write_bytes(data))
