@@ -56,7 +56,8 @@ def _voxelise(centres, radii, shape, periodic, axis, lo, solid):
     extent of ``solid`` along it) of the grid ``shape``; the whole grid is axis 2, lo 0."""
     nz, ny, nx = shape[0], shape[1], shape[2]
     # per axis: the window's first cell and its width (the whole axis but along ``axis``);
-    # a wrapped index outside the grid is -1, so one test per index drops both
+    # a wrapped index outside the grid is -1, so one test per index drops both (along x
+    # only for a window along x: the innermost loop of the whole image stays as it was)
     ox, oy, oz = (lo if axis == 0 else 0), (lo if axis == 1 else 0), (lo if axis == 2 else 0)
     mz, my, mx = solid.shape[0], solid.shape[1], solid.shape[2]
     for s in range(radii.size):
@@ -88,12 +89,18 @@ def _voxelise(centres, radii, shape, periodic, axis, lo, solid):
                 h = math.sqrt(rem)
                 a0 = max(x0, math.floor(cx - h - 0.5) - 1)
                 a1 = min(x1, math.ceil(cx + h - 0.5) + 1)
-                for i in range(a0, a1 + 1):
+                if axis == 0:  # a window along x: the row's cells are checked
+                    for i in range(a0, a1 + 1):
+                        iw = wrap_index(i, nx, periodic[0]) - ox
+                        if iw < 0 or iw >= mx:
+                            continue
+                        dx = i + 0.5 - cx
+                        if dx * dx + dy * dy + dz * dz < r2:
+                            solid[kw, jw, iw] = True
+                    continue
+                for i in range(a0, a1 + 1):  # the whole row (the loop of the whole image)
                     iw = wrap_index(i, nx, periodic[0])
                     if iw < 0:
-                        continue
-                    iw -= ox
-                    if iw < 0 or iw >= mx:
                         continue
                     dx = i + 0.5 - cx
                     if dx * dx + dy * dy + dz * dz < r2:
