@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 import warnings
 from pathlib import Path
@@ -64,6 +65,10 @@ LBM = dict(axis="z", drive="pressure", tolerance=1e-4, viscosity=0.9982e-3, flui
 #: at 128^3 (1850 at 48^3 times (128/48)^2), so 2.5 here (measured at 48^3 on the
 #: exponential bed: 1850 -> 900 steps, k -0.8 %; tau 4: 500 steps, k -1.2 %)
 TAU_DENSE, TAU_DILUTE = 0.6, 2.5
+#: Figure 10's second series: the periodic packing itself (so the flow axis is periodic and
+#: the body force may drive it) on the pore list, which stores fluid cells only and has the
+#: force drive only - what lets 512^3 fit the machine
+PERIODIC = dict(drive="force", kernel="pores")
 
 
 def box():
@@ -114,13 +119,16 @@ def save(key, row):
     write_atomic(STORE, json.dumps(store, indent=1, sort_keys=True) + "\n")
 
 
-def flow(p, n, max_steps, tau, precision="float64", tolerance=None):
+def flow(p, n, max_steps, tau, precision="float64", tolerance=None, setup=None,
+         progress=False):
+    """One LBM run; ``setup`` overrides :data:`LBM` (e.g. :data:`PERIODIC`)."""
+    load_before = os.getloadavg()
     t, c = time.perf_counter(), time.process_time()
-    opts = dict(LBM, tolerance=tolerance or LBM["tolerance"])
+    opts = dict(LBM, **(setup or {}), tolerance=tolerance or LBM["tolerance"])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         ds = porosim.solver("lbm", resolution=n, max_steps=max_steps, tau=tau,
-                            precision=precision, **opts).run(p)
+                            precision=precision, **opts).run(p, progress=progress)
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     row = {"resolution": n, "cells_per_diameter": cells_per_diameter(n),
            "permeability": float(ds["permeability"]), "porosity_voxels": float(ds["porosity"]),
@@ -130,10 +138,23 @@ def flow(p, n, max_steps, tau, precision="float64", tolerance=None):
            "mlups": float(ds.attrs["mlups"]), "lbm_wall_time": float(ds.attrs["lbm_wall_time"]),
            "wall_time": wall, "cpu_time": cpu, "tau": tau, "precision": precision,
            "tolerance": opts["tolerance"],
-           "threads": LBM["threads"], "cells": lattice_cells(ds),
+           "threads": opts["threads"], "cells": lattice_cells(ds),
+           "drive": ds.attrs["drive"], "method": ds.attrs["method"],
+           "warm_start": bool(opts.get("warm_start", False)),
+           "warm_start_resolution": int(ds.attrs["warm_start_resolution"]),
+           "warm_start_steps": int(ds.attrs["warm_start_steps"]),
+           "warm_start_wall_time": float(ds.attrs["warm_start_wall_time"]),
+           "peak_rss_gib": peak_rss_gib(), "result_gib": ds.nbytes / 2 ** 30,
+           "load_before": list(load_before), "load_after": list(os.getloadavg()),
            "history_k": [float(k) for k in ds["permeability_history"].values],
            "warnings": [str(w.message) for w in caught]}
     return row
+
+
+def peak_rss_gib():
+    """Peak resident memory of this process so far (GiB; ``ru_maxrss``, KiB on Linux)."""
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
 
 
 def lattice_cells(ds):
@@ -155,13 +176,14 @@ def dense_bed(fraction, seed=0):
 
 
 def point(key, p, pack_time, n, max_steps, tau=TAU_DENSE, precision="float64", tolerance=None,
-          **extra):
-    row = {**bed_row(p, pack_time), **flow(p, n, max_steps, tau, precision, tolerance), **extra}
+          setup=None, progress=False, **extra):
+    row = {**bed_row(p, pack_time),
+           **flow(p, n, max_steps, tau, precision, tolerance, setup, progress), **extra}
     save(key, row)
     print(f"{key}: {row['spheres']} spheres, fraction {row['volume_fraction']:.4f}, "
           f"k = {row['permeability']:.4e} m2 (KC {row['kozeny_carman']:.4e}), "
           f"{row['steps']} steps, {row['mlups']:.1f} MLUPS, {row['wall_time']:.1f} s wall, "
-          f"{row['cpu_time']:.1f} s CPU, "
+          f"{row['cpu_time']:.1f} s CPU, peak {row['peak_rss_gib']:.2f} GiB, "
           f"converged {row['converged']}", flush=True)
 
 
@@ -175,10 +197,53 @@ def run_fig9(args):
 
 
 def run_fig10(args):
+    """Figure 10 points: the pressure drive (keys ``fig10/``) or, with ``--drive force``,
+    the periodic bed on the pore list (keys ``fig10p/``, :data:`PERIODIC`)."""
     p, tp = dense_bed(FIG10)
     for n in (int(g) for g in args.grids.split(",")):
-        key = f"fig10/{FIG10}/{n}" + ("" if args.precision == "float64" else f"/{args.precision}")
-        point(key, p, tp, n, args.max_steps, precision=args.precision)
+        if args.drive == "pressure":
+            key = f"fig10/{FIG10}/{n}" + ("" if args.precision == "float64" else f"/{args.precision}")
+            point(key, p, tp, n, args.max_steps, precision=args.precision)
+            continue
+        setup = dict(PERIODIC, threads=args.threads, warm_start=args.warm)
+        key = f"fig10p/{FIG10}/{n}/{args.precision}" + ("/warm" if args.warm else "")
+        point(key, p, tp, n, args.max_steps, precision=args.precision, setup=setup,
+              progress=args.progress)
+
+
+def run_memory(args):
+    """The periodic series' memory at ``--grids`` (one grid): the whole solver run cut to
+    two steps (voxeliser, links, neighbour table, populations, fields, result Dataset),
+    with the pore list's arrays and the resident memory after its set-up."""
+    from porosim_lbm import solver as lbm_solver
+    from porosim_lbm._pores import PoreProblem
+    seen = {}
+
+    class Recorded(PoreProblem):
+        def initialise(self, *a, **kw):
+            super().initialise(*a, **kw)
+            seen.update(fluid_cells=int(self.n_cells), populations=self.f.nbytes,
+                        neighbours=self.nbr.nbytes, cells=self.cells.nbytes,
+                        links=sum(x.nbytes for x in self.list_links),
+                        masks=self.solid.nbytes + self.fluid.nbytes,
+                        peak_after_setup=peak_rss_gib() * 2 ** 30)
+
+    p, tp = dense_bed(FIG10)
+    n = int(args.grids)
+    lbm_solver.PoreProblem = Recorded
+    try:
+        row = flow(p, n, 2, TAU_DENSE, args.precision, None,
+                   dict(PERIODIC, threads=args.threads, warm_start=False))
+    finally:
+        lbm_solver.PoreProblem = PoreProblem
+    row = {"resolution": n, "precision": args.precision, "bytes": seen,
+           "peak_rss_gib": row["peak_rss_gib"], "result_gib": row["result_gib"],
+           "wall_time": row["wall_time"], "cpu_time": row["cpu_time"]}
+    save(f"memory/fig10p/{FIG10}/{n}/{args.precision}", row)
+    for k, v in seen.items():
+        print(f"memory {n}^3: {k}: " + (f"{v}" if k == "fluid_cells" else f"{v / 2 ** 30:.2f} GiB"))
+    print(f"memory {n}^3: result Dataset {row['result_gib']:.2f} GiB, peak resident "
+          f"{row['peak_rss_gib']:.2f} GiB, {row['wall_time']:.0f} s wall", flush=True)
 
 
 def table5_fraction(seed=0):
@@ -253,7 +318,7 @@ def projection(rows10, n, precision):
             "grown": (a, b)}
 
 
-def figure10(rows10, store, plt):
+def figure10(rows10, rows10p, store, plt):
     """Figure 10's table, its picture, the first 64^3 run's story and the projections."""
     md = [f"## Figure 10: k against grid (solid fraction {FIG10})", "",
           "One thread (`threads=1`, `NUMBA_NUM_THREADS=1`), `nice -n 10`, on the shared "
@@ -280,17 +345,29 @@ def figure10(rows10, store, plt):
                "tau = 1, where tau = 0.6 reaches the same k (TRT) in a fifth of the steps. "
                "Changed: one parallel region over all links (same numbers), one thread for "
                "these runs, tau 0.6 as in the main job."]
-    fig, ax = plt.subplots(figsize=(5, 3.6))
+    fig, ax = plt.subplots(figsize=(6, 4.2))
     main = [r for r in rows10 if r.get("precision", "float64") == "float64"]
     ax.plot([r["resolution"] for r in main], [r["permeability"] for r in main], "o-",
-            label="LBM (porosim)")
-    ax.plot([r["resolution"] for r in main], [r["kozeny_carman"] for r in main], "s--",
-            label="Kozeny-Carman")
+            label="pressure drive, side walls")
     other = [r for r in rows10 if r.get("precision", "float64") != "float64"]
     if other:
         ax.plot([r["resolution"] for r in other], [r["permeability"] for r in other], "x",
-                ms=9, label="LBM, float32")
-    for r in rows10:
+                ms=9, label="pressure drive, float32")
+    for label, mark, sel in (("periodic, force, pores, float32", "^-", ("float32", False)),
+                             ("periodic, float64", "v", ("float64", False)),
+                             ("periodic, float32, warm start", "*", ("float32", True))):
+        pts = [r for r in rows10p if (r["precision"], r.get("warm_start", False)) == sel]
+        if pts:
+            ax.plot([r["resolution"] for r in pts], [r["permeability"] for r in pts], mark,
+                    ms=8 if mark != "^-" else 6, label=label)
+    for r in rows10p:   # the periodic series' run time per point
+        if r["precision"] == "float32" and not r.get("warm_start", False):
+            ax.annotate(f"{r['wall_time'] / 60:.0f} min", (r["resolution"], r["permeability"]),
+                        textcoords="offset points", xytext=(4, 6), fontsize=8)
+    grids = sorted({r["resolution"] for r in rows10 + rows10p})
+    kc = (rows10 + rows10p)[0]["kozeny_carman"]
+    ax.plot(grids, [kc] * len(grids), "s--", label="Kozeny-Carman")
+    for r in rows10 + rows10p:
         if not r["converged"]:
             ax.annotate("not converged", (r["resolution"], r["permeability"]))
     ax.set_xscale("log", base=2)
@@ -302,7 +379,20 @@ def figure10(rows10, store, plt):
     fig.savefig(OUT / "filter_fig10.png", dpi=120)
     plt.close(fig)
     md += ["", "![Figure 10](filter_fig10.png)", ""]
+    if rows10p:
+        md += periodic_series(rows10p, rows10, store)
     grids = {r["resolution"] for r in main if r["converged"]}
+    if 512 in {r["resolution"] for r in rows10p if r["converged"]}:
+        est = projection(rows10, 512, "float32")
+        md += ["The pressure drive was not run at 512^3: it has the two-lattice dense layout "
+               f"only, whose lattices alone take {lattice_bytes(512, 'float32') / 2 ** 30:.0f} "
+               f"GiB in float32 ({lattice_bytes(512, 'float64') / 2 ** 30:.0f} GiB in float64) "
+               "on this 24 GiB machine"
+               + (f", and its projected time was {est['hours'] / 2:.1f} h on two cores at "
+                  f"perfect scaling ({est['steps']:.0f} steps at {est['rate']:.1f} MLUPS per "
+                  "CPU second)" if est else "")
+               + ". The 512^3 point is therefore the periodic series' (above).", ""]
+        return md
     for n in (256, 512):
         if n in grids:
             continue
@@ -344,6 +434,87 @@ def figure10(rows10, store, plt):
     return md
 
 
+def periodic_series(rows, rows10, store):
+    """The periodic-bed series (force drive, pore list): its table, what float32 costs in
+    k, cold against warm start, and the 512^3 memory check."""
+    md = ["### The periodic bed: body-force drive on the pore list", "",
+          "The same 0.60 bed: the periodic dense packing it is cut from, now as the domain "
+          "itself (periodic on every face), so the body force may drive the flow and the "
+          "pore list runs it (`drive=\"force\", kernel=\"pores\"`: fluid cells only, "
+          "populations in place, 170 B per fluid cell in float32, docs/plugins/lbm.md). "
+          "That is why the 512^3 point is in this set-up: the pressure drive has the "
+          "two-lattice dense layout only, too large for the machine at 512^3 (below). In "
+          "Stokes flow k does not depend on the drive (tests/lbm); this set-up gives the "
+          "bed's intrinsic k, without the side walls of the pressure series. Same tau "
+          f"({TAU_DENSE}) and tolerance ({LBM['tolerance']:g}); cold start unless the start "
+          "column says warm. Threads and precision per row; `nice -n 19` for 64-256^3, "
+          "normal priority for 512^3 (the other jobs on the machine ran at nice 19). Run wall "
+          "= the whole solver call (voxeliser, links, neighbour table, stepping, result); "
+          "LBM wall = the stepping; CPU = all threads of the process; MLUPS counts the box's "
+          "cells, fluid MLUPS the fluid cells the list updates; peak = `ru_maxrss` of the "
+          "process (one grid per process for 256^3 and up); load = the 1-minute load "
+          "average at the start and end of the run.", "",
+          "| grid | precision | start | cells per diameter | k (m2) | k Kozeny-Carman (m2) | "
+          "LBM / KC | converged | steps | threads | MLUPS (wall) | fluid MLUPS (wall) | "
+          "run wall (s) | LBM wall (s) | CPU (s) | peak (GiB) | load start / end |",
+          "| ---: | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | "
+          "---: | ---: | ---: | ---: | --- |"]
+    for r in rows:
+        start = (f"warm ({r['warm_start_resolution']}^3, {r['warm_start_steps']} steps, "
+                 f"{r['warm_start_wall_time']:.0f} s)" if r.get("warm_start_resolution") else "cold")
+        md.append(f"| {r['resolution']}^3 | {r['precision']} | {start} | "
+                  f"{r['cells_per_diameter']:.1f} | {r['permeability']:.4e} | "
+                  f"{r['kozeny_carman']:.4e} | {r['permeability'] / r['kozeny_carman']:.3f} | "
+                  f"{r['converged']} | {r['steps']} | {r['threads']} | {r['mlups']:.1f} | "
+                  f"{r['mlups'] / r['porosity_voxels']:.1f} | {r['wall_time']:.0f} | "
+                  f"{r['lbm_wall_time']:.0f} | {r['cpu_time']:.0f} | {r['peak_rss_gib']:.2f} | "
+                  f"{_f(r.get('load_before', [None])[0], '.1f')} / "
+                  f"{_f(r.get('load_after', [None])[0], '.1f')} |")
+    md.append("")
+    cold = {(r["resolution"], r["precision"]): r for r in rows if not r.get("warm_start")}
+    for n in sorted({n for n, _ in cold}):
+        a, b = cold.get((n, "float64")), cold.get((n, "float32"))
+        if a and b:
+            md += [f"What float32 costs in k ({n}^3, both cold): k {b['permeability']:.5e} "
+                   f"against {a['permeability']:.5e} m2 in float64, "
+                   f"{b['permeability'] / a['permeability'] - 1:+.2e} relative; steps "
+                   f"{b['steps']} against {a['steps']}; CPU time {b['cpu_time']:.0f} s against "
+                   f"{a['cpu_time']:.0f} s ({b['cpu_time'] / a['cpu_time']:.2f}x).", ""]
+    walls = {r["resolution"]: r for r in rows10 if r.get("precision", "float64") == "float64"}
+    both = [(walls[n], cold[(n, "float32")]) for n in sorted(walls) if (n, "float32") in cold]
+    if both:
+        md += ["Side walls against the periodic bed (pressure float64 / periodic float32): "
+               + ", ".join(f"{w['permeability'] / q['permeability']:.3f} at {w['resolution']}^3"
+                           for w, q in both) + ".", ""]
+    for r in (r for r in rows if r.get("warm_start")):
+        c = cold.get((r["resolution"], r["precision"]))
+        if c is None:
+            continue
+        md += [f"Warm against cold start at {r['resolution']}^3 ({r['precision']}, "
+               f"`warm_start=True`: the converged {r['warm_start_resolution']}^3 flow "
+               "interpolated): "
+               f"{r['steps']} steps after the coarse run's {r['warm_start_steps']}, against "
+               f"{c['steps']} cold; run wall {r['wall_time']:.0f} s (the coarse run's "
+               f"{r['warm_start_wall_time']:.0f} s included) against {c['wall_time']:.0f} s "
+               f"({r['wall_time'] / c['wall_time']:.2f}x); k {r['permeability']:.5e} against "
+               f"{c['permeability']:.5e} m2 ({r['permeability'] / c['permeability'] - 1:+.2e}).",
+               ""]
+    for key, m in sorted(store.items()):
+        if not key.startswith("memory/fig10p/"):
+            continue
+        b = m["bytes"]
+        gib = {k: v / 2 ** 30 for k, v in b.items() if k != "fluid_cells"}
+        md += [f"Memory at {m['resolution']}^3 ({m['precision']}), checked before the run "
+               "(the whole solver call cut to two steps, `filter_paper.py memory`): "
+               f"{b['fluid_cells']} fluid cells; populations {gib['populations']:.2f} GiB, "
+               f"neighbour table {gib['neighbours']:.2f}, interpolated links "
+               f"{gib['links']:.2f}, cell list {gib['cells']:.2f}, solid and fluid masks "
+               f"{gib['masks']:.2f}; peak resident after the set-up "
+               f"{gib['peak_after_setup']:.2f} GiB; the result Dataset {m['result_gib']:.2f} GiB; "
+               f"peak resident over the whole call {m['peak_rss_gib']:.2f} GiB.", ""]
+    return md
+
+
 def report(args):
     import matplotlib
     matplotlib.use("Agg")
@@ -354,6 +525,8 @@ def report(args):
     checks = [(k, v) for k, v in sorted(store.items()) if k.startswith("fig9/") and "/tol" in k]
     rows10 = sorted((v for k, v in store.items() if k.startswith("fig10/")),
                     key=lambda r: r["resolution"])
+    rows10p = sorted((v for k, v in store.items() if k.startswith("fig10p/")),
+                     key=lambda r: (r["resolution"], r["precision"], r.get("warm_start", False)))
     rows5 = [store[k] for k in (f"table5/{n}/{args.n}" for n in PAPER_TABLE5) if k in store]
     md = ["# The paper's filter: Zhang et al. (2022) Section 5 on dense beds", "",
           "Generated by `benchmarks/filter_paper.py` (parts `fig9`, `fig10`, `table5`, then "
@@ -397,7 +570,7 @@ def report(args):
                        f"{c['permeability']:.5e} m2, {c['permeability'] / base['permeability'] - 1:+.2%} "
                        "from the table's value.", ""]
     if rows10:
-        md += figure10(rows10, store, plt)
+        md += figure10(rows10, rows10p, store, plt)
     if rows5:
         r0 = rows5[0]
         lim = ", ".join(f"{k} {v:.4f}" for k, v in r0["limits"].items())
@@ -431,7 +604,7 @@ def report(args):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("part", choices=("fig9", "fig10", "table5", "report"))
+    ap.add_argument("part", choices=("fig9", "fig10", "table5", "memory", "report"))
     ap.add_argument("--n", type=int, default=128, help="grid of Figure 9 and Table 5")
     ap.add_argument("--grids", default="64,128,256", help="grids of Figure 10")
     ap.add_argument("--max-steps", type=int, default=200_000, help="cap of one LBM run")
@@ -440,8 +613,16 @@ def main(argv=None):
                     "(points stored apart)")
     ap.add_argument("--precision", default="float64", choices=("float64", "float32"),
                     help="population storage of the Figure 10 runs")
+    ap.add_argument("--drive", default="pressure", choices=("pressure", "force"),
+                    help="Figure 10 series: the pressure drive with side walls (dense "
+                    "kernel), or the periodic bed by body force on the pore list")
+    ap.add_argument("--threads", type=int, default=1, help="LBM threads of the force series")
+    ap.add_argument("--warm", action="store_true", help="force series: warm start from half "
+                    "the grid (the lbm option warm_start)")
+    ap.add_argument("--progress", action="store_true", help="show the solver's progress bar")
     args = ap.parse_args(argv)
-    {"fig9": run_fig9, "fig10": run_fig10, "table5": run_table5, "report": report}[args.part](args)
+    {"fig9": run_fig9, "fig10": run_fig10, "table5": run_table5, "memory": run_memory,
+     "report": report}[args.part](args)
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ from ._driver import FlowProblem
 from .lattice import C, OPPOSITE, W
 
 _C = C.copy()
+_OPP = OPPOSITE.astype(np.int64)
 
 
 class Links(NamedTuple):
@@ -112,6 +113,42 @@ def _moments(f, n, lanes, stride, fx, fy, fz, rho, u):
         u[2, i] = jz / r
 
 
+@numba.njit(cache=True, inline="always")
+def _wrap(a, size, periodic):
+    """Coordinate ``a`` on an axis of ``size`` cells: wrapped when periodic, else -1 past
+    a face (a wall)."""
+    if periodic:
+        return a % size
+    return a if 0 <= a < size else -1
+
+
+@numba.njit(cache=True, parallel=True)
+def _fill_neighbours(cells, index, shape, periodic, lanes, stride, nstride, nbr):
+    """The odd step's table of :func:`neighbour_table`, one fluid cell per iteration (no
+    temporaries of the list's size: at 512^3 each would be 0.4 GiB)."""
+    nz, ny, nx = shape[0], shape[1], shape[2]
+    for c in prange(cells.size):
+        flat = cells[c]
+        z = flat // (ny * nx)
+        rem = flat - z * (ny * nx)
+        y = rem // nx
+        x = rem - y * nx
+        entry = (c // lanes) * (18 * nstride) + c % lanes
+        own = (c // lanes) * (19 * stride) + c % lanes
+        for q in range(1, 19):
+            a = _wrap(x - _C[q, 0], nx, periodic[0])
+            b = _wrap(y - _C[q, 1], ny, periodic[1])
+            e = _wrap(z - _C[q, 2], nz, periodic[2])
+            j = -1
+            if a >= 0 and b >= 0 and e >= 0:
+                j = index[(e * ny + b) * nx + a]
+            if j >= 0:
+                nbr[entry + (q - 1) * nstride] = ((j // lanes) * (19 * stride)
+                                                  + _OPP[q] * stride + j % lanes)
+            else:
+                nbr[entry + (q - 1) * nstride] = own + q * stride
+
+
 def neighbour_table(fluid: np.ndarray, periodic, lanes, stride, nstride):
     """(cells, nbr): flat indices of the fluid cells of ``fluid`` [z, y, x] in row order,
     and the odd step's table (module docstring), blocked like the populations: entry
@@ -119,33 +156,14 @@ def neighbour_table(fluid: np.ndarray, periodic, lanes, stride, nstride):
     slot(opp(q), j) for the fluid
     neighbour j at c - c_q, else slot(q, c) (half-way bounce-back; a non-periodic face is
     a wall)."""
-    nz, ny, nx = fluid.shape
     cells = np.flatnonzero(fluid)
     n = cells.size
     dtype = np.uint32 if 19 * stride * (n // lanes + 1) < 2 ** 32 else np.uint64
-    index = np.full(fluid.size, -1, dtype=np.int64)
-    index[cells] = np.arange(n)
-    z, rem = np.divmod(cells, ny * nx)
-    y, x = np.divmod(rem, nx)
-    own = np.arange(n, dtype=np.int64)
+    index = np.full(fluid.size, -1, dtype=np.int32 if n < 2 ** 31 else np.int64)
+    index[cells] = np.arange(n, dtype=index.dtype)
     nbr = np.zeros(18 * nstride * -(-n // lanes), dtype=dtype)
-    entry = (own // lanes) * (18 * nstride) + own % lanes
-    for q in range(1, 19):
-        j = np.full(n, -1, dtype=np.int64)
-        ok = np.ones(n, dtype=bool)
-        coords = []
-        for v, size, d, per in ((x, nx, 0, periodic[0]), (y, ny, 1, periodic[1]),
-                                (z, nz, 2, periodic[2])):
-            w = v - C[q, d]
-            if per:
-                w = w % size
-            else:
-                ok &= (w >= 0) & (w < size)
-            coords.append(w)
-        flat = (coords[2] * ny + coords[1]) * nx + coords[0]
-        j[ok] = index[flat[ok]]
-        nbr[entry + (q - 1) * nstride] = np.where(j >= 0, slot(int(OPPOSITE[q]), j, lanes, stride),
-                                                  slot(q, own, lanes, stride))
+    _fill_neighbours(cells, index, np.array(fluid.shape, dtype=np.int64),
+                     np.array(periodic, dtype=np.bool_), lanes, stride, nstride, nbr)
     return cells, nbr
 
 

@@ -455,6 +455,7 @@ class LBMSolver(porosim.Solver):
             result["kernel"] = problem.kernel
             result["warm"] = warm
             rho, u = problem.fields(force if drive == "force" else 0.0)
+            problem = None  # free the populations before the result's fields are built
         else:
             warnings.warn("lbm: the pore space has no connected path along "
                           f"axis={self.axis!r}: permeability is 0", stacklevel=3)
@@ -508,8 +509,10 @@ class LBMSolver(porosim.Solver):
         u_phys = np.empty_like(u)
         for i in range(3):
             u_phys[order[i]] = u[i]
-        u_phys = np.ascontiguousarray(u_phys.transpose((0,) + tuple(1 + p for p in perm))) * s_u
-        pressure = np.ascontiguousarray(p_lat.transpose(perm)) * s_p
+        u_phys = np.ascontiguousarray(u_phys.transpose((0,) + tuple(1 + p for p in perm)))
+        u_phys *= s_u  # in place: at 512^3 each copy of the field is 3 GiB
+        pressure = np.ascontiguousarray(p_lat.transpose(perm))
+        pressure *= s_p
         lo = np.asarray(packing.domain.bounds[0], dtype=float)
         nz, ny, nx = solid.shape
         coords = {
@@ -530,7 +533,7 @@ class LBMSolver(porosim.Solver):
         hist_steps = result["history_steps"] if result else np.zeros(0, dtype=int)
         hist_k = result["history_k"] * dx * dx if result else np.zeros(0)
         reynolds_phys = self.fluid_density * float(u_axis) * mean_d * dx / self.viscosity
-        umax_lat = float(np.sqrt((u ** 2).sum(axis=0)).max()) if result else 0.0
+        umax_lat = float(np.sqrt(np.einsum("i...,i...->...", u, u).max())) if result else 0.0
         re_lat = (float(np.abs(u[2][fluid]).mean()) * mean_d / nu
                   if result and fluid.any() else 0.0)
         if self.equilibrium == "navier-stokes" and (re_lat > 0.1 or umax_lat > 0.1):
