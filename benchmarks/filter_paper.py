@@ -248,6 +248,53 @@ def run_memory(args):
           f"{row['peak_rss_gib']:.2f} GiB, {row['wall_time']:.0f} s wall", flush=True)
 
 
+def run_stopped(args):
+    """Record a force-series run (``fig10 --drive force --progress``, one grid) that must be
+    stopped before it converges (the session's time runs out): its k history, steps and
+    stepping time from the progress lines in ``--log``, its CPU time (all threads), peak
+    memory and age from /proc while process ``--pid`` still runs.  Stored with
+    ``converged = 0``; end the process afterwards."""
+    import re
+    from porosim_lbm._driver import remaining_change
+    text = Path(args.log).read_text().replace("\r", "\n")
+    hist = {}
+    elapsed = "0:0"
+    for m in re.finditer(r"\| ([0-9:]+) , k=([0-9.e+-]+) m2, step (\d+)/", text):
+        hist[int(m.group(3))] = float(m.group(2))
+        elapsed = m.group(1)
+    steps = sorted(hist)
+    lbm_wall = sum(int(x) * 60 ** i for i, x in enumerate(reversed(elapsed.split(":"))))
+    stat = Path(f"/proc/{args.pid}/stat").read_text().rsplit(")", 1)[1].split()
+    tick = os.sysconf("SC_CLK_TCK")
+    cpu = (int(stat[11]) + int(stat[12])) / tick      # utime + stime of all threads
+    age = float(Path("/proc/uptime").read_text().split()[0]) - int(stat[19]) / tick
+    hwm = next(int(line.split()[1]) for line in Path(f"/proc/{args.pid}/status").read_text()
+               .splitlines() if line.startswith("VmHWM:"))
+    p, tp = dense_bed(FIG10)
+    n = int(args.grids)
+    solver = porosim.solver("lbm", resolution=n, **dict(LBM, **PERIODIC))
+    dx, shape, solid, _, _ = solver.grid(p)
+    k = [hist[i] for i in steps]
+    nc = int(np.prod(shape))
+    row = {**bed_row(p, tp), "resolution": n, "cells_per_diameter": cells_per_diameter(n),
+           "permeability": k[-1], "porosity_voxels": 1.0 - float(solid.mean()),
+           "steps": steps[-1], "converged": 0, "mlups": steps[-1] * nc / lbm_wall / 1e6,
+           "lbm_wall_time": float(lbm_wall), "wall_time": age, "cpu_time": cpu,
+           "tau": TAU_DENSE if args.tau is None else args.tau, "precision": args.precision,
+           "tolerance": LBM["tolerance"], "threads": args.threads, "cells": nc,
+           "drive": "force", "warm_start": bool(args.warm), "warm_start_resolution": 0,
+           "warm_start_steps": 0, "warm_start_wall_time": 0.0,
+           "peak_rss_gib": hwm / 2 ** 20, "load_before": None, "load_after": list(os.getloadavg()),
+           "history_k": k, "remaining_change": remaining_change(k) / abs(k[-1]),
+           "stopped": "stopped before converging: the session's time ran out (wall time = the "
+                      "process's age, packing included)"}
+    key = f"fig10p/{FIG10}/{n}/{args.precision}" + ("/warm" if args.warm else "")
+    save(key, row)
+    print(f"{key}: stopped at {row['steps']} steps, k = {row['permeability']:.5e} m2, remaining "
+          f"change {row['remaining_change']:.2g}, {lbm_wall:.0f} s stepping, {age:.0f} s wall, "
+          f"{cpu:.0f} s CPU, peak {row['peak_rss_gib']:.2f} GiB", flush=True)
+
+
 def table5_fraction(seed=0):
     """The highest mean fraction all three densities reach on the jammed dense base."""
     limits = {}
@@ -474,8 +521,8 @@ def periodic_series(rows, rows10, store):
                   f"{r['converged']} | {r['steps']} | {r['threads']} | {r['mlups']:.1f} | "
                   f"{r['mlups'] / r['porosity_voxels']:.1f} | {r['wall_time']:.0f} | "
                   f"{r['lbm_wall_time']:.0f} | {r['cpu_time']:.0f} | {r['peak_rss_gib']:.2f} | "
-                  f"{_f(r.get('load_before', [None])[0], '.1f')} / "
-                  f"{_f(r.get('load_after', [None])[0], '.1f')} |")
+                  f"{_f((r.get('load_before') or [None])[0], '.1f')} / "
+                  f"{_f((r.get('load_after') or [None])[0], '.1f')} |")
     md.append("")
     cold = {(r["resolution"], r["precision"]): r for r in rows
             if not r.get("warm_start") and r["tau"] == TAU_DENSE}
@@ -489,19 +536,34 @@ def periodic_series(rows, rows10, store):
     big = cold.get((512, "float32"))
     if big:
         setup = big["wall_time"] - big["lbm_wall_time"]
-        md += [f"Target, 512^3 in under an hour on two cores: the cold run took "
-               f"{big['wall_time'] / 60:.1f} min of wall time ({setup / 60:.1f} min set-up "
-               f"and result, {big['lbm_wall_time'] / 60:.1f} min for {big['steps']} steps, "
-               f"{big['lbm_wall_time'] / big['steps']:.2f} s per step), "
-               f"{'within' if big['wall_time'] < 3600 else 'above'} the hour. The steps grow "
-               "as the grid squared once the grid resolves the pores (the slowest viscous "
-               "mode of a pore of n cells decays in about n^2 / nu steps): "
-               + ", ".join(f"{cold[(n, 'float32')]['steps']} at {n}^3"
-                           for n in sorted(n for n, q in cold if q == "float32")) + ". "
-               "Scheduling: this machine's kernel groups processes by session (autogroup), "
-               "so the other jobs' nice 19 does not yield to a run at nice 0 in another "
-               "session; the 512^3 runs' session group was set to nice -15 "
-               "(`/proc/<pid>/autogroup`) so that they had the cores.", ""]
+        per_step = big["lbm_wall_time"] / big["steps"]
+        done = sorted(n for n, q in cold if q == "float32" and cold[(n, q)]["converged"])
+        growth = ", ".join(f"{cold[(n, 'float32')]['steps']} at {n}^3" for n in done)
+        if big["converged"]:
+            md += [f"Target, 512^3 in under an hour on two cores: the cold run took "
+                   f"{big['wall_time'] / 60:.1f} min of wall time ({setup / 60:.1f} min set-up "
+                   f"and result, {big['lbm_wall_time'] / 60:.1f} min for {big['steps']} steps, "
+                   f"{per_step:.2f} s per step), "
+                   f"{'within' if big['wall_time'] < 3600 else 'above'} the hour. "]
+        else:
+            a = cold[(done[-1], "float32")]
+            need = a["steps"] * (512 / a["resolution"]) ** 2
+            md += [f"Target, 512^3 in under an hour on two cores: not met cold. The run was "
+                   f"stopped at {big['steps']} steps, {big['lbm_wall_time'] / 60:.1f} min of "
+                   f"stepping ({per_step:.2f} s per step) and {big['wall_time'] / 60:.1f} min "
+                   f"in all, when the session's time ran out, not converged: estimated "
+                   f"remaining change of k {big['remaining_change']:.1e} (tolerance "
+                   f"{LBM['tolerance']:g}). Converging would take about {need:.0f} steps "
+                   f"({a['steps']} at {a['resolution']}^3 times (512/{a['resolution']})^2), "
+                   f"{(need * per_step + setup) / 60:.0f} min at this step time. "]
+        md[-1] += ("The steps grow as the grid squared once the grid resolves the pores (the "
+                   "slowest viscous mode of a pore of n cells decays in about n^2 / nu "
+                   f"steps): {growth}. "
+                   "Scheduling: this machine's kernel groups processes by session (autogroup), "
+                   "so the other jobs' nice 19 does not yield to a run at nice 0 in another "
+                   "session; the 512^3 runs' session group was set to nice -15 "
+                   "(`/proc/<pid>/autogroup`) so that they had the cores.")
+        md.append("")
     for n in sorted({n for n, _ in cold}):
         a, b = cold.get((n, "float64")), cold.get((n, "float32"))
         if a and b:
@@ -634,7 +696,7 @@ def report(args):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("part", choices=("fig9", "fig10", "table5", "memory", "report"))
+    ap.add_argument("part", choices=("fig9", "fig10", "table5", "memory", "stopped", "report"))
     ap.add_argument("--n", type=int, default=128, help="grid of Figure 9 and Table 5")
     ap.add_argument("--grids", default="64,128,256", help="grids of Figure 10")
     ap.add_argument("--max-steps", type=int, default=200_000, help="cap of one LBM run")
@@ -652,9 +714,11 @@ def main(argv=None):
     ap.add_argument("--tau", type=float, help=f"relaxation time of the force series "
                     f"(default {TAU_DENSE})")
     ap.add_argument("--progress", action="store_true", help="show the solver's progress bar")
+    ap.add_argument("--pid", type=int, help="stopped: the process of the run to record")
+    ap.add_argument("--log", help="stopped: its progress output (stderr)")
     args = ap.parse_args(argv)
     {"fig9": run_fig9, "fig10": run_fig10, "table5": run_table5, "memory": run_memory,
-     "report": report}[args.part](args)
+     "stopped": run_stopped, "report": report}[args.part](args)
 
 
 if __name__ == "__main__":
