@@ -526,6 +526,12 @@ def periodic_series(rows, rows10, store):
     md.append("")
     cold = {(r["resolution"], r["precision"]): r for r in rows
             if not r.get("warm_start") and r["tau"] == TAU_DENSE}
+    mid = cold.get((256, "float32"))
+    if mid and (512, "float32") in cold:
+        md += [f"The 256^3 run shared the cores with the 512^3 memory check and then the "
+               f"512^3 run (reniced from 19 to 0 when that started): "
+               f"{mid['wall_time']:.0f} s of wall for "
+               f"{mid['cpu_time']:.0f} s of CPU; its steps and k are unaffected.", ""]
     for r in rows:
         c = cold.get((r["resolution"], r["precision"]))
         if r["tau"] != TAU_DENSE and c and not r.get("warm_start"):
