@@ -567,7 +567,8 @@ def periodic_series(rows, rows10, store):
                    f"steps): {growth}. "
                    "Scheduling: this machine's kernel groups processes by session (autogroup), "
                    "so the other jobs' nice 19 does not yield to a run at nice 0 in another "
-                   "session; the 512^3 runs' session group was set to nice -15 "
+                   "session; the 512^3 run's session group was set to nice -15, and to -20 from "
+                   "20 min in "
                    "(`/proc/<pid>/autogroup`) so that they had the cores.")
         md.append("")
     for n in sorted({n for n, _ in cold}):
