@@ -114,8 +114,10 @@ def physical(rho, u, fluid, sc, drive, z_first, n_sample, perm, order):
     u_phys = np.empty_like(u)
     for i in range(3):
         u_phys[order[i]] = u[i]
-    velocity = np.ascontiguousarray(u_phys.transpose((0,) + tuple(1 + p for p in perm))) * sc.s_u
-    pressure = np.ascontiguousarray(p_lat.transpose(perm)) * sc.s_p
+    velocity = np.ascontiguousarray(u_phys.transpose((0,) + tuple(1 + p for p in perm)))
+    velocity *= sc.s_u  # in place: at 512^3 each copy of the field is 3 GiB
+    pressure = np.ascontiguousarray(p_lat.transpose(perm))
+    pressure *= sc.s_p
     return velocity, pressure
 
 

@@ -480,6 +480,7 @@ class LBMSolver(porosim.Solver):
             result["kernel"] = problem.kernel
             result["warm"] = warm
             rho, u = problem.fields(force if drive == "force" else 0.0)
+            problem = None  # free the populations before the result's fields are built
         else:
             warnings.warn("lbm: the pore space has no connected path along "
                           f"axis={self.axis!r}: permeability is 0", stacklevel=3)
