@@ -1,36 +1,136 @@
-"""Warm start against cold start: steps and wall time to the same tolerance, side by side.
+"""Warm start against cold start: steps, wall and CPU time to the same tolerance, and k.
 
-    nice -n 10 .venv/bin/python benchmarks/lbm_warmstart.py 32 force
+    export NUMBA_NUM_THREADS=1
+    nice -n 19 .venv/bin/python benchmarks/lbm_warmstart.py run --grids 64 --drives force,pressure
+    .venv/bin/python benchmarks/lbm_warmstart.py report     # docs/benchmarks/lbm_warmstart.md
 
-A periodic RSA bed (solid fraction 0.3, force drive) or a walled one (0.25, pressure drive),
-tolerance 1e-5; the warm run's coarse solve (half the resolution) is counted in its wall.
+The bed of benchmarks/filter_paper.py's Figure 10: the ``dense`` packer's 0.60 bed of
+radii uniform on 0.15-0.25 mm in a periodic 4.5 mm cube, tau 0.6, one thread; the body-force
+drive with ``kernel="pores"`` (periodic) and the pressure drive (walls on the side faces).
+Per grid and drive: a cold reference at tolerance 1e-6 and cold and warm runs at each
+tolerance; the warm run's wall and CPU time include its coarse run (half the resolution, at
+the same tolerance).  Each run is stored in docs/benchmarks/lbm_warmstart.json as soon as
+it is done (runs of one grid can go in parallel processes).
 """
 
-import sys
+from __future__ import annotations
+
+import argparse
+import json
 import time
 import warnings
+from pathlib import Path
 
 import porosim
+from porosim import units
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "docs" / "benchmarks"
+STORE = OUT / "lbm_warmstart.json"
+REFERENCE = 1e-6
+TAU = 0.6
 
 
-def main(n, drive):
+def bed():
+    box = porosim.domain("box", lengths=(4.5 * units.mm,) * 3, periodic=(True, True, True))
+    radii = porosim.distribution("uniform", low=0.15 * units.mm, high=0.25 * units.mm)
+    return porosim.packer("dense", volume_fraction=0.60).pack(box, radii, seed=0)
+
+
+def write_atomic(path, text):
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def load():
+    return json.loads(STORE.read_text()) if STORE.exists() else {}
+
+
+def save(key, row):
+    """Add one run to the store (re-read first: other processes may have added theirs)."""
+    store = load()
+    store[key] = row
+    write_atomic(STORE, json.dumps(store, indent=1, sort_keys=True) + "\n")
+
+
+def one(p, n, drive, tolerance, warm):
+    opts = dict(kernel="pores") if drive == "force" else {}
+    t, c = time.perf_counter(), time.process_time()
+    ds = porosim.solver("lbm", resolution=n, drive=drive, tau=TAU, tolerance=tolerance,
+                        threads=1, warm_start=warm, **opts).run(p, ["flow"])
+    return {"resolution": n, "drive": drive, "tolerance": tolerance, "warm": warm,
+            "permeability": float(ds["permeability"]), "steps": int(ds.attrs["steps"]),
+            "converged": int(ds.attrs["converged"]),
+            "coarse_steps": int(ds.attrs["warm_start_steps"]),
+            "coarse_wall": float(ds.attrs["warm_start_wall_time"]),
+            "wall": time.perf_counter() - t, "cpu": time.process_time() - c,
+            "history_k": [float(k) for k in ds["permeability_history"].values]}
+
+
+def run(args):
     warnings.simplefilter("ignore")
-    L = 1e-3
-    per = (True,) * 3 if drive == "force" else (False,) * 3
-    box = porosim.domain("box", lengths=(L, L, L), periodic=per)
-    radii = porosim.distribution("uniform", low=0.06e-3, high=0.1e-3)
-    p = porosim.packer("rsa", volume_fraction=0.3 if drive == "force" else 0.25,
-                       redraw_radius=True).pack(box, radii, seed=1)
-    for warm in (False, True):
-        t0, c0 = time.perf_counter(), time.process_time()
-        ds = porosim.solver("lbm", resolution=n, drive=drive, tolerance=1e-5,
-                            warm_start=warm).run(p, ["flow"])
-        print(f"n={n} {drive} warm={warm}: k={float(ds.permeability):.6e} "
-              f"steps={ds.attrs['steps']} coarse_steps={ds.attrs['warm_start_steps']} "
-              f"coarse_wall={ds.attrs['warm_start_wall_time']:.1f} s "
-              f"lbm_wall={ds.attrs['lbm_wall_time']:.1f} s total_wall={time.perf_counter() - t0:.1f} s "
-              f"cpu={time.process_time() - c0:.1f} s", flush=True)
+    p = bed()
+    tols = [float(t) for t in args.tolerances.split(",")]
+    for n in (int(g) for g in args.grids.split(",")):
+        for drive in args.drives.split(","):
+            todo = [(REFERENCE, False)] + [(t, w) for t in tols for w in (False, True)]
+            for tol, warm in todo:
+                key = f"{drive}/{n}/{tol:g}/{'warm' if warm else 'cold'}"
+                if key in load() and not args.again:
+                    continue
+                row = one(p, n, drive, tol, warm)
+                save(key, row)
+                print(f"{key}: k = {row['permeability']:.6e} m2, {row['coarse_steps']} + "
+                      f"{row['steps']} steps, {row['wall']:.1f} s wall, {row['cpu']:.1f} s CPU",
+                      flush=True)
+
+
+def report(args):
+    store = load()
+    md = ["# Warm starts (grid sequencing) against cold starts", "",
+          "Generated by `benchmarks/lbm_warmstart.py` from `lbm_warmstart.json`. Bed: "
+          "benchmarks/filter_paper.py's Figure 10 bed (`dense` packer, solid fraction 0.60, "
+          "radii uniform 0.15-0.25 mm, periodic 4.5 mm cube, seed 0); lbm TRT, CLI "
+          f"bounce-back, tau {TAU}, one thread, `nice -n 19` on the shared 2-core machine "
+          "(CPU time is the comparable number; wall time moved with the other jobs). "
+          "force: body-force drive, `kernel=\"pores\"`; pressure: pressure inlet/outlet, walls "
+          "on the side faces. Warm: `warm_start=True`, the coarse run (half the resolution, "
+          "same tolerance) included in its wall and CPU time. dk: relative difference from "
+          f"the cold run at tolerance {REFERENCE:g} (the reference).", "",
+          "| drive | grid | tolerance | start | coarse steps | fine steps | wall (s) | CPU (s) "
+          "| CPU warm / cold | k (m2) | dk vs reference |",
+          "| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    keys = sorted(store, key=lambda k: (k.split("/")[0], int(k.split("/")[1]),
+                                        -float(k.split("/")[2]), k.split("/")[3]))
+    for key in keys:
+        r = store[key]
+        drive, n, tol, mode = key.split("/")
+        ref = store.get(f"{drive}/{n}/{REFERENCE:g}/cold")
+        cold = store.get(f"{drive}/{n}/{tol}/cold")
+        dk = ("—" if ref is None else
+              f"{(r['permeability'] - ref['permeability']) / ref['permeability']:+.1e}")
+        ratio = (f"{r['cpu'] / cold['cpu']:.2f}" if mode == "warm" and cold else "")
+        md.append(f"| {drive} | {n}^3 | {float(tol):g} | {mode} | {r['coarse_steps']} | "
+                  f"{r['steps']} | {r['wall']:.1f} | {r['cpu']:.1f} | {ratio} | "
+                  f"{r['permeability']:.6e} | {dk} |")
+    md.append("")
+    write_atomic(OUT / "lbm_warmstart.md", "\n".join(md) + "\n")
+    print("\n".join(md))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="part", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("--grids", default="64")
+    r.add_argument("--drives", default="force,pressure")
+    r.add_argument("--tolerances", default="1e-4,1e-5")
+    r.add_argument("--again", action="store_true", help="rerun points already stored")
+    sub.add_parser("report")
+    args = ap.parse_args()
+    (run if args.part == "run" else report)(args)
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]), sys.argv[2])
+    main()

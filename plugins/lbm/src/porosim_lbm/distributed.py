@@ -221,7 +221,7 @@ def run(solver, packing, progress, comm):
     same_packing(comm, packing, T)
     dx, shape, (centres, radii), periodic = solver._geometry(packing)
     drive = solver._choose_drive(periodic)
-    if solver.warm_start:
+    if solver.warm_start is True:
         raise ParameterError(f"warm_start=True is invalid with MPI ({size} ranks): warm starts "
                              "run in one process only; use warm_start=False")
     if solver.streaming == "aa":

@@ -52,6 +52,10 @@ FASTEST_TAU = 1.0
 # 64^3 RSA bed at porosity 0.70 (CLI, the whole solver run) the two kernels took the same
 # time (4.5-6.3 s of CPU each, interleaved).
 PORES_UP_TO = 0.6
+
+# warm_start="auto" starts from the coarse grid's pressure from this resolution on (see
+# docs/benchmarks/lbm_warmstart.md for the measurements behind it).
+WARM_FROM = 128
 _PORES_PRESSURE = ("kernel='pores' is invalid with the pressure drive (the pore list has "
                    "the body-force drive only): use kernel='dense' or 'auto', or drive='force'")
 
@@ -240,9 +244,18 @@ class LBMSolver(porosim.Solver):
             decomposition = counts
         self.decomposition = decomposition
         self.balance = check_choice("balance", balance, ("fluid", "volume"))
-        if warm_start not in (True, False):
-            raise ParameterError(f"warm_start={warm_start!r} is invalid: give True or False")
+        if not (warm_start is True or warm_start is False or warm_start == "auto"):
+            raise ParameterError(f"warm_start={warm_start!r} is invalid: give True, False or "
+                                 f"'auto' (on from resolution={WARM_FROM} in one process)")
         self.warm_start = warm_start
+
+    def warm_starts(self, ranks=1):
+        """Whether a run on ``ranks`` MPI ranks starts warm: ``True``/``False`` as given;
+        ``"auto"`` from ``WARM_FROM`` cells along the longest side in one process (a parallel
+        run starts cold; ``warm_start=True`` is refused there)."""
+        if self.warm_start == "auto":
+            return ranks == 1 and self.resolution >= WARM_FROM
+        return bool(self.warm_start)
 
     # ------------------------------------------------------------------------------------
     def grid(self, packing):
@@ -428,7 +441,7 @@ class LBMSolver(porosim.Solver):
                           threads=threads, streaming=streaming)
             drho = min(force * isolid.shape[0] / CS2, 1e-2)
             start, warm = None, None
-            if self.warm_start and self.resolution // 2 >= 8:
+            if self.warm_starts() and self.resolution // 2 >= 8:
                 from . import warmstart
                 t0 = time.perf_counter()
                 coarse = warmstart.coarse_fields(self, packing)
