@@ -74,7 +74,8 @@ def run(args):
     tols = [float(t) for t in args.tolerances.split(",")]
     for n in (int(g) for g in args.grids.split(",")):
         for drive in args.drives.split(","):
-            todo = [(REFERENCE, False)] + [(t, w) for t in tols for w in (False, True)]
+            todo = ([] if args.no_reference else [(REFERENCE, False)]) + [
+                (t, w) for t in tols for w in (False, True)]
             for tol, warm in todo:
                 key = f"{drive}/{n}/{tol:g}/{'warm' if warm else 'cold'}"
                 if key in load() and not args.again:
@@ -127,6 +128,8 @@ def main():
     r.add_argument("--drives", default="force,pressure")
     r.add_argument("--tolerances", default="1e-4,1e-5")
     r.add_argument("--again", action="store_true", help="rerun points already stored")
+    r.add_argument("--no-reference", action="store_true",
+                   help="skip the cold reference run (another process runs it)")
     sub.add_parser("report")
     args = ap.parse_args()
     (run if args.part == "run" else report)(args)

@@ -178,11 +178,12 @@ class LBMSolver(porosim.Solver):
     balance : {"fluid", "volume"}
         What the automatic cuts share equally between ranks: fluid cells (default) or
         planes.
-    warm_start : bool
-        Start from the interpolated converged flow at half the resolution
-        (:mod:`porosim_lbm.warmstart`).  Off by default: measured, it does not pay yet
-        (the interpolated field's divergence next to walls leaves a slowly decaying
-        pressure mode that costs steps and fools the stopping rule; docs/plugins/lbm.md).
+    warm_start : bool or "auto"
+        ``True``: start from the interpolated converged pressure at half the resolution, at
+        rest (:mod:`porosim_lbm.warmstart`); one process only.  ``"auto"``: on from
+        ``WARM_FROM`` (128) cells along the longest side in one process, cold under MPI.
+        Off by default: measured at 64^3 only so far (docs/benchmarks/lbm_warmstart.md,
+        docs/plugins/lbm.md "Warm starts").
 
     Notes
     -----
