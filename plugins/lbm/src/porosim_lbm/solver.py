@@ -58,6 +58,10 @@ GATHER_UP_TO = 2 ** 30
 # 64^3 RSA bed at porosity 0.70 (CLI, the whole solver run) the two kernels took the same
 # time (4.5-6.3 s of CPU each, interleaved).
 PORES_UP_TO = 0.6
+
+# warm_start="auto" starts from the coarse grid's pressure from this resolution on (see
+# docs/benchmarks/lbm_warmstart.md for the measurements behind it).
+WARM_FROM = 128
 _PORES_PRESSURE = ("kernel='pores' is invalid with the pressure drive (the pore list has "
                    "the body-force drive only): use kernel='dense' or 'auto', or drive='force'")
 
@@ -191,11 +195,12 @@ class LBMSolver(porosim.Solver):
         Folder for the pieces (created; its parent must exist).  None: a new temporary folder
         (``$TMPDIR``), made by rank 0.  Every rank must see it: on a cluster give a folder on
         the shared file system.  The pieces stay there (the Dataset reads them).
-    warm_start : bool
-        Start from the interpolated converged flow at half the resolution
-        (:mod:`porosim_lbm.warmstart`).  Off by default: measured, it does not pay yet
-        (the interpolated field's divergence next to walls leaves a slowly decaying
-        pressure mode that costs steps and fools the stopping rule; docs/plugins/lbm.md).
+    warm_start : bool or "auto"
+        ``True``: start from the interpolated converged pressure at half the resolution, at
+        rest (:mod:`porosim_lbm.warmstart`); one process only.  ``"auto"``: on from
+        ``WARM_FROM`` (128) cells along the longest side in one process, cold under MPI.
+        Off by default: measured at 64^3 only so far (docs/benchmarks/lbm_warmstart.md,
+        docs/plugins/lbm.md "Warm starts").
 
     Notes
     -----
@@ -265,9 +270,18 @@ class LBMSolver(porosim.Solver):
             raise ParameterError(f"fields_folder={fields_folder!r} is invalid: give None or a "
                                  "folder path (str)")
         self.fields_folder = None if fields_folder is None else os.fspath(fields_folder)
-        if warm_start not in (True, False):
-            raise ParameterError(f"warm_start={warm_start!r} is invalid: give True or False")
+        if not (warm_start is True or warm_start is False or warm_start == "auto"):
+            raise ParameterError(f"warm_start={warm_start!r} is invalid: give True, False or "
+                                 f"'auto' (on from resolution={WARM_FROM} in one process)")
         self.warm_start = warm_start
+
+    def warm_starts(self, ranks=1):
+        """Whether a run on ``ranks`` MPI ranks starts warm: ``True``/``False`` as given;
+        ``"auto"`` from ``WARM_FROM`` cells along the longest side in one process (a parallel
+        run starts cold; ``warm_start=True`` is refused there)."""
+        if self.warm_start == "auto":
+            return ranks == 1 and self.resolution >= WARM_FROM
+        return bool(self.warm_start)
 
     # ------------------------------------------------------------------------------------
     def grid(self, packing):
@@ -453,7 +467,7 @@ class LBMSolver(porosim.Solver):
                           threads=threads, streaming=streaming)
             drho = min(force * isolid.shape[0] / CS2, 1e-2)
             start, warm = None, None
-            if self.warm_start and self.resolution // 2 >= 8:
+            if self.warm_starts() and self.resolution // 2 >= 8:
                 from . import warmstart
                 t0 = time.perf_counter()
                 coarse = warmstart.coarse_fields(self, packing)
