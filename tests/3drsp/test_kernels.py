@@ -131,3 +131,61 @@ def test_argsort_is_numbas(n):
         loc = K.make_local(max(n, 1))
         K._argsort(key, n, loc.work.order, loc.work.stack)
         assert np.array_equal(loc.work.order[:n], _numba_argsort(key))
+
+
+def _parents_twin(key, gap, delta, lim):
+    """The former attempt's parent order: all local spheres sorted by key (numba's
+    argsort), the parents kept in that order."""
+    return [int(m) for m in _numba_argsort(key) if gap[m] <= delta and gap[m] <= lim]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_parents_in_the_order_of_the_full_sort_ties_included(seed):
+    """``_parents`` sorts only the parents, and falls back to the full sort when two of
+    their keys tie, so the order is the former one whatever the ties."""
+    rng = np.random.default_rng(seed)
+    for n in (0, 1, 5, 17, 40):
+        key = rng.random(n)
+        if seed % 2:
+            key = np.round(key * 5) / 5            # many ties
+        gap = key - 0.3 + 0.2 * rng.random(n) * (seed > 3)
+        loc = K.make_local(max(n, 1))
+        loc.work.key[:n] = key
+        loc.work.gap[:n] = gap
+        cnt = K._parents(n, 0.5, loc, loc.work, 0.4, 1e-11)
+        assert list(loc.work.order[:cnt]) == _parents_twin(key, gap, 0.4, 1.0 + 1e-11)
+
+
+def test_cut_is_solve3_bit_for_bit():
+    """A triplet solved from the parents' planes (``_triplets``) gives ``_solve3``'s
+    centres exactly, and ``_too_far`` rejects only pairs ``_solve3`` finds no centre for."""
+    from porosim_3drsp import _triplets as T
+    from porosim_3drsp.tangency import _solve3
+    rng = np.random.default_rng(7)
+    atol = 1e-11
+    sol, ref = np.empty((2, 3)), np.empty((2, 3))
+    solved = 0
+    for _ in range(3000):
+        r = 0.3 + rng.random()
+        rows = np.empty((3, 5))
+        rows[0] = [0, *(rng.random(3) * 0.1), 1.0 + r]
+        for k in (1, 2):
+            if rng.random() < 0.25:
+                n = rng.normal(size=3)
+                n /= np.linalg.norm(n)
+                rows[k] = [1, *n, n @ rows[0, 1:4] + (rng.random() * 2 - 1) * (1 + r)]
+            else:
+                R = 0.3 + rng.random()
+                d = rng.normal(size=3)
+                d *= (1.0 + R + rng.random() * 2 * r) / np.linalg.norm(d)
+                rows[k] = [0, *(rows[0, 1:4] + d), R + r]
+        want = _solve3(rows, atol, ref)
+        planes = np.empty((3, 4))
+        ok = all(T._reduce(rows, k, *rows[0, 1:4], rows[0, 4], atol, planes) for k in (1, 2))
+        got = T._cut(rows, planes, 0, 1, 2, atol, sol) if ok else 0
+        assert got == want
+        assert np.array_equal(sol[:got], ref[:want])
+        if T._too_far(rows, 1, 2, atol):
+            assert want == 0
+        solved += want > 0
+    assert solved > 300       # the random triplets are not all hopeless

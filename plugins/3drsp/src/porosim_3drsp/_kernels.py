@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .tangency import _solve3
+from ._triplets import _cut, _reduce, _too_far
 
 
 class Spheres(NamedTuple):
@@ -73,22 +73,28 @@ class Tolerances(NamedTuple):
 
 class Work(NamedTuple):
     """Scratch arrays of one attempt, allocated once with the neighbour buffers (an
-    allocation per attempt cost about a sixth of it): sort keys ``key`` (m,), the
-    permutation ``order`` (m,), copies ``tpos`` (m, 3), ``trad`` (m,), ``tidx`` (m,), parent
-    kinds and indices ``pk``, ``pi`` (m + PARENT_EXTRA,), the sort's ``stack`` (100, 2),
-    constraint rows ``cons`` (3, 5), tangency solutions ``sol`` (2, 3), a centre ``x`` (3,)."""
+    allocation per attempt cost about a sixth of it): per local sphere the sort key
+    ``key`` (m,) (surface distance to the front sphere) and surface ``gap`` (m,), parent
+    lists ``order``, ``perm`` (m,), the sort's ``stack`` (100, 2); per constraint row
+    (the front sphere, the parents, the required rows) the tables of ``_triplets``:
+    ``rows`` (m + PARENT_EXTRA, 5), ``planes`` (m + PARENT_EXTRA, 4) and ``state``
+    (m + PARENT_EXTRA,) (0 not reduced yet, 1 reduced, 2 no solution); tangency solutions
+    ``sol`` (2, 3), a centre ``x`` (3,); per axis the cells an attempt visits (see
+    :func:`_axis_cells`): ``acell`` (3, m), ``ashift`` (3, m), ``agap`` (3, m)."""
 
     key: np.ndarray
+    gap: np.ndarray
     order: np.ndarray
-    tpos: np.ndarray
-    trad: np.ndarray
-    tidx: np.ndarray
-    pk: np.ndarray
-    pi: np.ndarray
+    perm: np.ndarray
     stack: np.ndarray
-    cons: np.ndarray
+    rows: np.ndarray
+    planes: np.ndarray
+    state: np.ndarray
     sol: np.ndarray
     x: np.ndarray
+    acell: np.ndarray
+    ashift: np.ndarray
+    agap: np.ndarray
 
 
 class Local(NamedTuple):
@@ -101,17 +107,21 @@ class Local(NamedTuple):
     work: Work
 
 
-#: parents beyond the local spheres (walls and obstacles) that the scratch arrays hold
+#: rows beyond the local spheres (the front sphere, walls, obstacles, required rows) that
+#: the scratch tables hold
 PARENT_EXTRA = 64
 
 
 def make_local(m: int) -> Local:
     """Neighbour buffers for ``m`` spheres and their scratch arrays."""
-    work = Work(np.empty(m), np.empty(m, np.int64), np.empty((m, 3)), np.empty(m),
-                np.empty(m, np.int64), np.empty(m + PARENT_EXTRA, np.int64),
-                np.empty(m + PARENT_EXTRA, np.int64), np.empty((100, 2), np.int64),
-                np.empty((3, 5)), np.empty((2, 3)), np.empty(3))
-    return Local(np.empty((m, 3)), np.empty(m), np.empty(m, np.int64), work)
+    return Local(np.empty((m, 3)), np.empty(m), np.empty(m, np.int64), _work(m, m + PARENT_EXTRA))
+
+
+def _work(m, nrows):
+    return Work(np.empty(m), np.empty(m), np.empty(m, np.int64), np.empty(m, np.int64),
+                np.empty((100, 2), np.int64), np.empty((nrows, 5)), np.empty((nrows, 4)),
+                np.empty(nrows, np.int8), np.empty((2, 3)), np.empty(3),
+                np.empty((3, m), np.int64), np.empty((3, m)), np.empty((3, m)))
 
 
 class Front(NamedTuple):
@@ -241,35 +251,35 @@ def _gather(x, reach, skip, sph, loc):
     return m
 
 
-@numba.njit(cache=True)
-def _row(kind, idx, r, loc, reg, margin, row):
-    """Fill one constraint row for a new sphere of radius r."""
-    lpos, lrad = loc.lpos, loc.lrad
-    walls, obst, cplanes = reg.walls, reg.obst, reg.cplanes
+@numba.njit(cache=True, inline="always")
+def _row(kind, idx, r, loc, reg, margin, rows, k):
+    """Fill constraint row ``rows[k]`` (see ``tangency``) for a new sphere of radius r
+    touching local sphere (kind 0), wall (1) or obstacle (2) ``idx``, or centred on
+    centre plane (3) ``idx``."""
     if kind == 0:
-        row[0] = 0.0
-        row[1] = lpos[idx, 0]
-        row[2] = lpos[idx, 1]
-        row[3] = lpos[idx, 2]
-        row[4] = lrad[idx] + r
+        rows[k, 0] = 0.0
+        rows[k, 1] = loc.lpos[idx, 0]
+        rows[k, 2] = loc.lpos[idx, 1]
+        rows[k, 3] = loc.lpos[idx, 2]
+        rows[k, 4] = loc.lrad[idx] + r
     elif kind == 1:
-        row[0] = 1.0
-        row[1] = walls[idx, 0]
-        row[2] = walls[idx, 1]
-        row[3] = walls[idx, 2]
-        row[4] = walls[idx, 3] + r + margin
+        rows[k, 0] = 1.0
+        rows[k, 1] = reg.walls[idx, 0]
+        rows[k, 2] = reg.walls[idx, 1]
+        rows[k, 3] = reg.walls[idx, 2]
+        rows[k, 4] = reg.walls[idx, 3] + r + margin
     elif kind == 2:
-        row[0] = 0.0
-        row[1] = obst[idx, 0]
-        row[2] = obst[idx, 1]
-        row[3] = obst[idx, 2]
-        row[4] = obst[idx, 3] + margin + r
+        rows[k, 0] = 0.0
+        rows[k, 1] = reg.obst[idx, 0]
+        rows[k, 2] = reg.obst[idx, 1]
+        rows[k, 3] = reg.obst[idx, 2]
+        rows[k, 4] = reg.obst[idx, 3] + margin + r
     else:
-        row[0] = 1.0
-        row[1] = cplanes[idx, 0]
-        row[2] = cplanes[idx, 1]
-        row[3] = cplanes[idx, 2]
-        row[4] = cplanes[idx, 3]
+        rows[k, 0] = 1.0
+        rows[k, 1] = reg.cplanes[idx, 0]
+        rows[k, 2] = reg.cplanes[idx, 1]
+        rows[k, 3] = reg.cplanes[idx, 2]
+        rows[k, 4] = reg.cplanes[idx, 3]
 
 
 @numba.njit(cache=True)
@@ -391,86 +401,200 @@ def _argsort(key, n, R, stack):
 
 
 @numba.njit(cache=True)
+def _axis_cells(x, reach, lo, L, cs, g, per, cell, shift, gap2):
+    """The cells along one axis within ``reach`` of coordinate x: their index ``cell``
+    (wrapped on a periodic axis), the image ``shift`` (m) and the squared distance
+    ``gap2`` from x to the cell (less a millionth of a cell for round-off; inf for cells
+    beyond a wall). Returns their number, or -1 when the tables are too small."""
+    b = int(np.floor((x - lo) / cs))
+    if not per:
+        b = min(max(b, 0), g - 1)
+    kk = int(np.ceil(reach / cs))
+    n = 2 * kk + 1
+    if n > cell.shape[0]:
+        return -1
+    for t in range(n):
+        c = b - kk + t
+        a = lo + c * cs
+        e = 0.0
+        if x < a:
+            e = a - x
+        elif x > a + cs:
+            e = x - (a + cs)
+        e -= 1e-6 * cs
+        s = 0.0
+        if per:
+            q = c // g
+            s = q * L
+            c -= q * g
+        elif c < 0 or c >= g:
+            gap2[t] = np.inf
+            cell[t] = 0
+            shift[t] = 0.0
+            continue
+        else:
+            if c == 0 and x < a:       # spheres clamped into the first or last cell
+                e = 0.0
+            if c == g - 1 and x > a + cs:
+                e = 0.0
+        gap2[t] = e * e if e > 0.0 else 0.0
+        cell[t] = c
+        shift[t] = s
+    return n
+
+
+@numba.njit(cache=True, inline="always")
+def _gather_near(xi, ri, r, skip, sph, loc, ovl):
+    """The local spheres of an attempt: those (all periodic images) that can block a centre
+    touching sphere ``skip`` (centre xi, radius ri) for a new sphere of radius r -- centre
+    within ``ri + 2 r + r_j + ovl`` of xi -- into ``loc`` in cell order (sphere ``skip``'s
+    zero-shift image left out), with ``work.key[m] = |x_j - xi| - r_j`` and
+    ``work.gap[m] = |x_j - xi| - ri - r_j``. Cells farther than ``ri + 2 r + rmax + ovl``
+    are skipped. Returns the count, or -1 when the buffers are too small."""
+    pos, rad, cells, ccount, lo, L, csize, gdim, per = sph[:9]
+    lpos, lrad, lidx, wk = loc
+    key, gap, acell, ashift, agap = wk.key, wk.gap, wk.acell, wk.ashift, wk.agap
+    reach = ri + 2.0 * r + sph.rmax + ovl
+    r2 = reach * reach
+    n0 = _axis_cells(xi[0], reach, lo[0], L[0], csize[0], gdim[0], per[0], acell[0], ashift[0], agap[0])
+    n1 = _axis_cells(xi[1], reach, lo[1], L[1], csize[1], gdim[1], per[1], acell[1], ashift[1], agap[1])
+    n2 = _axis_cells(xi[2], reach, lo[2], L[2], csize[2], gdim[2], per[2], acell[2], ashift[2], agap[2])
+    if n0 < 0 or n1 < 0 or n2 < 0:
+        return -1
+    m = 0
+    cap = lpos.shape[0]
+    two_r = ri + 2.0 * r
+    g1, g2 = gdim[1], gdim[2]
+    for t0 in range(n0):
+        e0 = agap[0, t0]
+        if e0 > r2:
+            continue
+        s0 = ashift[0, t0]
+        c0 = acell[0, t0]
+        for t1 in range(n1):
+            e01 = e0 + agap[1, t1]
+            if e01 > r2:
+                continue
+            s1 = ashift[1, t1]
+            c01 = (c0 * g1 + acell[1, t1]) * g2
+            for t2 in range(n2):
+                if e01 + agap[2, t2] > r2:
+                    continue
+                s2 = ashift[2, t2]
+                c = c01 + acell[2, t2]
+                for t in range(ccount[c]):
+                    j = cells[c, t]
+                    if j == skip and s0 == 0.0 and s1 == 0.0 and s2 == 0.0:
+                        continue
+                    p0 = pos[j, 0] + s0
+                    p1 = pos[j, 1] + s1
+                    p2 = pos[j, 2] + s2
+                    d0 = p0 - xi[0]
+                    d1 = p1 - xi[1]
+                    d2 = p2 - xi[2]
+                    dd = d0 * d0 + d1 * d1 + d2 * d2
+                    lim = two_r + rad[j] + ovl
+                    if dd <= lim * lim:
+                        if m >= cap:
+                            return -1
+                        lpos[m, 0] = p0
+                        lpos[m, 1] = p1
+                        lpos[m, 2] = p2
+                        lrad[m] = rad[j]
+                        lidx[m] = j
+                        dist = np.sqrt(dd)
+                        key[m] = dist - rad[j]
+                        gap[m] = dist - ri - rad[j]
+                        m += 1
+    return m
+
+
+@numba.njit(cache=True, inline="always")
+def _parents(nloc, r, loc, wk, delta, atol):
+    """The local spheres that are parents of the attempt (surface gap to the front sphere
+    at most ``delta`` and at most ``2 r + atol``) into ``wk.order``, nearest surface first:
+    the order of the former attempt, which sorted all local spheres by ``key`` with
+    numba's quicksort (:func:`_argsort`) and kept the parents in that order. Only the
+    parents are sorted here; should two parents' keys tie, the whole sort is done as
+    before, so the order is the same whatever the ties. Returns their number."""
+    key, gap, order = wk.key, wk.gap, wk.order
+    cnt = 0
+    lim = 2.0 * r + atol
+    for m in range(nloc):
+        g = gap[m]
+        if g <= delta and g <= lim:
+            # insertion into the sorted prefix
+            kv = key[m]
+            j = cnt
+            while j > 0 and key[order[j - 1]] > kv:
+                order[j] = order[j - 1]
+                j -= 1
+            order[j] = m
+            cnt += 1
+    for s in range(1, cnt):
+        if not (key[order[s - 1]] < key[order[s]]):
+            # a tie (or NaN): the full sort, as the former attempt did
+            perm = wk.perm
+            _argsort(key, nloc, perm, wk.stack)
+            cnt = 0
+            for t in range(nloc):
+                m = perm[t]
+                g = gap[m]
+                if g <= delta and g <= lim:
+                    order[cnt] = m
+                    cnt += 1
+            break
+    return cnt
+
+
+@numba.njit(cache=True)
 def _attempt(i, r, start, sph, reg, tol, loc, out):
     """Try to place a sphere of radius r tangent to front sphere i and its parents.
 
     Candidate centres are tried from a random starting triplet (``start`` in [0, 1));
     up to ``out.shape[0]`` free ones are written to ``out``. Returns their number, or
     -1 when the neighbour buffers are too small.
+
+    The triplets are (i, a, b) for the parents a < b (the local spheres nearest first,
+    then walls, then obstacles; see :func:`_parents`), taken in order from triplet
+    ``int(start * ntrip)`` on, cyclically; each is solved by ``_triplets`` (each parent's
+    plane computed once per attempt).
     """
     lo, L, per = sph.lo, sph.L, sph.per
     walls, obst, cplanes, req, nreq = reg
     delta, margin, ovl, atol = tol
-    lpos, lrad, lidx, wk = loc
+    wk = loc.work
     if _own_image(r, sph, ovl):
         return 0
     xi = sph.pos[i]
     ri = sph.rad[i]
-    reach = ri + 2.0 * r + sph.rmax + ovl
-    nloc = _gather(xi, reach, i, sph, loc)
+    nloc = _gather_near(xi, ri, r, i, sph, loc, ovl)
     if nloc < 0:
         return -1
-    # keep only spheres that can block a centre touching sphere i (own radius, not rmax)
-    m2 = 0
-    for m in range(nloc):
-        d0 = lpos[m, 0] - xi[0]
-        d1 = lpos[m, 1] - xi[1]
-        d2 = lpos[m, 2] - xi[2]
-        lim = ri + 2.0 * r + lrad[m] + ovl
-        if d0 * d0 + d1 * d1 + d2 * d2 <= lim * lim:
-            lpos[m2, 0] = lpos[m, 0]
-            lpos[m2, 1] = lpos[m, 1]
-            lpos[m2, 2] = lpos[m, 2]
-            lrad[m2] = lrad[m]
-            lidx[m2] = lidx[m]
-            m2 += 1
-    nloc = m2
-    # nearest surfaces first: the likely blockers of a candidate touching sphere i
-    if nloc > 1:
-        key, order, tp, tr, ti = wk.key, wk.order, wk.tpos, wk.trad, wk.tidx
-        for m in range(nloc):
-            d0 = lpos[m, 0] - xi[0]
-            d1 = lpos[m, 1] - xi[1]
-            d2 = lpos[m, 2] - xi[2]
-            key[m] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - lrad[m]
-        _argsort(key, nloc, order, wk.stack)
-        for m in range(nloc):
-            tp[m, 0] = lpos[m, 0]
-            tp[m, 1] = lpos[m, 1]
-            tp[m, 2] = lpos[m, 2]
-            tr[m] = lrad[m]
-            ti[m] = lidx[m]
-        for m in range(nloc):
-            lpos[m, 0] = tp[order[m], 0]
-            lpos[m, 1] = tp[order[m], 1]
-            lpos[m, 2] = tp[order[m], 2]
-            lrad[m] = tr[order[m]]
-            lidx[m] = ti[order[m]]
-    # parents: (kind, index) with kind 0 local sphere, 1 wall, 2 obstacle
-    npar_max = nloc + walls.shape[0] + obst.shape[0]
-    if npar_max <= wk.pk.shape[0]:
-        pk, pi = wk.pk, wk.pi
-    else:
-        pk = np.empty(npar_max, np.int64)
-        pi = np.empty(npar_max, np.int64)
+    nsph = _parents(nloc, r, loc, wk, delta, atol)
+    # constraint rows: 0 the front sphere, 1..npar the parents, then the required rows
+    nrows = nsph + walls.shape[0] + obst.shape[0] + 3
+    rows, planes, state = wk.rows, wk.planes, wk.state
+    if nrows > rows.shape[0]:
+        rows = np.empty((nrows, 5))
+        planes = np.empty((nrows, 4))
+        state = np.empty(nrows, np.int8)
+    rows[0, 0] = 0.0
+    rows[0, 1] = xi[0]
+    rows[0, 2] = xi[1]
+    rows[0, 3] = xi[2]
+    rows[0, 4] = ri + r
     npar = 0
-    for m in range(nloc):
-        d0 = lpos[m, 0] - xi[0]
-        d1 = lpos[m, 1] - xi[1]
-        d2 = lpos[m, 2] - xi[2]
-        gap = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - ri - lrad[m]
-        if gap <= delta and gap <= 2.0 * r + atol:
-            pk[npar] = 0
-            pi[npar] = m
-            npar += 1
+    for s in range(nsph):
+        npar += 1
+        _row(0, wk.order[s], r, loc, reg, margin, rows, npar)
     for w in range(walls.shape[0]):
         if nreq >= 1 and req[0, 0] == 1 and req[0, 1] == w:
             continue
         gap = walls[w, 0] * xi[0] + walls[w, 1] * xi[1] + walls[w, 2] * xi[2] - walls[w, 3] - ri
         if gap <= delta and gap <= 2.0 * r + atol:
-            pk[npar] = 1
-            pi[npar] = w
             npar += 1
+            _row(1, w, r, loc, reg, margin, rows, npar)
     for o in range(obst.shape[0]):
         if nreq >= 1 and req[0, 0] == 2 and req[0, 1] == o:
             continue
@@ -479,9 +603,10 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
         d2 = obst[o, 2] - xi[2]
         gap = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - obst[o, 3] - ri
         if gap <= delta and gap <= 2.0 * r + atol:
-            pk[npar] = 2
-            pi[npar] = o
             npar += 1
+            _row(2, o, r, loc, reg, margin, rows, npar)
+    for q in range(nreq):
+        _row(req[q, 0], req[q, 1], r, loc, reg, margin, rows, npar + 1 + q)
     if nreq == 0:
         ntrip = npar * (npar - 1) // 2
     elif nreq == 1:
@@ -490,35 +615,48 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
         ntrip = 1
     if ntrip == 0:
         return 0
-    cons, sol, x = wk.cons, wk.sol, wk.x
-    cons[0, 0] = 0.0
-    cons[0, 1] = xi[0]
-    cons[0, 2] = xi[1]
-    cons[0, 3] = xi[2]
-    cons[0, 4] = ri + r
+    rho = ri + r
+    if not (rho > 0.0):
+        return 0
+    for k in range(1, npar + nreq + 1):
+        state[k] = 0
+    sol, x = wk.sol, wk.x
     s0 = int(start * ntrip)
     if s0 >= ntrip:
         s0 = ntrip - 1
+    # the pair (a, b), a < b, of triplet s0 (nreq = 0), advanced in step with the triplet
+    a = 0
+    b = 1
+    if nreq == 0:
+        rem = s0
+        while rem >= npar - 1 - a:
+            rem -= npar - 1 - a
+            a += 1
+        b = a + 1 + rem
     nout = 0
     for t in range(ntrip):
-        tt = (s0 + t) % ntrip
         if nreq == 0:
-            # map tt to a pair (a, b), a < b
-            a = 0
-            rem = tt
-            while rem >= npar - 1 - a:
-                rem -= npar - 1 - a
+            ra = a + 1
+            rb = b + 1
+            b += 1
+            if b >= npar:
                 a += 1
-            b = a + 1 + rem
-            _row(pk[a], pi[a], r, loc, reg, margin, cons[1])
-            _row(pk[b], pi[b], r, loc, reg, margin, cons[2])
+                b = a + 1
+                if a >= npar - 1:
+                    a = 0
+                    b = 1
         elif nreq == 1:
-            _row(pk[tt], pi[tt], r, loc, reg, margin, cons[1])
-            _row(req[0, 0], req[0, 1], r, loc, reg, margin, cons[2])
+            ra = (s0 + t) % ntrip + 1
+            rb = npar + 1
         else:
-            _row(req[0, 0], req[0, 1], r, loc, reg, margin, cons[1])
-            _row(req[1, 0], req[1, 1], r, loc, reg, margin, cons[2])
-        k = _solve3(cons, atol, sol)
+            ra = npar + 1
+            rb = npar + 2
+        for k in (ra, rb):
+            if state[k] == 0:
+                state[k] = 1 if _reduce(rows, k, xi[0], xi[1], xi[2], rho, atol, planes) else 2
+        if state[ra] == 2 or state[rb] == 2 or _too_far(rows, ra, rb, atol):
+            continue
+        k = _cut(rows, planes, 0, ra, rb, atol, sol)
         for s in range(k):
             x[0] = sol[s, 0]
             x[1] = sol[s, 1]
@@ -526,17 +664,17 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
             # a centre required on an axis-aligned plane is put exactly on it
             for q in range(nreq):
                 if req[q, 0] == 3:
-                    for a in range(3):
-                        if cplanes[req[q, 1], a] == 1.0:
-                            x[a] = cplanes[req[q, 1], 3]
+                    for c in range(3):
+                        if cplanes[req[q, 1], c] == 1.0:
+                            x[c] = cplanes[req[q, 1], 3]
             if _free(x, r, loc, nloc, reg, ovl):
-                for a in range(3):
-                    v = x[a]
-                    if per[a]:
-                        v = lo[a] + (v - lo[a]) % L[a]
-                        if v >= lo[a] + L[a]:
-                            v = lo[a]
-                    out[nout, a] = v
+                for c in range(3):
+                    v = x[c]
+                    if per[c]:
+                        v = lo[c] + (v - lo[c]) % L[c]
+                        if v >= lo[c] + L[c]:
+                            v = lo[c]
+                    out[nout, c] = v
                 nout += 1
                 if nout >= out.shape[0]:
                     return nout
