@@ -9,7 +9,9 @@ example and the ratio new / old, and whether the two packings are the same bit f
 (a SHA-1 of positions and radii): a speed comparison of the same numbers.
 
     .venv/bin/python benchmarks/3drsp_old_new.py --other ../old/.venv/bin/python \\
-        --other-label a63c136 [--repeats 5] [--method 2]
+        --other-label a63c136 [--repeats 5] [--method 2] [--cases paper|peer|all]
+
+``--cases peer`` times the cubes of the spherical-cow table instead (see ``PEER_CUBES``).
 
 Writes ``docs/benchmarks/3drsp_old_new.md``.
 """
@@ -41,6 +43,20 @@ CASES = [
     ("1A (Table 1)", 1, "weibull", (1, 1, 1), 15, (2, 2, 1), 0.2),
     ("1B, eps 0.2 (Table 1)", 1, "weibull", (1, 1, 1), 30, (2, 2, 1), 0.2),
 ]
+#: the cubes of the spherical-cow table (docs/benchmarks/3drsp_peer.md: sides 15, 30, 45 r̄,
+#: face goal 0.8, body goal spherical-cow's fill there) and the fixed-cost cube of 2.2 r̄;
+#: the eighth field overrides the goals
+PEER_CUBES = [
+    ("peer cube 2.2 r (fixed cost)", 1, "weibull", (1, 1, 1), 2.2, (1, 1, 1), 0.1,
+     dict(face_goal=0.8, body_goal=0.4, allow_partial=True)),
+    ("peer cube 15 r", 1, "weibull", (1, 1, 1), 15, (1, 1, 1), 0.1,
+     dict(face_goal=0.8, body_goal=0.420, allow_partial=True)),
+    ("peer cube 30 r", 1, "weibull", (1, 1, 1), 30, (1, 1, 1), 0.1,
+     dict(face_goal=0.8, body_goal=0.497, allow_partial=True)),
+    ("peer cube 45 r", 1, "weibull", (1, 1, 1), 45, (1, 1, 1), 0.1,
+     dict(face_goal=0.8, body_goal=0.533, allow_partial=True)),
+]
+CASES = CASES + PEER_CUBES
 
 
 def worker():
@@ -56,11 +72,12 @@ def worker():
             "gamma": porosim.distribution(scipy.stats.gamma(2.0, scale=7e-6))}
 
     def pack(k):
-        label, method, lawname, factors, std, bricks, eps = CASES[k]
+        label, method, lawname, factors, std, bricks, eps = CASES[k][:7]
         law = laws[lawname]
         unit = np.array(factors) * std * law.mean
         dom = porosim.domain("box", lengths=(unit * np.array(bricks)).tolist())
         goals = dict(face_goal=0.8, body_goal=0.55) if method == 1 else dict(face_goal=1.0, body_goal=0.9)
+        goals.update(CASES[k][7] if len(CASES[k]) > 7 else {})
         packer = porosim.packer(f"3drsp-method{method}", contact=eps, parent=0.5, bricks=bricks,
                                 **goals)
         c = time.process_time()
@@ -70,9 +87,9 @@ def worker():
         return {"cpu": cpu, "n": int(p.info["unit_brick_spheres"]), "total": len(p), "sha": digest}
 
     for line in sys.stdin:
-        k = int(line)
-        if k < 0:     # warm-up: every case once
-            for j in range(len(CASES)):
+        k = int(line.split()[0])
+        if k < 0:     # warm-up: every case asked for once
+            for j in map(int, line.split()[1:]):
                 pack(j)
             print(json.dumps({"porosim": porosim.__file__}), flush=True)
             continue
@@ -104,12 +121,21 @@ def main(argv=None):
     ap.add_argument("--other-label", default="other", help="its name in the table (a commit)")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--method", type=int, default=None, help="only this method's cases")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "benchmarks" / "3drsp_old_new.md")
+    ap.add_argument("--cases", choices=("paper", "peer", "all"), default="paper",
+                    help="the paper's examples, the cubes of the spherical-cow table, or both")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="default docs/benchmarks/3drsp_old_new.md (3drsp_old_new_peer.md for --cases peer)")
     args = ap.parse_args(argv)
-    cases = [k for k, c in enumerate(CASES) if args.method in (None, c[1])]
+    peer = {k for k, c in enumerate(CASES) if c in PEER_CUBES}
+    wanted = {"paper": set(range(len(CASES))) - peer, "peer": peer, "all": set(range(len(CASES)))}[args.cases]
+    cases = [k for k, c in enumerate(CASES) if args.method in (None, c[1]) and k in wanted]
+    if args.out is None:
+        args.out = ROOT / "docs" / "benchmarks" / ("3drsp_old_new_peer.md" if args.cases == "peer"
+                                                    else "3drsp_old_new.md")
     old, new = Worker(args.other), Worker(sys.executable)
     for w in (old, new):
-        print("worker", w.proc.args[0], "uses", w.ask(-1)["porosim"], flush=True)
+        print("worker", w.proc.args[0], "uses", w.ask(" ".join(map(str, [-1] + cases)))["porosim"],
+              flush=True)
     res = {k: {"old": [], "new": []} for k in cases}
     for rep in range(args.repeats):
         for k in cases:
@@ -126,8 +152,11 @@ def main(argv=None):
              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} ({platform.machine()}, "
              f"{os.cpu_count()} logical cores shared with other jobs, Python {platform.python_version()}). "
              "Do not edit by hand: re-run the script.", "",
-             f"The paper's examples (seed 0, `parent=0.5`, Method 1 goals 0.8 / 0.55, Method 2 1 / 0.9) "
-             f"packed by commit {args.other_label} and by {new_label} (this checkout), each in its own "
+             (f"The paper's examples (seed 0, `parent=0.5`, Method 1 goals 0.8 / 0.55, Method 2 1 / 0.9) "
+              if args.cases != "peer" else
+              "The cubes of the spherical-cow table (seed 0, `contact=0.1`, face goal 0.8, body goal "
+              "spherical-cow's fill; 2.2 r̄: the fixed-cost pack, 9 spheres) ")
+             + f"packed by commit {args.other_label} and by {new_label} (this checkout), each in its own "
              "warmed-up worker process, interleaved (old, new, new, old, ...), "
              f"{args.repeats} times each; median CPU time of the pack (`time.process_time`, one thread). "
              "\"same packing\": positions and radii identical bit for bit in both.", "",
