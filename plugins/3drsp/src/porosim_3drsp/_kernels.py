@@ -286,7 +286,7 @@ def _row(kind, idx, r, loc, reg, margin, rows, k):
 def _free(x, r, loc, nloc, reg, ovl):
     """Whether a sphere (x, r) overlaps no local sphere and lies inside walls/obstacles.
 
-    The local list is nearest-first (see :func:`_attempt`), so a blocker is found early.
+    The local list is in cell order (gather order); walls and obstacles are tested first.
     """
     lpos, lrad = loc.lpos, loc.lrad
     walls, obst = reg.walls, reg.obst
