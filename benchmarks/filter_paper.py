@@ -327,6 +327,11 @@ def _f(x, spec):
     return "—" if x is None else format(x, spec)
 
 
+def viscosity_ratio(tau):
+    """Lattice viscosity (tau - 1/2) / 3 at ``tau`` over that at the dense beds' tau."""
+    return (tau - 0.5) / (TAU_DENSE - 0.5)
+
+
 def cpu_mlups(r):
     """Cell updates per CPU second (millions): the rate with the machine's other jobs out."""
     return r["steps"] * r["cells"] / r["cpu_time"] / 1e6 if r.get("cpu_time") else None
@@ -537,8 +542,11 @@ def periodic_series(rows, rows10, store):
         if r["tau"] != TAU_DENSE and c and not r.get("warm_start"):
             md += [f"tau {r['tau']:g} instead of {TAU_DENSE} ({r['resolution']}^3, "
                    f"{r['precision']}): k {r['permeability'] / c['permeability'] - 1:+.1e} "
-                   f"relative (TRT), but {r['steps']} steps against {c['steps']}: the force "
-                   f"drive on this bed, too, settles fastest at {TAU_DENSE}.", ""]
+                   f"relative (TRT), {r['steps']} steps against {c['steps']}: "
+                   + (f"at this grid the bed settles fastest at {TAU_DENSE}."
+                      if r["steps"] >= c["steps"] else
+                      f"at this grid the larger viscosity settles {c['steps'] / r['steps']:.1f}x "
+                      "faster (the slow mode is viscous, decaying as nu / n^2)."), ""]
     big = cold.get((512, "float32"))
     if big:
         setup = big["wall_time"] - big["lbm_wall_time"]
@@ -570,6 +578,17 @@ def periodic_series(rows, rows10, store):
                    "session; the 512^3 run's session group was set to nice -15, and to -20 from "
                    "20 min in "
                    "(`/proc/<pid>/autogroup`) so that they had the cores.")
+        fast = [r for r in rows if r["resolution"] == 512 and r["tau"] != TAU_DENSE
+                 and r["converged"] and not r.get("warm_start")]
+        if fast:
+            f = min(fast, key=lambda r: r["wall_time"])
+            md[-1] += (f" With tau {f['tau']:g} (a viscosity {viscosity_ratio(f['tau']):.0f}x larger; "
+                       f"TRT's k moves {f['permeability'] / big['permeability'] - 1:+.1e} relative) "
+                       f"the same cold run took {f['steps']} steps, {f['wall_time'] / 60:.1f} min "
+                       f"of wall time in all: {'within' if f['wall_time'] < 3600 else 'above'} "
+                       "the hour. Which tau settles fastest depends on the grid: at 128^3 tau 1 "
+                       "took 5x the steps of 0.6 (there the slow mode is not the viscous one), at "
+                       "512^3 a sixth of them, so a fine grid wants a larger tau.")
         md.append("")
     for n in sorted({n for n, _ in cold}):
         a, b = cold.get((n, "float64")), cold.get((n, "float32"))
