@@ -37,6 +37,8 @@ CONTEXT = {
     "plugins/grid-compact.md": 'import porosim\ncell = porosim.domain("box", lengths=(1.5e-3,) * 3, periodic=True)\n',
 }
 SHRINK = {   # page -> [(text in the doc, text run here)]
+    "plugins/lbm.md": [('resolution=1024, fields_folder="/scratch/me/bed"', 'resolution=12'),
+                       ('"/scratch/me/bed.pvti"', '"bed.pvti"')],
     "index.md": [('lengths=(1 * units.mm,) * 3)', 'lengths=(0.4 * units.mm,) * 3)'),
                  ('{"resolution": 64, "axis": "z"}', '{"resolution": 12, "axis": "z"}'),
                  ('[32, 48, 64, 96]}, reference={"resolution": 96}', '[8, 12]}, reference={"resolution": 12}')],
