@@ -21,7 +21,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .tangency import PARALLEL, SPHERE, _cross
+from .tangency import SPHERE, _planes_on_sphere
 
 
 @numba.njit(cache=True, inline="always")
@@ -99,22 +99,10 @@ def _cut(rows, planes, f, a, b, atol, out):
     rho = rows[f, 4]
     na0, na1, na2, ha = planes[a, 0], planes[a, 1], planes[a, 2], planes[a, 3]
     nb0, nb1, nb2, hb = planes[b, 0], planes[b, 1], planes[b, 2], planes[b, 3]
-    u0, u1, u2 = _cross(na0, na1, na2, nb0, nb1, nb2)
-    uu = u0 * u0 + u1 * u1 + u2 * u2
-    if not (uu > PARALLEL):
+    ok, q0, q1, q2, u0, u1, u2, t = _planes_on_sphere(na0, na1, na2, ha, nb0, nb1, nb2, hb,
+                                                      rho, atol)
+    if not ok:
         return 0
-    a0, a1, a2 = _cross(nb0, nb1, nb2, u0, u1, u2)
-    b0, b1, b2 = _cross(u0, u1, u2, na0, na1, na2)
-    q0 = (ha * a0 + hb * b0) / uu
-    q1 = (ha * a1 + hb * b1) / uu
-    q2 = (ha * a2 + hb * b2) / uu
-    qq = q0 * q0 + q1 * q1 + q2 * q2
-    disc = (rho - np.sqrt(qq)) * (rho + np.sqrt(qq))
-    if not (disc >= -2.0 * rho * atol):
-        return 0
-    if disc < 0.0:
-        disc = 0.0
-    t = np.sqrt(disc / uu)
     nsol = 0
     for sgn in (1.0, -1.0):
         if sgn < 0.0 and t == 0.0:

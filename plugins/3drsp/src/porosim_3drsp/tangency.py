@@ -40,6 +40,30 @@ def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
+@numba.njit(cache=True, inline="always")
+def _planes_on_sphere(na0, na1, na2, ha, nb0, nb1, nb2, hb, rho, atol):
+    """The line where the planes n_a . x = h_a and n_b . x = h_b meet (x relative to the
+    sphere's centre), cut by the sphere of radius ``rho``: (ok, q (3), u (3), t) with the
+    points q +- t u; ``ok`` False when the planes are parallel or the line misses the
+    sphere by more than ``atol`` (a grazing line within it touches at q)."""
+    u0, u1, u2 = _cross(na0, na1, na2, nb0, nb1, nb2)
+    uu = u0 * u0 + u1 * u1 + u2 * u2
+    if not (uu > PARALLEL):
+        return False, 0.0, 0.0, 0.0, u0, u1, u2, 0.0
+    a0, a1, a2 = _cross(nb0, nb1, nb2, u0, u1, u2)
+    b0, b1, b2 = _cross(u0, u1, u2, na0, na1, na2)
+    q0 = (ha * a0 + hb * b0) / uu
+    q1 = (ha * a1 + hb * b1) / uu
+    q2 = (ha * a2 + hb * b2) / uu
+    qq = q0 * q0 + q1 * q1 + q2 * q2
+    disc = (rho - np.sqrt(qq)) * (rho + np.sqrt(qq))
+    if not (disc >= -2.0 * rho * atol):
+        return False, q0, q1, q2, u0, u1, u2, 0.0
+    if disc < 0.0:
+        disc = 0.0
+    return True, q0, q1, q2, u0, u1, u2, np.sqrt(disc / uu)
+
+
 @numba.njit(cache=True)
 def _residual(cons, x0, x1, x2):
     """Largest |residual| of the three rows at x (inf if not finite)."""
@@ -124,22 +148,10 @@ def _solve3(cons, atol, out):
         else:
             nb0, nb1, nb2, hb = n0, n1, n2, h
         m += 1
-    u0, u1, u2 = _cross(na0, na1, na2, nb0, nb1, nb2)
-    uu = u0 * u0 + u1 * u1 + u2 * u2
-    if not (uu > PARALLEL):
+    ok, q0, q1, q2, u0, u1, u2, t = _planes_on_sphere(na0, na1, na2, ha, nb0, nb1, nb2, hb,
+                                                      rho, atol)
+    if not ok:
         return 0
-    a0, a1, a2 = _cross(nb0, nb1, nb2, u0, u1, u2)
-    b0, b1, b2 = _cross(u0, u1, u2, na0, na1, na2)
-    q0 = (ha * a0 + hb * b0) / uu
-    q1 = (ha * a1 + hb * b1) / uu
-    q2 = (ha * a2 + hb * b2) / uu
-    qq = q0 * q0 + q1 * q1 + q2 * q2
-    disc = (rho - np.sqrt(qq)) * (rho + np.sqrt(qq))
-    if not (disc >= -2.0 * rho * atol):
-        return 0
-    if disc < 0.0:
-        disc = 0.0
-    t = np.sqrt(disc / uu)
     nsol = 0
     for sgn in (1.0, -1.0):
         if sgn < 0.0 and t == 0.0:
