@@ -1,6 +1,7 @@
 """Warm starts: the start state has the requested moments (the populations; the coarse
-pressure carried over, no momentum), a warm-started run ends at the cold run's permeability,
-and the default rule (``warm_start="auto"``)."""
+pressure and momentum carried over), reading one step ahead equals taking the step (the
+pair mean that cancels the warm start's period-2 modes), a warm-started run ends at the
+cold run's permeability, and the default rule (``warm_start="auto"``)."""
 
 import warnings
 
@@ -13,9 +14,13 @@ from porosim.errors import ParameterError
 from porosim_lbm import solver as lbm_solver
 from porosim_lbm import warmstart
 from porosim_lbm._driver import FlowProblem
+from porosim_lbm._pores import PoreProblem
 from porosim_lbm.lattice import CS2
 
-from . import mpi_cases
+from . import mpi_cases, naive
+
+SHAPE = (6, 5, 4)
+CENTRE, RADIUS = np.array([2.7, 2.4, 3.2]), 1.9
 
 
 @pytest.mark.parametrize("streaming", ["two", "aa"])
@@ -33,16 +38,69 @@ def test_start_state_has_the_given_moments(streaming):
     np.testing.assert_allclose(u[:, fl], j[:, fl] / (1 + drho[fl]), rtol=1e-12, atol=1e-18)
 
 
-def _coarse(pressure, drive):
+def _started(cls, solid, streaming, boundary="cli", force=1e-4, steps=10):
+    """A problem on ``solid`` (periodic) from a random start, ``steps`` steps on."""
+    rng = np.random.default_rng(1)
+    drho = rng.normal(0, 1e-4, solid.shape)
+    j = rng.normal(0, 1e-4, (3,) + solid.shape)
+    p = cls(solid, (True, True, True), streaming=streaming, tau=0.7, boundary=boundary,
+            spheres=([CENTRE], [RADIUS]))
+    p.initialise(force, (np.where(solid, 0, drho), np.where(solid, 0, j)))
+    p.steps(steps, force)
+    return p
+
+
+@pytest.mark.parametrize("boundary", ["halfway", "cli", "bouzidi"])
+def test_reading_ahead_equals_taking_the_step(boundary):
+    """The AA layout's read-ahead (the moments of what the next odd step pulls, link fix
+    included) gives the sums and fields one step later: against the two-lattice problem
+    that takes that step, and the pore list against the dense AA kernel."""
+    solid = naive.voxelise([CENTRE], [RADIUS], SHAPE, (True, True, True))
+    force = 1e-4
+    two = _started(FlowProblem, solid, "two", boundary, force)
+    aa = _started(FlowProblem, solid, "aa", boundary, force)
+    pores = _started(PoreProblem, solid, "aa", boundary, force)
+    two.steps(1, force)
+    want_sums, (want_rho, want_u) = two.monitor(force), two.fields(force)
+    for p in (aa, pores):
+        sums, (rho, u) = p.monitor_ahead(force, fields=True)
+        np.testing.assert_allclose(sums, want_sums, rtol=1e-12, atol=1e-18)
+        np.testing.assert_allclose(rho, want_rho, rtol=1e-13)
+        np.testing.assert_allclose(u, want_u, rtol=1e-9, atol=1e-17)
+        assert p.monitor_ahead(force) == sums           # the sums alone: the same numbers
+        before = p.populations().copy()
+        p.monitor_ahead(force)
+        assert np.array_equal(p.populations()[:, ~solid], before[:, ~solid])  # state untouched
+    # and the time really moved: the sums one step ahead differ from the sums now
+    assert aa.monitor(force) != pytest.approx(want_sums, rel=1e-9)
+
+
+def test_mean_fields_average_now_and_the_next_step():
+    solid = naive.voxelise([CENTRE], [RADIUS], SHAPE, (True, True, True))
+    force = 1e-4
+    for streaming in ("two", "aa"):
+        p = _started(FlowProblem, solid, streaming, force=force)
+        ref = _started(FlowProblem, solid, "two", force=force)
+        rho0, u0 = ref.fields(force)
+        ref.steps(1, force)
+        rho1, u1 = ref.fields(force)
+        rho, u = p.mean_fields(force)
+        np.testing.assert_allclose(rho, 0.5 * (rho0 + rho1), rtol=1e-13)
+        np.testing.assert_allclose(u, 0.5 * (u0 + u1), rtol=1e-9, atol=1e-17)
+
+
+def _coarse(pressure, drive, velocity=None):
     nz, ny, nx = pressure.shape
-    return xr.Dataset({"pressure": (("z", "y", "x"), pressure)}, attrs={"drive": drive})
+    u = np.zeros((3,) + pressure.shape) if velocity is None else velocity
+    return xr.Dataset({"pressure": (("z", "y", "x"), pressure),
+                       "velocity": (("component", "z", "y", "x"), u)}, attrs={"drive": drive})
 
 
 @pytest.mark.parametrize("drive", ["pressure", "force"])
-def test_start_state_carries_the_coarse_pressure_and_no_momentum(drive):
+def test_start_state_carries_the_coarse_pressure(drive):
     """A coarse pressure falling linearly along z by G (Pa/m): the fine density deviation
     falls by g_lat / CS2 per cell in the pressure drive (the drop the run imposes), and is
-    flat in the force drive (there the force carries the mean gradient); j = 0."""
+    flat in the force drive (there the force carries the mean gradient)."""
     G, dx_f, g_lat = 2.0e3, 1e-5, 3e-6
     nc, nf, nb = 8, 16, 3
     zc = (np.arange(nc) + 0.5) * 2 * dx_f
@@ -54,7 +112,7 @@ def test_start_state_carries_the_coarse_pressure_and_no_momentum(drive):
     drho, j = warmstart.start_state(_coarse(p, drive), (nf, nf, nf), dx_f, solver, (0, 1, 2),
                                     [0, 1, 2], nb if drive == "pressure" else 0, g_lat, fluid)
     assert drho.shape == fluid.shape and j.shape == (3,) + fluid.shape
-    assert not j.any()
+    assert not j.any()                                    # the coarse fluid was at rest
     assert drho[~fluid].max() == 0.0
     inner = slice(nb + 1, nb + nf - 1) if drive == "pressure" else slice(1, nf - 1)
     d = drho[inner, 2, 2]
@@ -64,6 +122,30 @@ def test_start_state_carries_the_coarse_pressure_and_no_momentum(drive):
         np.testing.assert_allclose(drho[-nb:, 1, 1], drho[nb + nf - 1, 1, 1])
     else:
         assert np.ptp(d) < 1e-9 * g_lat / CS2
+
+
+@pytest.mark.parametrize("axis,perm,order", [("z", (0, 1, 2), [0, 1, 2]),
+                                             ("x", (2, 1, 0), [2, 1, 0])])
+def test_start_state_carries_the_coarse_momentum(axis, perm, order):
+    """A uniform coarse velocity U (m/s) along the flow axis: the fine lattice momentum is
+    U / s_u along the internal z (s_u = dx^2 G nu / (mu g_lat), the fields' scale), zero in
+    solids and across; the open buffers carry the end plane's mean flux."""
+    G, dx_f, g_lat, U = 2.0e3, 1e-5, 3e-6, 1e-3
+    nc, nf, nb = 8, 16, 2
+    a = "xyz".index(axis)
+    vel = np.zeros((3, nc, nc, nc))
+    vel[a] = U
+    solver = porosim.solver("lbm", pressure_gradient=G, tau=0.8, axis=axis)
+    fluid = np.ones((nf + 2 * nb, nf, nf), dtype=bool)
+    fluid[nb + 5, 4, :8] = False
+    drho, j = warmstart.start_state(_coarse(np.zeros((nc, nc, nc)), "pressure", vel),
+                                    (nf, nf, nf), dx_f, solver, perm, order, nb, g_lat, fluid)
+    s_u = dx_f ** 2 * G * (0.8 - 0.5) / 3 / (solver.viscosity * g_lat)
+    assert np.all(j[:2] == 0) and np.all(j[2][~fluid] == 0)
+    np.testing.assert_allclose(j[2][nb:-nb][fluid[nb:-nb]], U / s_u, rtol=1e-12)
+    flux = U / s_u * fluid[nb].mean()
+    np.testing.assert_allclose(j[2][:nb], flux, rtol=1e-12)
+    np.testing.assert_allclose(j[2][-nb:], U / s_u * fluid[-nb - 1].mean(), rtol=1e-12)
 
 
 @pytest.mark.parametrize("drive", ["force", "pressure"])

@@ -311,6 +311,45 @@ class FlowProblem:
                          self._rev, rho, u)
         return rho, u
 
+    def monitor_ahead(self, force=0.0, fields=False):
+        """:meth:`monitor` one step later, without taking the step (AA layout only): from the
+        populations the next odd step pulls.  With ``fields``, also (rho, u) of that time as
+        :meth:`fields` gives them.  The mean of a quantity now and one step ahead cancels
+        the period-2 modes a warm start excites (:mod:`porosim_lbm.warmstart`)."""
+        if self.streaming != "aa":
+            raise ValueError("monitor_ahead needs the AA layout: with two lattices take the step")
+        nz, ny, nx = self.shape
+        if not hasattr(self, "_pairs"):
+            self._pairs = self._ghost_pairs()
+        ghost, image = self._pairs
+        q_ptr, cell, b, c = self.links
+        _kernels._copy_slots(self.f, ghost, image)  # as the next step does: idempotent
+        _kernels._apply_links_aa(self.f, self.np_, self.shifts, q_ptr, cell, b, c, 0)
+        sums = np.zeros((nz, 3))
+        out = np.zeros((4, nz, ny, nx) if fields else (4, 0, 0, 0))
+        _kernels._pulled_moments(self.f, nx, ny, nz, *self.fluid_rows, float(force), sums, out)
+        totals = tuple(float(v) for v in sums.sum(axis=0))
+        if not fields:
+            return totals
+        rho = np.where(self.fluid, 1.0 + out[0], 1.0)
+        u = np.where(self.fluid, out[1:] / rho, 0.0)
+        return totals, (rho, u)
+
+    def mean_fields(self, force=0.0, rho_in=1.0, rho_out=1.0):
+        """(rho, u) as :meth:`fields`, the mean of this time and the next: with two lattices
+        the next step is taken, in the AA layout it is read ahead (:meth:`monitor_ahead`)."""
+        rho, u = self.fields(force)
+        if self.streaming == "aa":
+            rho1, u1 = self.monitor_ahead(force, fields=True)[1]
+        else:
+            self.steps(1, force, rho_in, rho_out)
+            rho1, u1 = self.fields(force)
+        rho += rho1
+        rho *= 0.5
+        u += u1
+        u *= 0.5
+        return rho, u
+
     def populations(self):
         """Post-collision deviations g[q, z, y, x] of the interior (either layout)."""
         nz, ny, nx = self.shape
@@ -398,7 +437,8 @@ class _ConvergenceBar:
 
 def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance=1e-6,
           criterion="permeability", max_steps=100000, check_every=50, min_steps=None,
-          progress=False, callback=None, k_scale=1.0, k_unit="cells^2", start=None):
+          progress=False, callback=None, k_scale=1.0, k_unit="cells^2", start=None,
+          pair_mean=False):
     """Run ``problem`` to steady state; return a dict with the lattice permeability.
 
     Raises :class:`Diverged` when the populations become non-finite, when k turns negative
@@ -415,6 +455,10 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
     ``criterion="permeability"`` stops when the estimated remaining relative change of k
     (last change, extrapolated geometrically) is below ``tolerance``; ``"paper"`` stops when
     sum |u_z| changes by less than ``tolerance`` (absolute, lattice units) over 50 steps.
+
+    ``pair_mean``: every check measures k (and the sums) as the mean of two consecutive
+    steps, which cancels the period-2 (staggered) modes a warm start excites and which
+    otherwise decay only as a power law (:mod:`porosim_lbm.warmstart`); one process only.
     """
     p = problem
     nz, ny, nx = p.global_shape
@@ -441,18 +485,35 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
     converged = False
     clock = KernelClock().start()   # MLUPS and wall time without numba's compile time
     k = 0.0
+
+    def k_and_sums():
+        """(k, (sum j_z, sum |u_z|, sum drho)) of the current state."""
+        sums = p.monitor(F)
+        if p.drive == "force":
+            return (p.nu * (sums[0] / ncell) / F if F else 0.0), sums
+        dr = _face_drho(p, z0, -1) - _face_drho(p, z1, +1)
+        return (p.nu * (sums[0] / ncell) * (z1 - z0) / (CS2 * dr) if dr > 0 else 0.0), sums
+
     try:
         while p.step_count < max_steps:
             n = min(check_every, max_steps - p.step_count)
-            p.steps(n, F, rho_in, rho_out)
-            sj, su, sr = p.monitor(F)
-            if not (math.isfinite(sj) and math.isfinite(sr)):
-                raise Diverged(f"populations became non-finite after {p.step_count} steps")
-            if p.drive == "force":
-                k = p.nu * (sj / ncell) / F if F else 0.0
+            if pair_mean and p.streaming != "aa":   # two lattices: measure at n - 1 and n
+                p.steps(n - 1, F, rho_in, rho_out)
+                k0, sums0 = k_and_sums()
+                p.steps(1, F, rho_in, rho_out)
+                k, sums = k_and_sums()
             else:
-                dr = _face_drho(p, z0, -1) - _face_drho(p, z1, +1)
-                k = p.nu * (sj / ncell) * (z1 - z0) / (CS2 * dr) if dr > 0 else 0.0
+                p.steps(n, F, rho_in, rho_out)
+                k, sums = k_and_sums()
+                if pair_mean:                        # AA: read one step ahead
+                    sums0 = p.monitor_ahead(F)
+                    k0 = p.nu * (sums0[0] / ncell) / F if F else 0.0
+            if pair_mean:
+                k = 0.5 * (k0 + k)
+                sums = tuple(0.5 * (a + b) for a, b in zip(sums0, sums))
+            sj, su, sr = sums
+            if not (math.isfinite(sj) and math.isfinite(sr) and math.isfinite(k)):
+                raise Diverged(f"populations became non-finite after {p.step_count} steps")
             steps_hist.append(p.step_count)
             k_hist.append(k)
             s_hist.append(su)

@@ -222,6 +222,51 @@ def _monitor(f, off, nx, ny, nz, row_ptr, x0, x1, fz, rev):
     return sj, su, sr
 
 
+@numba.njit(cache=True, parallel=True, error_model="numpy", boundscheck=False)
+def _pulled_moments(f, nx, ny, nz, row_ptr, x0, x1, fz, sums, out):
+    """Moments one step ahead of the AA layout's state, without taking the step: population q
+    of fluid cell x as the next (odd) step pulls it, from slot opp(q) of x - c_q (run after
+    the ghost fill and the phase-0 links).  These are the pre-collision populations of the
+    next time, so j = sum c g + F/2 (Guo).  Per plane z: ``sums[z]`` = (sum j_z, sum |u_z|,
+    sum drho) over its fluid cells; ``out`` [4, nz, ny, nx] (drho, jx, jy, jz; zero in
+    solids) is filled when it has that shape (give a size-0 array to skip it)."""
+    sy = nx + 2
+    sz = (ny + 2) * sy
+    npad = (nz + 2) * sz
+    want = out.shape[1] == nz
+    for z in prange(nz):
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for y in range(ny):
+            r = z * ny + y
+            base = (z + 1) * sz + (y + 1) * sy
+            for k in range(row_ptr[r], row_ptr[r + 1]):
+                for x in range(x0[k], x1[k]):
+                    i = base + x
+                    drho = 0.0
+                    jx = 0.0
+                    jy = 0.0
+                    jz = 0.5 * fz
+                    for q in range(19):
+                        g = f[_OPP[q] * npad + i - (_C[q, 0] + _C[q, 1] * sy + _C[q, 2] * sz)]
+                        drho += g
+                        jx += _C[q, 0] * g
+                        jy += _C[q, 1] * g
+                        jz += _C[q, 2] * g
+                    s0 += jz
+                    s1 += abs(jz / (1.0 + drho))
+                    s2 += drho
+                    if want:
+                        out[0, z, y, x - 1] = drho
+                        out[1, z, y, x - 1] = jx
+                        out[2, z, y, x - 1] = jy
+                        out[3, z, y, x - 1] = jz
+        sums[z, 0] = s0
+        sums[z, 1] = s1
+        sums[z, 2] = s2
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def _fields(f, off, nx, ny, nz, fluid, fx, fy, fz, rev, rho, u):
     """Density (nz, ny, nx) and velocity (3, nz, ny, nx) on the interior; zero in solids

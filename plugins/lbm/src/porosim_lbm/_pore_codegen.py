@@ -42,7 +42,7 @@ from __future__ import annotations
 import hashlib
 
 from ._codegen import _CONSTANTS, _PRECISIONS, _VERSION, _cell_body, _import, _loaded
-from .lattice import OPPOSITE
+from .lattice import C, OPPOSITE
 
 #: Cells per block of the layout, per precision: each population's run in a block is
 #: 32 KB, long enough for the hardware prefetcher (1 KB runs were 1.3x slower).
@@ -91,6 +91,31 @@ def _store_fix(indent: str, X: str, post_i: str, post_q: str) -> list[str]:
         "for k in range(seg[3], seg[4], 2):",
         f"    v1 = {A}",
         f"    v3 = {B}",
+        f"    {A} = v1 + lw[k] * (v3 - v1)",
+        f"    {A1} = v3 + lw[k + 1] * (v1 - v3)",
+    )]
+
+
+def _store_fix_ahead(indent: str) -> list[str]:
+    """The even step's store-side fix applied to the odd step's gathered buffer instead of
+    the lattice: the state between two ``steps`` calls is left without it, so reading ahead
+    (``pore_ahead``) must see what the odd step would.  A wall link's population q was
+    gathered from the cell's own slot q; its partner f*_q is the own slot ``lo[k]`` in the
+    lattice (in the buffer that place holds the population gathered from the neighbour),
+    except in a pair, where both are own slots already in the buffer."""
+    A, B_own = "buf[lh[k]]", "f[ubase + lo[k]]"
+    A1 = "buf[lh[k + 1]]"
+    return [indent + x for x in (
+        "for k in range(seg[0], seg[1]):",
+        f"    {A} = {A} - lw[k] * {B_own}",
+        "for k in range(seg[1], seg[2]):",
+        f"    {A} = {A} - lw[k] * {A}",
+        "for k in range(seg[2], seg[3]):",
+        f"    v1 = {A}",
+        f"    {A} = v1 + lw[k] * ({B_own} - v1)",
+        "for k in range(seg[3], seg[4], 2):",
+        f"    v1 = {A}",
+        f"    v3 = {A1}",
         f"    {A} = v1 + lw[k] * (v3 - v1)",
         f"    {A1} = v3 + lw[k + 1] * (v1 - v3)",
     )]
@@ -165,6 +190,40 @@ def source() -> str:
                 lines += ["        for lane in range(cnt):",
                           f"            f[nbr[nb + {(int(OPPOSITE[q]) - 1) * NP} + lane]] = "
                           f"buf[{q * LP} + lane]"]
+            if parallel:
+                # (parallel only: it runs once per convergence check)
+                # ahead: the moments of the populations the next odd step gathers, per chunk
+                # sums (sum j_z, sum |u_z|, sum drho) and, when out has n columns, per cell
+                lines += head + [f"def pore_ahead{suffix}(f, nbr, n, links, rates, sums, out):"]
+                lines += start
+                lines += [f"        buf = np.empty({18 * LP + S}, dtype=np.{dt})",
+                          f"        nb = (c0 // {L}) * {18 * NP} + c0 % {L}",
+                          "        for lane in range(cnt):",
+                          "            buf[lane] = f[base + lane]"]
+                for q in range(1, 19):
+                    lines += ["        for lane in range(cnt):",
+                              f"            buf[{q * LP} + lane] = f[nbr[nb + {(q - 1) * NP} + lane]]"]
+                lines += _store_fix_ahead(" " * 8)
+                lines += _load_fix(" " * 8, buf)
+                lines += ["        s0 = 0.0", "        s1 = 0.0", "        s2 = 0.0",
+                          "        for lane in range(cnt):",
+                          "            drho = 0.0", "            jx = 0.5 * np.float64(fx)",
+                          "            jy = 0.5 * np.float64(fy)", "            jz = 0.5 * np.float64(fz)"]
+                for q in range(19):
+                    lines.append(f"            g = np.float64(buf[{q * LP} + lane])")
+                    lines.append("            drho += g")
+                    for a, name in enumerate(("jx", "jy", "jz")):
+                        cq = int(C[q, a])
+                        if cq:
+                            lines.append(f"            {name} {'+' if cq > 0 else '-'}= g")
+                lines += ["            s0 += jz", "            s1 += abs(jz / (1.0 + drho))",
+                          "            s2 += drho",
+                          "            if out.shape[1] == n:",
+                          "                out[0, c0 + lane] = drho",
+                          "                out[1, c0 + lane] = jx",
+                          "                out[2, c0 + lane] = jy",
+                          "                out[3, c0 + lane] = jz",
+                          "        sums[ch, 0] = s0", "        sums[ch, 1] = s1", "        sums[ch, 2] = s2"]
             lines.append("")
     return "\n".join(lines) + "\n"
 

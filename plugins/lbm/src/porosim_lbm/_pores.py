@@ -296,6 +296,26 @@ class PoreProblem(FlowProblem):
         u[:, self.cells] = v
         return rho.reshape(self.shape), u.reshape((3,) + self.shape)
 
+    def monitor_ahead(self, force=0.0, fields=False):
+        """:meth:`monitor` one step later, without the step (:meth:`FlowProblem.monitor_ahead`):
+        the moments of what the next odd step gathers, the even step's link fix included."""
+        n = self.n_cells
+        t = self.dtype.type
+        rates = Rates(t(0.0), t(0.0), t(force), t(self.wp), t(self.wm), t(self.nl))
+        sums = np.zeros(((n + _pore_codegen.CHUNK - 1) // _pore_codegen.CHUNK, 3))
+        out = np.zeros((4, n) if fields else (4, 0))
+        suffix = "_f32" if self.dtype == np.float32 else ""
+        getattr(_pore_codegen.module(), "pore_ahead" + suffix)(self.f, self.nbr, n,
+                                                               self.list_links, rates, sums, out)
+        totals = tuple(float(v) for v in sums.sum(axis=0))
+        if not fields:
+            return totals
+        rho = np.ones(self.fluid.size)
+        u = np.zeros((3, self.fluid.size))
+        rho[self.cells] = 1.0 + out[0]
+        u[:, self.cells] = out[1:] / rho[self.cells]
+        return totals, (rho.reshape(self.shape), u.reshape((3,) + self.shape))
+
     def populations(self):
         """Post-collision deviations g[q, z, y, x] (zero in solids)."""
         g = np.zeros((19, self.fluid.size), dtype=self.dtype)

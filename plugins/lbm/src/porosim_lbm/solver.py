@@ -472,15 +472,19 @@ class LBMSolver(porosim.Solver):
                 t0 = time.perf_counter()
                 coarse = warmstart.coarse_fields(self, packing)
                 g_lat = force if drive == "force" else CS2 * drho / (sample[1] - sample[0])
+                flow = _AXES.index(self.axis)
+                walls = tuple(a for a in range(3) if a != flow
+                              and (drive == "pressure" or not periodic[a]))
                 start = warmstart.start_state(coarse, solid.shape, dx, self, perm, order, nb,
-                                              g_lat, ~isolid)
+                                              g_lat, ~isolid, (centres, radii, periodic, walls))
                 warm = (self.resolution // 2, int(coarse.attrs["steps"]),
                         time.perf_counter() - t0)
             try:
                 result = solve(problem, force=force, drho=drho, sample=sample,
                                tolerance=self.tolerance, criterion=self.criterion,
                                max_steps=self.max_steps, check_every=self.check_every,
-                               progress=progress, k_scale=dx * dx, k_unit="m2", start=start)
+                               progress=progress, k_scale=dx * dx, k_unit="m2", start=start,
+                               pair_mean=start is not None)
             except Diverged as exc:
                 raise self._diverged(str(exc), dx) from exc
             k_last = result["permeability"]
@@ -493,7 +497,11 @@ class LBMSolver(porosim.Solver):
             result["streaming"] = problem.streaming
             result["kernel"] = problem.kernel
             result["warm"] = warm
-            rho, u = problem.fields(force if drive == "force" else 0.0)
+            if start is None:
+                rho, u = problem.fields(force if drive == "force" else 0.0)
+            else:  # the warm start's period-2 modes cancel in the mean of two steps
+                rho, u = problem.mean_fields(force if drive == "force" else 0.0,
+                                             1.0 + 0.5 * drho, 1.0 - 0.5 * drho)
             problem = None  # free the populations before the result's fields are built
         else:
             warnings.warn("lbm: the pore space has no connected path along "
