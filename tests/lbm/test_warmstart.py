@@ -161,9 +161,27 @@ def test_warm_start_ends_at_the_cold_permeability(drive):
     assert float(warm["permeability"]) == pytest.approx(float(cold["permeability"]), rel=1e-5)
 
 
+def test_pair_mean_removes_the_period_2_error_of_a_warm_start(monkeypatch):
+    """At 24^3 in the pressure drive a warm start measured with single steps stays 3.5e-5
+    off the cold k after 600 steps (a period-2 mode); the pair mean lands within 1e-6."""
+    p = mpi_cases.packing("pressure")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        kw = dict(resolution=24, tolerance=1e-9, max_steps=600)
+        cold = float(porosim.solver("lbm", resolution=24, tolerance=1e-9,
+                                    max_steps=20000).run(p, ["flow"])["permeability"])
+        warm = float(porosim.solver("lbm", **kw, warm_start=True).run(p, ["flow"])["permeability"])
+        solve = lbm_solver.solve
+        monkeypatch.setattr(lbm_solver, "solve", lambda *a, **k: solve(*a, **{**k, "pair_mean": False}))
+        single = float(porosim.solver("lbm", **kw, warm_start=True).run(p, ["flow"])["permeability"])
+    assert abs(warm / cold - 1) < 1e-6
+    assert abs(single / cold - 1) > 1e-5          # what the pair mean is there for
+
+
 def test_warm_start_auto_is_on_from_the_measured_resolution():
     n = lbm_solver.WARM_FROM
-    assert porosim.solver("lbm").warm_start is False           # the default (not measured to pay)
+    assert porosim.solver("lbm").warm_start == "auto"          # the default
+    assert not porosim.solver("lbm").warm_starts()              # at the default 64^3: cold
     assert porosim.solver("lbm", warm_start="auto").warm_start == "auto"
     assert porosim.solver("lbm", resolution=n, warm_start="auto").warm_starts()
     assert not porosim.solver("lbm", resolution=n - 1, warm_start="auto").warm_starts()
@@ -184,3 +202,68 @@ def test_warm_start_auto_below_the_threshold_runs_cold():
 def test_warm_start_must_be_a_bool_or_auto():
     with pytest.raises(ParameterError, match="warm_start='yes' is invalid: give True, False or 'auto'"):
         porosim.solver("lbm", warm_start="yes")
+
+
+def _brute_distance(centres, radii, shape, periodic, walls, reach):
+    nz, ny, nx = shape
+    z, y, x = np.meshgrid(*(np.arange(n) + 0.5 for n in shape), indexing="ij")
+    pts = np.stack([x, y, z], axis=-1)
+    out = np.full(shape, float(reach))
+    n = np.array([nx, ny, nz], dtype=float)
+    for c, r in zip(centres, radii):
+        d = pts - c
+        for a in range(3):
+            if periodic[a]:
+                d[..., a] -= n[a] * np.rint(d[..., a] / n[a])   # the nearest image
+        out = np.minimum(out, np.sqrt((d ** 2).sum(-1)) - r)
+    for a in walls:
+        face = np.minimum(pts[..., a], n[a] - pts[..., a])
+        out = np.minimum(out, face)
+    return np.maximum(out, 0.0)
+
+
+@pytest.mark.parametrize("periodic,walls", [((True, True, True), ()),
+                                            ((False, True, True), (0,)),
+                                            ((True, False, False), (1, 2))])
+def test_wall_distance_against_all_images(periodic, walls):
+    """Distance to the nearest sphere surface or wall face, against a brute force over the
+    nearest periodic image; a sphere larger than the box and one crossing the boundary."""
+    rng = np.random.default_rng(3)
+    shape = (7, 9, 11)
+    centres = rng.uniform(0, 1, (6, 3)) * np.array([11, 9, 7])
+    radii = rng.uniform(0.5, 2.5, 6)
+    centres[0], radii[0] = [10.8, 0.3, 6.9], 1.7          # across the corner
+    centres[1], radii[1] = [5.0, 4.0, 3.0], 6.5           # larger than the box along z
+    reach = 2.0
+    got = warmstart.wall_distance(centres, radii, shape, periodic, walls, reach)
+    want = _brute_distance(centres, radii, shape, periodic, walls, reach)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert (got == 0).any() and (got > 0).any()
+
+
+def test_start_state_interpolates_the_velocity_over_the_wall_distance():
+    """A Poiseuille-like coarse field u = U d (with d the coarse wall distance) carried to the
+    fine grid as u / d: the fine velocity is U d_fine (exact where the interpolation of a
+    constant ratio is exact), not the coarse staircase's profile."""
+    G, tau, U = 1.0e3, 0.8, 2e-3
+    nc, nf = 8, 16
+    centres_f = np.array([[8.0, 8.0, 8.0]])
+    radii_f = np.array([5.0])
+    periodic = (True, True, True)
+    d_c = warmstart.wall_distance(centres_f / 2, radii_f / 2, (nc,) * 3, periodic)
+    solid_c = np.zeros((nc,) * 3, bool)
+    solid_c[d_c == 0] = True
+    vel = np.zeros((3, nc, nc, nc))
+    vel[2] = np.where(solid_c, np.nan, U * np.maximum(d_c, warmstart.MIN_DISTANCE))
+    p = np.where(solid_c, np.nan, 0.0)
+    ds = _coarse(p, "force", vel)
+    dx_f = 1e-5
+    ds.attrs["lattice_spacing"] = 2 * dx_f
+    solver = porosim.solver("lbm", pressure_gradient=G, tau=tau)
+    d_f = warmstart.wall_distance(centres_f, radii_f, (nf,) * 3, periodic)
+    fluid = d_f > 0
+    g_lat = 1e-6
+    _, j = warmstart.start_state(ds, (nf,) * 3, dx_f, solver, (0, 1, 2), [0, 1, 2], 0, g_lat,
+                                 fluid, (centres_f, radii_f, periodic, ()))
+    s_u = dx_f ** 2 * G * (tau - 0.5) / 3 / (solver.viscosity * g_lat)
+    np.testing.assert_allclose(j[2][fluid] * s_u, U * d_f[fluid] / 2, rtol=1e-9)

@@ -59,9 +59,11 @@ GATHER_UP_TO = 2 ** 30
 # time (4.5-6.3 s of CPU each, interleaved).
 PORES_UP_TO = 0.6
 
-# warm_start="auto" starts from the coarse grid's pressure from this resolution on (see
-# docs/benchmarks/lbm_warmstart.md for the measurements behind it).
-WARM_FROM = 128
+# warm_start="auto" (the default) starts from the coarse grid's solution from this
+# resolution on: at 128^3 a warm start saved nothing (350 + 350 coarse steps against 400
+# cold at tau 0.6), at 256^3 it took 0.53 of the cold run's CPU time (docs/benchmarks/
+# lbm_warmstart.md).
+WARM_FROM = 256
 _PORES_PRESSURE = ("kernel='pores' is invalid with the pressure drive (the pore list has "
                    "the body-force drive only): use kernel='dense' or 'auto', or drive='force'")
 
@@ -196,11 +198,10 @@ class LBMSolver(porosim.Solver):
         (``$TMPDIR``), made by rank 0.  Every rank must see it: on a cluster give a folder on
         the shared file system.  The pieces stay there (the Dataset reads them).
     warm_start : bool or "auto"
-        ``True``: start from the interpolated converged pressure at half the resolution, at
-        rest (:mod:`porosim_lbm.warmstart`); one process only.  ``"auto"``: on from
-        ``WARM_FROM`` (128) cells along the longest side in one process, cold under MPI.
-        Off by default: measured at 64^3 only so far (docs/benchmarks/lbm_warmstart.md,
-        docs/plugins/lbm.md "Warm starts").
+        ``True``: start from the converged solution at half the resolution, interpolated
+        (:mod:`porosim_lbm.warmstart`); one process only.  ``"auto"`` (default): on from
+        ``WARM_FROM`` (256) cells along the longest side in one process, cold under MPI
+        (docs/benchmarks/lbm_warmstart.md, docs/plugins/lbm.md "Warm starts").
 
     Notes
     -----
@@ -223,7 +224,7 @@ class LBMSolver(porosim.Solver):
                  check_every=50,
                  viscosity=1.0016e-3, fluid_density=998.2, pressure_gradient=1.0e3,
                  mpi="auto", mpi_timeout=300.0, decomposition=None, balance="fluid",
-                 fields="auto", fields_folder=None, warm_start=False):
+                 fields="auto", fields_folder=None, warm_start="auto"):
         self.resolution = check_int("resolution", resolution, minimum=4)
         self.axis = check_choice("axis", axis, _AXES)
         self.collision = check_choice("collision", collision, ("trt", "bgk"))

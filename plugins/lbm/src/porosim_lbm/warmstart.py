@@ -39,9 +39,11 @@ MIN_DISTANCE = 0.1
 
 
 def coarse_fields(solver, packing):
-    """Run ``solver`` at half its resolution (no warm start, one process); the Dataset."""
+    """Run ``solver`` at half its resolution (one process); the Dataset.  The coarse run is
+    itself warm-started where ``warm_start="auto"`` says so for its resolution (a 1024^3
+    run starts from 512^3, which starts from 256^3)."""
     params = {**solver.get_params(), "resolution": max(4, solver.resolution // 2),
-              "warm_start": False, "mpi": "off", "threads": solver.threads}
+              "warm_start": "auto", "mpi": "off", "threads": solver.threads}
     coarse = type(solver)(**params)
     return coarse._run(packing, ("flow",), False)
 
@@ -70,8 +72,9 @@ def _sphere_distance(centres, radii, shape, periodic, reach, out):
             if not periodic[a]:
                 lo[a] = max(lo[a], 0)
                 hi[a] = min(hi[a], n[a] - 1)
-            elif hi[a] - lo[a] >= n[a]:  # a sphere as large as the period: each cell once
-                hi[a] = lo[a] + n[a] - 1
+            else:  # every cell's nearest image of the centre lies within half a period
+                lo[a] = max(lo[a], math.floor(centres[s, a] - 0.5 * n[a]) - 1)
+                hi[a] = min(hi[a], math.ceil(centres[s, a] + 0.5 * n[a]) + 1)
         for k in range(lo[2], hi[2] + 1):
             dz = k + 0.5 - centres[s, 2]
             kw = k % nz
