@@ -267,3 +267,13 @@ def test_start_state_interpolates_the_velocity_over_the_wall_distance():
                                  fluid, (centres_f, radii_f, periodic, ()))
     s_u = dx_f ** 2 * G * (tau - 0.5) / 3 / (solver.viscosity * g_lat)
     np.testing.assert_allclose(j[2][fluid] * s_u, U * d_f[fluid] / 2, rtol=1e-9)
+
+
+@pytest.mark.parametrize("fine", [(16, 12, 10), (7, 9, 5), (8, 8, 8)])
+def test_separable_resample_equals_trilinear_map_coordinates(fine):
+    from scipy import ndimage
+    arr = np.random.default_rng(2).normal(size=(8, 6, 5))
+    coords = np.meshgrid(*[(np.arange(n) + 0.5) * (m / n) - 0.5 for n, m in zip(fine, arr.shape)],
+                         indexing="ij")
+    want = ndimage.map_coordinates(arr, coords, order=1, mode="nearest")
+    np.testing.assert_allclose(warmstart._resample(arr, fine), want, rtol=0, atol=1e-13)

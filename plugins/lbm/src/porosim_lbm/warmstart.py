@@ -48,11 +48,24 @@ def coarse_fields(solver, packing):
     return coarse._run(packing, ("flow",), False)
 
 
-def _resample(arr, shape):
-    """Trilinear interpolation of a cell-centred array [z, y, x] to ``shape`` (same box)."""
-    coords = np.meshgrid(*[(np.arange(n) + 0.5) * (m / n) - 0.5 for n, m in zip(shape, arr.shape)],
-                         indexing="ij")
-    return ndimage.map_coordinates(arr, coords, order=1, mode="nearest")
+def _resample(arr, shape, dtype=np.float64):
+    """Trilinear interpolation of a cell-centred array [z, y, x] to ``shape`` (same box),
+    values beyond the outer centres held (``mode="nearest"``).  Separable: one axis at a
+    time, so the largest temporary is the result itself (at 512^3 a coordinate grid for
+    ``ndimage.map_coordinates`` would take 3 GiB)."""
+    out = np.asarray(arr, dtype=dtype)
+    for axis, (n, m) in enumerate(zip(shape, arr.shape)):
+        x = np.clip((np.arange(n) + 0.5) * (m / n) - 0.5, 0, m - 1)
+        i0 = np.minimum(np.floor(x).astype(np.intp), m - 1)
+        i1 = np.minimum(i0 + 1, m - 1)
+        sh = [1, 1, 1]
+        sh[axis] = n
+        w = (x - i0).astype(dtype).reshape(sh)
+        lo = np.take(out, i0, axis=axis)
+        lo *= 1 - w
+        lo += w * np.take(out, i1, axis=axis)
+        out = lo
+    return out
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -145,16 +158,25 @@ def start_state(ds, shape, dx, solver, perm, order, nb, g_lat, fluid, spheres=No
     nu = (solver.tau - 0.5) / 3.0
     s_u = dx * dx * solver.pressure_gradient * nu / (solver.viscosity * g_lat)  # m/s per lattice u
     u_phys = np.nan_to_num(ds["velocity"].values)
+    dtype = np.float32 if solver.precision == "float32" else np.float64
     if spheres is not None:
         centres, radii, periodic, walls = spheres
         scale = dx / float(ds.attrs["lattice_spacing"])      # coarse cells per fine cell
         d_c = wall_distance(centres * scale, radii * scale, ds.pressure.shape, periodic, walls)
-        d_f = wall_distance(centres, radii, shape, periodic, walls) * scale   # coarse cells
+        d_f = wall_distance(centres, radii, shape, periodic, walls).astype(dtype)
+        d_f *= scale / s_u                                    # coarse cells / lattice u
         ratio = u_phys / np.maximum(d_c, MIN_DISTANCE)
-        u_f = [_resample(_fill_solids(ratio[i], holes), shape) * d_f for i in range(3)]
     else:
-        u_f = [_resample(u_phys[i], shape) for i in range(3)]
-    j = np.stack([u_f[order[i]].transpose(perm) / s_u for i in range(3)])
+        d_f, ratio = None, u_phys / s_u
+    j = np.empty((3,) + drho.shape, dtype=dtype)   # internal frame, one component at a time
+    for i in range(3):
+        u_i = _resample(_fill_solids(ratio[order[i]], holes) if d_f is not None
+                        else ratio[order[i]], shape, dtype)
+        if d_f is not None:
+            u_i *= d_f
+        j[i] = u_i.transpose(perm)
+        j[i][~fluid[nb:fluid.shape[0] - nb] if nb else ~fluid] = 0.0
+    del d_f, u_i
     if nb:
         # open buffer layers: the mean of the sample's end plane (they resist the flow little),
         # and its mean flux along the flow
@@ -167,4 +189,6 @@ def start_state(ds, shape, dx, solver, perm, order, nb, g_lat, fluid, spheres=No
         flux = [float(j[2, z][fluid[nb + z]].sum()) / j[2, z].size for z in (0, nz - 1)]
         j = np.concatenate([pad + np.array([0.0, 0.0, flux[0]])[:, None, None, None], j,
                             pad + np.array([0.0, 0.0, flux[1]])[:, None, None, None]], axis=1)
-    return np.where(fluid, drho, 0.0), np.where(fluid, j, 0.0)
+        j[:, ~fluid] = 0.0
+    drho[~fluid] = 0.0
+    return drho, j
