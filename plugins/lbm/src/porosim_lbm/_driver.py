@@ -459,6 +459,7 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
     ``pair_mean``: every check measures k (and the sums) as the mean of two consecutive
     steps, which cancels the period-2 (staggered) modes a warm start excites and which
     otherwise decay only as a power law (:mod:`porosim_lbm.warmstart`); one process only.
+    The stopping rule must then hold at two checks in a row (a warm start's k can turn).
     """
     p = problem
     nz, ny, nx = p.global_shape
@@ -485,6 +486,9 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
     converged = False
     clock = KernelClock().start()   # MLUPS and wall time without numba's compile time
     k = 0.0
+    # a warm start's k need not approach monotonically: a turning point has a small last
+    # change, so there the rule must hold at two checks in a row
+    confirm, streak = (2 if pair_mean else 1), 0
 
     def k_and_sums():
         """(k, (sum j_z, sum |u_z|, sum drho)) of the current state."""
@@ -535,7 +539,8 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
                 callback(p.step_count, k)
             if p.step_count < min_steps or done is None:
                 continue
-            if done:
+            streak = streak + 1 if done else 0
+            if streak >= confirm:
                 converged = True
                 break
         if not converged:

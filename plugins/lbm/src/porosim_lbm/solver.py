@@ -200,8 +200,9 @@ class LBMSolver(porosim.Solver):
     warm_start : bool or "auto"
         ``True``: start from the converged solution at half the resolution, interpolated
         (:mod:`porosim_lbm.warmstart`); one process only.  ``"auto"`` (default): on from
-        ``WARM_FROM`` (256) cells along the longest side in one process, cold under MPI
-        (docs/benchmarks/lbm_warmstart.md, docs/plugins/lbm.md "Warm starts").
+        ``WARM_FROM`` (256) cells along the longest side in the force drive in one process;
+        cold under MPI and in the pressure drive (docs/benchmarks/lbm_warmstart.md,
+        docs/plugins/lbm.md "Warm starts").
 
     Notes
     -----
@@ -468,7 +469,10 @@ class LBMSolver(porosim.Solver):
                           threads=threads, streaming=streaming)
             drho = min(force * isolid.shape[0] / CS2, 1e-2)
             start, warm = None, None
-            if self.warm_starts() and self.resolution // 2 >= 8:
+            # "auto" warm-starts the force drive only: in the pressure drive (64^3) the warm
+            # start's k turned and stopped 3.7e-4 off at tolerance 1e-5
+            if (self.warm_starts() and self.resolution // 2 >= 8
+                    and (self.warm_start is True or drive == "force")):
                 from . import warmstart
                 t0 = time.perf_counter()
                 coarse = warmstart.coarse_fields(self, packing)
