@@ -57,7 +57,7 @@ PAPER_TABLE5 = {"uniform": (0.586e-3, 5.204e-10), "normal": (0.533e-3, 5.335e-10
                 "exponential": (0.681e-3, 6.757e-10)}
 BASE = {"name": "dense", "volume_fraction": 0.63}
 LBM = dict(axis="z", drive="pressure", tolerance=1e-4, viscosity=0.9982e-3, fluid_density=998.2,
-           threads=1)
+           threads=1, warm_start=False)   # the cold series; --warm sets it per run
 #: relaxation time per bed kind: TRT's k hardly depends on tau, the steps do.  Dense beds
 #: settle fastest at 0.6 (as in the main job, porosim/data/default_scene.toml: k moved 1e-4
 #: from tau 1).  The dilute Table 5 beds settle viscously, in steps growing as the grid

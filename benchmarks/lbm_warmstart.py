@@ -2,11 +2,15 @@
 
     export NUMBA_NUM_THREADS=1
     nice -n 19 .venv/bin/python benchmarks/lbm_warmstart.py run --grids 64 --drives force,pressure
+    .venv/bin/python benchmarks/lbm_warmstart.py run --grids 128 --drives force --precision float32 [--tau 1]
+    .venv/bin/python benchmarks/lbm_warmstart.py run --grids 256,512 --drives force --precision float32 \
+        --threads 2 --tolerances 1e-4 --no-reference [--tau 1]
     .venv/bin/python benchmarks/lbm_warmstart.py report     # docs/benchmarks/lbm_warmstart.md
 
 The bed of benchmarks/filter_paper.py's Figure 10: the ``dense`` packer's 0.60 bed of
-radii uniform on 0.15-0.25 mm in a periodic 4.5 mm cube, tau 0.6, one thread; the body-force
-drive with ``kernel="pores"`` (periodic) and the pressure drive (walls on the side faces).
+radii uniform on 0.15-0.25 mm in a periodic 4.5 mm cube, tau 0.6 (or ``--tau``), one thread
+(or ``--threads``); the body-force drive with ``kernel="pores"`` (periodic) and the pressure
+drive (walls on the side faces).
 Per grid and drive: a cold reference at tolerance 1e-6 and cold and warm runs at each
 tolerance; the warm run's wall and CPU time include its coarse run (half the resolution, at
 the same tolerance).  Each run is stored in docs/benchmarks/lbm_warmstart.json as soon as
@@ -106,8 +110,13 @@ def report(args):
           "machine (CPU time is the comparable number; wall time moved with the other jobs). "
           "force: body-force drive, `kernel=\"pores\"`; pressure: pressure inlet/outlet, walls "
           "on the side faces. Warm: `warm_start=True`, the coarse run (half the resolution, "
-          "same tolerance) included in its wall and CPU time. dk: relative difference from "
-          f"the cold run at tolerance {REFERENCE:g} (the reference).", "",
+          "same tolerance, itself warm-started from 128^3 when it is 256^3 or more) included "
+          "in its wall and CPU time; the start is the coarse pressure and momentum (the "
+          "velocity interpolated as u / wall distance), every check the mean of two steps "
+          "(porosim_lbm.warmstart). dk: relative difference from the cold run at tolerance "
+          f"{REFERENCE:g} (the reference) where one was run. Where none was (256^3 and up: "
+          "hours), the cold runs at tau 0.6 and 1 approach k from opposite sides (below "
+          "and above), so they bracket it.", "",
           "| drive | grid | tau | precision | threads | tolerance | start | coarse steps | "
           "fine steps | wall (s) | CPU (s) | wall warm / cold | CPU warm / cold | k (m2) | "
           "dk vs reference |",

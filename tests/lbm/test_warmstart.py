@@ -78,8 +78,8 @@ def test_reading_ahead_equals_taking_the_step(boundary):
 def test_mean_fields_average_now_and_the_next_step():
     solid = naive.voxelise([CENTRE], [RADIUS], SHAPE, (True, True, True))
     force = 1e-4
-    for streaming in ("two", "aa"):
-        p = _started(FlowProblem, solid, streaming, force=force)
+    for cls, streaming in ((FlowProblem, "two"), (FlowProblem, "aa"), (PoreProblem, "aa")):
+        p = _started(cls, solid, streaming, force=force)
         ref = _started(FlowProblem, solid, "two", force=force)
         rho0, u0 = ref.fields(force)
         ref.steps(1, force)

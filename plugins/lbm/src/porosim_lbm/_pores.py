@@ -316,6 +316,33 @@ class PoreProblem(FlowProblem):
         u[:, self.cells] = out[1:] / rho[self.cells]
         return totals, (rho.reshape(self.shape), u.reshape((3,) + self.shape))
 
+    def mean_fields(self, force=0.0, rho_in=1.0, rho_out=1.0):
+        """:meth:`FlowProblem.mean_fields` on the list: the two times averaged per fluid cell
+        before the one scatter to the grid (at 512^3 a second pair of grid-sized fields
+        would cost 4 GiB more)."""
+        n = self.n_cells
+        r, v = np.empty(n), np.empty((3, n))
+        _moments(self.f, n, self.lanes, self.stride, 0.0, 0.0, force, r, v)
+        t = self.dtype.type
+        rates = Rates(t(0.0), t(0.0), t(force), t(self.wp), t(self.wm), t(self.nl))
+        sums = np.zeros(((n + _pore_codegen.CHUNK - 1) // _pore_codegen.CHUNK, 3))
+        ahead = np.zeros((4, n))
+        suffix = "_f32" if self.dtype == np.float32 else ""
+        getattr(_pore_codegen.module(), "pore_ahead" + suffix)(self.f, self.nbr, n,
+                                                               self.list_links, rates, sums, ahead)
+        ahead[0] += 1.0
+        ahead[1:] /= ahead[0]
+        r += ahead[0]
+        r *= 0.5
+        v += ahead[1:]
+        v *= 0.5
+        del ahead
+        rho = np.ones(self.fluid.size)
+        u = np.zeros((3, self.fluid.size))
+        rho[self.cells] = r
+        u[:, self.cells] = v
+        return rho.reshape(self.shape), u.reshape((3,) + self.shape)
+
     def populations(self):
         """Post-collision deviations g[q, z, y, x] (zero in solids)."""
         g = np.zeros((19, self.fluid.size), dtype=self.dtype)
