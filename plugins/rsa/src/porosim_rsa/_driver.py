@@ -16,6 +16,7 @@ import numpy as np
 from porosim.jit import KernelClock
 
 from . import _kernels as K
+from . import _skip as S
 
 #: Size ratio between the radius bounds of consecutive index levels.
 LEVEL_RATIO = 2.0
@@ -29,13 +30,14 @@ CELLS_PER_SPHERE = 2.0
 UNIFORM_CHUNK = 1 << 16
 #: Radii drawn per chunk.
 RADIUS_CHUNK = 1 << 14
-#: Voxel side of the exclusion bitmap = (r_lo + mean radius) / this.
+#: Voxel side of the exclusion map = (r_lo + mean radius) / this.
 VOXELS_PER_RADIUS = 4.0
-#: The bitmap is built once the acceptance over a chunk of attempts falls below this
+#: The map is built once the acceptance over a chunk of attempts falls below this
 #: (before, most attempts succeed and marking would cost more than it saves).
 VOXEL_ACCEPTANCE = 0.15
-#: Most voxels in the exclusion bitmap (one bit each: 2**28 bits = 32 MiB).
-MAX_VOXELS = 1 << 28
+#: Most voxels in the exclusion map (one byte each, 16 MiB, and up to 4 bytes each in
+#: the list of free core voxels).
+MAX_VOXELS = 1 << 24
 
 REASONS = {K.STOP_TARGET: "target", K.STOP_FAILURES: "max_failures",
            K.STOP_SPHERES: "max_spheres", K.STOP_ATTEMPTS: "max_attempts"}
@@ -113,37 +115,74 @@ def plan_index(r_max: float, r_min: float, lengths: np.ndarray,
 
 @dataclasses.dataclass
 class Voxels:
-    """The exclusion bitmap (see :mod:`porosim_rsa._kernels`); ``on`` False: not used."""
+    """The exclusion map (see :mod:`porosim_rsa._kernels`); ``on`` False: not used."""
 
-    bits: np.ndarray
+    lev: np.ndarray
     n: np.ndarray
     s: np.ndarray
     on: bool
     r_lo: float
+    dr: float
+    core: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((2, 3), np.int64))
+    r_core: float = 0.0
+    free: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(1, np.int32))
+    cnt: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2, np.int64))
 
     @classmethod
     def off(cls) -> "Voxels":
-        return cls(np.zeros(1, np.uint8), np.ones(3, np.int64), np.ones(3), False, 0.0)
+        return cls(np.full(1, K.LEVEL_FREE, np.uint8), np.ones(3, np.int64), np.ones(3),
+                   False, 0.0, 1.0)
 
-    def bitmap(self, pad: float) -> K.Bitmap:
-        """The bitmap as the kernels take it, with the absolute safety margin ``pad`` (m)."""
-        return K.Bitmap(self.bits, self.n, self.s, self.on, self.r_lo, pad)
+    def level_map(self, pad: float) -> K.LevelMap:
+        """The map as the kernels take it, with the absolute safety margin ``pad`` (m)."""
+        return K.LevelMap(self.lev, self.n, self.s, self.on, self.r_lo, self.dr, pad,
+                          self.core, self.r_core, self.free, self.cnt)
+
+    def set_core(self, lo: np.ndarray, pad: np.ndarray, lengths: np.ndarray,
+                 periodic: np.ndarray, r_core: float) -> None:
+        """The core: on each wall axis the voxels ``[i0, i1)`` that lie, in floating point
+        as the kernels compute them, wholly within ``[lo + r + pad, hi - r - pad]`` for
+        every ``r <= r_core``; every voxel on a periodic axis. Allocates the free list."""
+        core = np.zeros((2, 3), np.int64)
+        for a in range(3):
+            n = int(self.n[a])
+            if periodic[a]:
+                core[:, a] = (0, n)
+                continue
+            s = float(self.s[a])
+            m0 = float(lo[a]) + r_core + float(pad[a])
+            m1 = float(lo[a]) + float(lengths[a]) - r_core - float(pad[a])
+            i0 = max(0, int(math.ceil((m0 - float(lo[a])) / s)) - 1)
+            while i0 <= n and float(lo[a]) + i0 * s < m0:
+                i0 += 1
+            i1 = min(n, int(math.floor((m1 - float(lo[a])) / s)) + 1)
+            while i1 >= 0 and float(lo[a]) + i1 * s > m1:
+                i1 -= 1
+            core[:, a] = (i0, i1) if i1 > i0 else (0, 0)
+        if np.any(core[1] <= core[0]):
+            core[:] = 0
+        self.core, self.r_core = core, float(r_core)
+        self.free = np.zeros(max(int(np.prod(core[1] - core[0])), 1), np.int32)
 
 
 def plan_voxels(r_lo: float, r_mean: float, lengths: np.ndarray,
-                per_radius: float | None = None, max_voxels: int | None = None) -> Voxels:
+                per_radius: float | None = None, max_voxels: int | None = None,
+                r_hi: float | None = None) -> Voxels:
     """Voxels of side about ``(r_lo + r_mean) / per_radius`` (larger if that would exceed
     ``max_voxels``); off when they would be too coarse to block much (side > (r_lo + r_mean) / 2)
-    or when ``r_lo < r_mean / 2``: the bitmap blocks only within ``r_j + r_lo`` of a centre,
-    little of the exclusion zone ``r_j + r`` of a typical candidate of a wide law (measured:
-    it then costs more than it saves).
+    or when ``r_lo < r_mean / 2``: the map's level 0 blocks only within ``r_j + r_lo`` of
+    a centre, little of the exclusion zone ``r_j + r`` of a typical candidate of a wide law
+    (measured with a bitmap of level 0 alone: it then costs more than it saves).
 
     ``r_lo`` bounds every radius still to come from below; ``r_mean`` is a typical radius:
     the exclusion ball of a typical sphere, radius ``r_mean + r_lo``, is then about eight
     voxels across — fine enough to block most of it, coarse enough to mark cheaply.
+    ``r_hi`` (default ``2 r_mean``) is the largest radius the levels resolve: 254 steps
+    between ``r_lo`` and ``r_hi`` (a larger radius is blocked where ``r_hi`` is).
     """
     per_radius = VOXELS_PER_RADIUS if per_radius is None else per_radius
     max_voxels = MAX_VOXELS if max_voxels is None else max_voxels
+    r_hi = 2.0 * r_mean if r_hi is None else r_hi
     s = max((r_lo + r_mean) / per_radius, (float(np.prod(lengths)) / max_voxels) ** (1.0 / 3.0))
     if not (s <= (r_lo + r_mean) / 2.0 and r_lo >= 0.5 * r_mean):
         return Voxels.off()
@@ -152,8 +191,9 @@ def plan_voxels(r_lo: float, r_mean: float, lengths: np.ndarray,
         if int(np.prod(n)) <= max_voxels:
             break
         s *= 1.02
-    bits = np.zeros((int(np.prod(n)) + 7) // 8, np.uint8)
-    return Voxels(bits, n, lengths / n, True, float(r_lo))
+    dr = max((r_hi - r_lo) / (K.LEVEL_FREE - 2), 1e-6 * max(r_hi, r_lo))
+    lev = np.full(int(np.prod(n)), K.LEVEL_FREE, np.uint8)
+    return Voxels(lev, n, lengths / n, True, float(r_lo), float(dr))
 
 
 @dataclasses.dataclass
@@ -164,12 +204,13 @@ class Result:
     attempts: int
     failures: int          # consecutive failures at the stop
     reason: str            # "target", "max_failures", "max_spheres"
-    rebuilds: int          # index rebuilds for a larger radius, bitmap ones for a smaller
+    rebuilds: int          # index rebuilds for a larger radius, map ones for a smaller
     kernel_time: float     # s spent in the numba attempt loop
     domain_checks: int     # calls of the domain's own contains (non-box domains)
     levels: int
     last_radius: float     # radius of the sphere being tried at the stop (nan if none)
-    voxels: int            # voxels of the exclusion bitmap (0: not used)
+    voxels: int            # voxels of the exclusion map (0: not used)
+    skipped: int           # attempts counted without being drawn (certain failures)
 
 
 def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
@@ -178,7 +219,7 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
             redraw_radius: bool = False, r_bound: float = math.inf,
             contains: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
             signed_distance: Callable[[np.ndarray], np.ndarray] | None = None,
-            r_floor: float = 0.0, voxels: bool = True,
+            r_floor: float = 0.0, voxels: bool = True, skip: bool = True,
             expected_count: float | None = None, progress: Callable[[float], None] | None = None,
             ) -> Result:
     """Random sequential addition in the box ``[lo, lo + lengths]``.
@@ -188,8 +229,11 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     has it) or by ``signed_distance`` and ``contains`` (a domain's own test, called once
     per candidate that overlaps nothing). ``sample_radii(n)`` draws ``n`` radii;
     ``r_bound`` is an upper bound of every radius if known and ``r_floor`` a lower bound
-    (the law's support). ``voxels`` allows the exclusion bitmap; it never changes the
-    result. ``progress(volume)`` is called after each chunk of attempts.
+    (the law's support). ``voxels`` allows the exclusion map; it never changes the
+    result. ``skip`` lets a box without ``redraw_radius`` skip the attempts that the map
+    says must fail (:mod:`porosim_rsa._skip`): the same law of outcomes, another use of the
+    random numbers, so another packing for a seed. ``progress(volume)`` is called after
+    each chunk of attempts.
     """
     lo = np.ascontiguousarray(lo, dtype=float)
     L = np.ascontiguousarray(lengths, dtype=float)
@@ -234,9 +278,15 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
 
     def make_voxels(r_lo: float) -> Voxels:
         n = int(st["n"][0])
-        vx = plan_voxels(r_lo, float(rad[:n].mean()) if n else float(radii_q.mean()), L)
+        r_hi = float(index.lev_R[0])
+        vx = plan_voxels(r_lo, float(rad[:n].mean()) if n else float(radii_q.mean()), L,
+                         r_hi=r_hi)
         if vx.on:
-            K._mark_all(n, K.Spheres(pos, rad, nxt), vx.bitmap(vpad), lo, per)
+            if skip_ok:
+                vx.set_core(lo, pad, L, per, r_hi)
+            K._mark_all(n, K.Spheres(pos, rad, nxt), vx.level_map(vpad), lo, per)
+            if skip_ok:
+                S.build_free(vx.level_map(vpad))
         return vx
 
     def replan(r_max: float, n: int) -> Index:
@@ -245,6 +295,8 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
                           expected=max(expected_count, 2.0 * n))
 
     vx = Voxels.off()           # built when the acceptance falls (see VOXEL_ACCEPTANCE)
+    skip_ok = bool(skip) and mode == K.MODE_BOX and not redraw_radius
+    flat = False                # the uniforms are read one by one (the skipping loop)
     vx_lo = r_floor if r_floor > 0 else 0.9 * float(radii_q.min())
     last_n = last_attempts = 0
     pos = np.empty((cap, 3))
@@ -266,9 +318,16 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     rebuilds = checks = 0
     kernel_time = 0.0
     while True:
+        if flat != (skip_ok and vx.on):   # the other loop reads the uniforms otherwise
+            flat = not flat
+            if int(st["ui"][0]):
+                u = rng.random((UNIFORM_CHUNK, 3))
+                X, sd = centres(u)
+                st["ui"] = 0
+        run = S._rsa_skip if flat else K._rsa_run
         clock = KernelClock().start()   # compile time stays out of kernel_time
-        K._rsa_run(st, K.Spheres(pos, rad, nxt), index.grid, box, vx.bitmap(vpad),
-                   K.Draws(radii_q, u, X, sd), lim)
+        run(st, K.Spheres(pos, rad, nxt), index.grid, box, vx.level_map(vpad),
+            K.Draws(radii_q, u, X, sd), lim)
         kernel_time += clock.stop()
         code = int(st["code"][0])
         if code in REASONS:
@@ -312,7 +371,7 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
             checks += 1
             if bool(np.asarray(contains(x[None, :], np.array([r])))[0]):
                 K._place(x[0], x[1], x[2], r, st, K.Spheres(pos, rad, nxt), index.grid, box,
-                         vx.bitmap(vpad))
+                         vx.level_map(vpad))
             else:
                 K._reject(st, redraw_radius)
         else:  # pragma: no cover - a kernel bug
@@ -326,4 +385,4 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
                   attempts=int(st["attempts"][0]), failures=int(st["fails"][0]), reason=REASONS[code],
                   rebuilds=rebuilds, kernel_time=kernel_time, domain_checks=checks,
                   levels=int(index.lev_R.size), last_radius=last,
-                  voxels=int(vx.n.prod()) if vx.on else 0)
+                  voxels=int(vx.n.prod()) if vx.on else 0, skipped=int(st["skipped"][0]))

@@ -11,22 +11,25 @@ so an insertion costs O(1).
 
 Periodic axes wrap: distances use the minimum image and the cell range wraps around.
 
-An exclusion bitmap speeds up the rejections, which are most attempts once the packing
-fills: the bounding box is cut into small voxels, and a voxel is marked when every point
-of it lies closer than ``r_j + r_lo`` (minus a safety margin) to the centre of a placed
-sphere ``j``, where ``r_lo`` is a lower bound of every radius still to come. A candidate
-centre in a marked voxel overlaps sphere ``j`` whatever its radius, so it is rejected
-with one memory read. The bitmap only ever rejects candidates the cell lists would reject
-too: the packing is the same with or without it, bit for bit.
+An exclusion map speeds up the rejections, which are most attempts once the packing
+fills: the bounding box is cut into small voxels, and each voxel holds a level (one byte)
+that says from which candidate radius on a centre anywhere in it certainly overlaps a
+placed sphere: ``t(v) = min_j (maxdist(v, c_j) - r_j)`` (with a safety margin), quantised
+downwards on 254 steps between ``r_lo``, a lower bound of every radius still to come, and
+``r_hi``, the largest radius expected. A candidate of radius ``r`` in voxel ``v`` is
+rejected with one memory read when its own level ``level(r)`` exceeds the voxel's; level
+0 blocks every radius, 255 none. The map only ever rejects candidates the cell lists would
+reject too: the packing is the same with or without it, bit for bit.
 
 State travels in named records (numba compiles a namedtuple of arrays into a struct and
 reads its fields by name, at no cost): :class:`Spheres` (the placed spheres), :class:`Grid`
-(the cell lists), :class:`Cuboid` (the bounding box), :class:`Bitmap` (the exclusion
-bitmap), :class:`Draws` (the random numbers of one chunk) and :class:`Limits` (the stop
+(the cell lists), :class:`Cuboid` (the bounding box), :class:`LevelMap` (the exclusion
+map), :class:`Draws` (the random numbers of one chunk) and :class:`Limits` (the stop
 conditions). The counters shared by Python and the attempt loop (``_rsa_run``) are one
 record of the structured dtype :data:`STATE`: spheres placed ``n``, index of the current
 radius in the radius queue ``ri``, index of the next unit triple ``ui``, consecutive
-failures ``fails``, attempts so far ``attempts``, stop code ``code`` (``STOP_*``), solid
+failures ``fails``, attempts so far ``attempts`` (of which ``skipped`` were counted without
+being drawn, see :mod:`porosim_rsa._skip`), stop code ``code`` (``STOP_*``), solid
 volume placed ``volume`` (m3) and, after ``STOP_PENDING``, the candidate ``x, y, z, r``
 waiting for the domain's own ``contains`` test.
 """
@@ -48,17 +51,20 @@ STOP_NEED_RADII = 6
 STOP_FULL = 7         # the position arrays are full: grow them
 STOP_PENDING = 8      # a candidate overlaps nothing: the caller checks domain.contains
 STOP_GROW_GRID = 9    # the next radius exceeds the largest radius the index was built for
-STOP_VOXELS = 10      # the next radius is below the bitmap's lower bound r_lo: rebuild it
+STOP_VOXELS = 10      # the next radius is below the map's lower bound r_lo: rebuild it
 
 MODE_BOX = 0          # the domain is its bounding box
 MODE_SDF = 1          # inside iff signed_distance(centre) <= -r (the base Domain.contains)
 MODE_ASK = 2          # the domain's own contains decides (STOP_PENDING)
 
 FOUR_THIRDS_PI = 4.0 / 3.0 * math.pi
+#: Level of a voxel that blocks no radius (the map's initial value).
+LEVEL_FREE = 255
 
 #: The counters of one run (one record; see the module docstring).
 STATE = np.dtype([("n", np.int64), ("ri", np.int64), ("ui", np.int64), ("fails", np.int64),
-                  ("attempts", np.int64), ("code", np.int64), ("volume", np.float64),
+                  ("attempts", np.int64), ("skipped", np.int64), ("code", np.int64),
+                  ("volume", np.float64),
                   ("x", np.float64), ("y", np.float64), ("z", np.float64), ("r", np.float64)])
 
 
@@ -99,17 +105,27 @@ class Cuboid(NamedTuple):
     pad: np.ndarray
 
 
-class Bitmap(NamedTuple):
-    """The exclusion bitmap: ``bits`` (one per voxel), voxels per axis ``n`` (3,), voxel
-    sides ``s`` (3,) m, ``on`` (False: unused), the radius lower bound ``r_lo`` m it was
-    built for and the absolute safety margin ``pad`` m."""
+class LevelMap(NamedTuple):
+    """The exclusion map: ``lev`` (one uint8 level per voxel, x-major), voxels per axis
+    ``n`` (3,), voxel sides ``s`` (3,) m, ``on`` (False: unused), the radius lower bound
+    ``r_lo`` m it was built for, the level step ``dr`` m, the absolute safety margin
+    ``pad`` m; for the skipping of :mod:`porosim_rsa._skip`: the core, voxel index ranges
+    ``core`` (2, 3) [first, end) whose voxels lie wholly where a sphere of radius
+    ``r_core`` m fits, the list ``free`` of core voxels not blocked for every radius
+    (lazily pruned: it may hold blocked ones), and ``cnt`` (2,): free core voxels, list
+    length."""
 
-    bits: np.ndarray
+    lev: np.ndarray
     n: np.ndarray
     s: np.ndarray
     on: bool
     r_lo: float
+    dr: float
     pad: float
+    core: np.ndarray
+    r_core: float
+    free: np.ndarray
+    cnt: np.ndarray
 
 
 class Draws(NamedTuple):
@@ -282,18 +298,43 @@ def _overlaps(x, y, z, r, sph, grid, box):
     return False
 
 
+@numba.njit(cache=True, inline="always")
+def radius_level(r, bm):
+    """The level of a candidate radius ``r`` (>= ``r_lo``): it is blocked in a voxel whose
+    level is lower. ``1 + floor((r - r_lo) / dr)``, at most ``LEVEL_FREE``."""
+    q = (r - bm.r_lo) * (1.0 / bm.dr)
+    if q >= LEVEL_FREE - 1:
+        return LEVEL_FREE
+    return 1 + int(math.floor(q))
+
+
+@numba.njit(cache=True, inline="always")
+def _in_core(ix, iy, iz, core):
+    return (core[0, 0] <= ix < core[1, 0] and core[0, 1] <= iy < core[1, 1]
+            and core[0, 2] <= iz < core[1, 2])
+
+
 @numba.njit(cache=True)
 def _mark(x, y, z, rj, bm, lo, per):
-    """Mark the voxels that lie wholly within ``(rj + r_lo)(1 - 1e-9) - pad`` of (x, y, z).
+    """Lower the levels of the voxels near sphere (x, y, z, rj) to what it blocks.
 
-    The margin (``1e-9`` relative, ``pad`` of a few ulps of the coordinates, absolute)
-    covers the round-off of the cell arithmetic.
+    A voxel whose farthest point (nearest periodic image) lies at ``D`` from the centre
+    gets the threshold ``t = (D + pad) / (1 - 1e-9) - rj``: a candidate of radius r > t
+    anywhere in it has centre distance < (rj + r)(1 - 1e-9) - pad, so it overlaps; the
+    margin (``1e-9`` relative, ``pad`` of a few ulps of the coordinates, absolute) covers
+    the round-off of the cell arithmetic and of the level quantisation. Only voxels with
+    ``t`` below the top level are visited: ``D < (rj + r_lo + (LEVEL_FREE - 1) dr)(1 - 1e-9)
+    - pad``. A core voxel whose level falls to 0 leaves the free count ``cnt[0]``.
     """
-    vox, vox_n, vox_s = bm.bits, bm.n, bm.s
-    R = (rj + bm.r_lo) * (1.0 - 1e-9) - bm.pad
+    lev, vox_n, vox_s, core, cnt = bm.lev, bm.n, bm.s, bm.core, bm.cnt
+    r_lo, dr, pad = bm.r_lo, bm.dr, bm.pad
+    R = (rj + r_lo + (LEVEL_FREE - 1) * dr) * (1.0 - 1e-9) - pad
     if R <= 0.0:
         return
     R2 = R * R
+    inv = 1.0 / (1.0 - 1e-9)
+    shift = pad * inv - rj - r_lo
+    idr = 1.0 / dr
     nx = vox_n[0]
     ny = vox_n[1]
     nz = vox_n[2]
@@ -314,7 +355,8 @@ def _mark(x, y, z, rj, bm, lo, per):
                 continue
             b = lo[1] + iy_ * sy
             fy = max(abs(y - b), abs(y - b - sy))
-            rest = R2 - fx2 - fy * fy
+            fxy2 = fx2 + fy * fy
+            rest = R2 - fxy2
             if rest <= 0.0:
                 continue
             zr = math.sqrt(rest)
@@ -325,34 +367,58 @@ def _mark(x, y, z, rj, bm, lo, per):
             if not per[2]:
                 iz0 = max(iz0, 0)
                 iz1 = min(iz1, nz - 1)
-            base = (ix * ny + iy_ % ny) * nz
+            iy = iy_ % ny
+            base = (ix * ny + iy) * nz
+            dz0 = lo[2] - z
             for iz_ in range(iz0, iz1 + 1):
-                k = base + iz_ % nz
-                vox[k >> 3] |= np.uint8(1 << (k & 7))
+                dz = dz0 + iz_ * sz
+                fz = max(abs(dz), abs(dz + sz))
+                # t - r_lo in level steps, t = (D + pad) / (1 - 1e-9) - rj
+                tq = (math.sqrt(fxy2 + fz * fz) * inv + shift) * idr
+                if tq < 0.0:
+                    q = 0
+                elif tq >= LEVEL_FREE - 1:
+                    continue
+                else:
+                    q = 1 + int(tq)
+                iz = iz_
+                if iz < 0:                # a periodic image (else iz0, iz1 are clamped)
+                    iz += nz
+                elif iz >= nz:
+                    iz -= nz
+                k = base + iz
+                if q < lev[k]:
+                    if q == 0 and _in_core(ix, iy, iz, core):
+                        cnt[0] -= 1
+                    lev[k] = q
 
 
 @numba.njit(cache=True)
 def _mark_all(n, sph, bm, lo, per):
-    """(Re)build the bitmap from the first ``n`` spheres."""
-    bm.bits[:] = 0
+    """(Re)build the map from the first ``n`` spheres; the free count starts at the core's
+    size (the free list is rebuilt apart, :func:`porosim_rsa._skip.build_free`)."""
+    bm.lev[:] = LEVEL_FREE
+    c = bm.core
+    bm.cnt[0] = (c[1, 0] - c[0, 0]) * (c[1, 1] - c[0, 1]) * (c[1, 2] - c[0, 2])
     pos, rad = sph.pos, sph.rad
     for j in range(n):
         _mark(pos[j, 0], pos[j, 1], pos[j, 2], rad[j], bm, lo, per)
 
 
 @numba.njit(cache=True, inline="always")
-def _blocked(x, y, z, bm, lo):
-    vox, vox_n, vox_s = bm.bits, bm.n, bm.s
+def voxel_of(x, y, z, bm, lo):
+    """Index of the voxel holding (x, y, z) (clamped into the map)."""
+    vox_n, vox_s = bm.n, bm.s
     ix = _cell_index(x, lo[0], vox_s[0], vox_n[0])
     iy = _cell_index(y, lo[1], vox_s[1], vox_n[1])
     iz = _cell_index(z, lo[2], vox_s[2], vox_n[2])
-    k = (ix * vox_n[1] + iy) * vox_n[2] + iz
-    return (vox[k >> 3] >> (k & 7)) & 1
+    return (ix * vox_n[1] + iy) * vox_n[2] + iz
 
 
 @numba.njit(cache=True)
 def _place(x, y, z, r, state, sph, grid, box, bm):
-    """Store and index an accepted sphere; reset the failure count; next radius."""
+    """Store and index an accepted sphere; mark the map; reset the failure count; next
+    radius."""
     st = state[0]
     if bm.on:
         _mark(x, y, z, r, bm, box.lo, box.per)
@@ -368,12 +434,41 @@ def _place(x, y, z, r, state, sph, grid, box, bm):
     st.volume += FOUR_THIRDS_PI * r * r * r
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _reject(state, redraw):
     st = state[0]
     st.fails += 1
     if redraw:
         st.ri += 1
+
+
+@numba.njit(cache=True, inline="always")
+def stop_code(st, lim, cap, nq, uniforms_left, r_next, r_grid, r_map):
+    """Why the attempt loop must stop before its next attempt (``STOP_*``), or 0: ``st``
+    the record of counters, ``cap`` spheres that fit the arrays, ``nq`` radii in the queue,
+    ``r_next`` the radius at ``st.ri`` (read only if ``st.ri < nq``), ``r_grid`` the largest
+    radius the index takes, ``r_map`` the map's ``r_lo`` (0 without a map). Scalars only:
+    arrays handed to a helper cost reference counting in the hot loop (measured: 200 ns
+    an attempt)."""
+    if st.volume >= lim.target_volume:
+        return STOP_TARGET
+    if st.n >= lim.max_spheres:
+        return STOP_SPHERES
+    if st.fails >= lim.max_failures:
+        return STOP_FAILURES
+    if st.attempts >= lim.max_attempts:
+        return STOP_ATTEMPTS
+    if st.n >= cap:
+        return STOP_FULL
+    if st.ri >= nq:
+        return STOP_NEED_RADII
+    if not uniforms_left:
+        return STOP_NEED_UNIFORMS
+    if r_next > r_grid:
+        return STOP_GROW_GRID
+    if r_next < r_map:
+        return STOP_VOXELS
+    return 0
 
 
 @numba.njit(cache=True)
@@ -396,39 +491,18 @@ def _rsa_run(state, sph, grid, box, bm, draws, lim):
     radii, u, X, sd = draws
     mode, redraw = lim.mode, lim.redraw
     lev_R = grid.lev_R
-    vox_on, vox_rlo = bm.on, bm.r_lo
+    vox_on = bm.on
+    r_grid = lev_R[0]
+    r_map = bm.r_lo if vox_on else 0.0
     cap = sph.pos.shape[0]
     nq = radii.shape[0]
     nu = u.shape[0]
     c = np.empty(3)
     while True:
-        if st.volume >= lim.target_volume:
-            st.code = STOP_TARGET
-            return
-        if st.n >= lim.max_spheres:
-            st.code = STOP_SPHERES
-            return
-        if st.fails >= lim.max_failures:
-            st.code = STOP_FAILURES
-            return
-        if st.attempts >= lim.max_attempts:
-            st.code = STOP_ATTEMPTS
-            return
-        if st.n >= cap:
-            st.code = STOP_FULL
-            return
-        if st.ri >= nq:
-            st.code = STOP_NEED_RADII
-            return
-        if st.ui >= nu:
-            st.code = STOP_NEED_UNIFORMS
-            return
-        r = radii[st.ri]
-        if r > lev_R[0]:
-            st.code = STOP_GROW_GRID
-            return
-        if vox_on and r < vox_rlo:
-            st.code = STOP_VOXELS
+        r = radii[min(st.ri, nq - 1)]
+        code = stop_code(st, lim, cap, nq, st.ui < nu, r, r_grid, r_map)
+        if code:
+            st.code = code
             return
         t = st.ui
         st.ui = t + 1
@@ -465,7 +539,7 @@ def _rsa_run(state, sph, grid, box, bm, draws, lim):
         elif fits and mode == MODE_ASK:
             fits = sd[t] < 0.0
         if fits and vox_on:
-            fits = _blocked(c[0], c[1], c[2], bm, lo) == 0
+            fits = bm.lev[voxel_of(c[0], c[1], c[2], bm, lo)] >= radius_level(r, bm)
         if not fits:
             _reject(state, redraw)
             continue

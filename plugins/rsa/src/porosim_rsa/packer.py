@@ -177,6 +177,7 @@ class RSAPacker(porosim.Packer):
             "index_levels": res.levels,
             "index_rebuilds": res.rebuilds,
             "exclusion_voxels": res.voxels,
+            "skipped_attempts": res.skipped,
             "contact_tolerance": tol,
         }
         if not box:
