@@ -2,9 +2,14 @@
 
 * ``_overlaps`` (hierarchical cell lists, periodic wrap) against all pairs over all
   periodic images;
-* the whole attempt loop (``run_rsa``) against a pure-Python take-and-place that draws
-  the same random numbers in the same order and checks every placed sphere: the two must
-  give the same packing bit for bit.
+* the whole attempt loop (``run_rsa`` with ``skip=False``) against a pure-Python
+  take-and-place that draws the same random numbers in the same order and checks every
+  placed sphere: the two must give the same packing bit for bit;
+* the exclusion map's levels against the distances they claim, its free counts against a
+  recount;
+* the skipping loop (``skip=True``, another use of the random numbers) against the plain
+  one in law: from one frozen packing, the attempts to place the next sphere and where it
+  goes; over many seeds, what a whole run reaches.
 """
 
 from __future__ import annotations
@@ -14,11 +19,13 @@ import math
 
 import numpy as np
 import pytest
+import scipy.stats
 from hypothesis import given
 from hypothesis import strategies as st
 
 from porosim_rsa import _driver as D
 from porosim_rsa import _kernels as K
+from porosim_rsa import _skip as S
 
 
 # --- twins ------------------------------------------------------------------------------
@@ -156,10 +163,10 @@ def test_run_rsa_equals_python_twin(monkeypatch, lo, L, per, law, phi, redraw, b
     rng, sample = make(3)
     res = D.run_rsa(np.array(lo, float), np.array(L, float), per, sample, rng,
                     target_volume=phi * V, max_failures=300, redraw_radius=redraw,
-                    r_bound=law[1])
+                    r_bound=law[1], skip=False)
     rng, sample = make(3)
     pos, rad, reason, attempts = rsa_twin(lo, L, per, sample, rng, phi * V, 300, redraw)
-    assert (res.voxels > 0) == bitmap          # the exclusion bitmap in use (or not)
+    assert (res.voxels > 0) == bitmap          # the exclusion map in use (or not)
     assert res.reason == reason
     assert res.attempts == attempts
     np.testing.assert_array_equal(res.radii, rad)
@@ -169,7 +176,7 @@ def test_run_rsa_equals_python_twin(monkeypatch, lo, L, per, law, phi, redraw, b
 
 def test_run_rsa_rebuilds_index_for_unbounded_law(monkeypatch):
     """A law without bounds: larger radii arrive later and the index grows; smaller ones
-    and the exclusion bitmap is rebuilt for them."""
+    and the exclusion map is rebuilt for them."""
     monkeypatch.setattr(D, "RADIUS_CHUNK", 5)
     monkeypatch.setattr(D, "UNIFORM_CHUNK", 64)
     monkeypatch.setattr(D, "VOXEL_ACCEPTANCE", 1.0)
@@ -184,12 +191,12 @@ def test_run_rsa_rebuilds_index_for_unbounded_law(monkeypatch):
 
     rng, sample = make()
     res = D.run_rsa(np.zeros(3), L, (False,) * 3, sample, rng, target_volume=0.2,
-                    max_failures=300)
+                    max_failures=300, skip=False)
     monkeypatch.setattr(D, "plan_voxels", real_plan)
     rng, sample = make()
     pos, rad, reason, _ = rsa_twin(np.zeros(3), L, (False,) * 3, sample, rng, 0.2, 300)
     assert res.rebuilds >= 2 and res.voxels > 0
-    assert len(plans) >= 2 and plans[-1] < plans[0]    # bitmap rebuilt for a smaller radius
+    assert len(plans) >= 2 and plans[-1] < plans[0]    # map rebuilt for a smaller radius
     np.testing.assert_array_equal(res.positions, pos)
     np.testing.assert_array_equal(res.radii, rad)
 
@@ -218,46 +225,172 @@ def test_max_spheres_and_non_box_pending_path():
     assert d.min() >= 0.1
 
 
-# --- the exclusion bitmap ----------------------------------------------------------------
+# --- the exclusion map ------------------------------------------------------------------
 @given(stored_spheres())
-def test_marked_voxels_lie_wholly_within_the_exclusion_ball(case):
-    """Every marked voxel (all 8 corners, nearest periodic image) is closer than
-    r_j + r_lo to the centre of the one sphere marked: a candidate there must overlap."""
+def test_voxel_levels_lie_wholly_within_the_exclusion_ball(case):
+    """A voxel of level q blocks every radius r of a higher level, the lowest of them
+    r_lo + q dr: all its 8 corners (nearest periodic image) are closer than rj + r_lo + q dr
+    to the centre of the one sphere marked, so a candidate there must overlap."""
     per, L, ratio, r_max, _, seed = case
     rng = np.random.default_rng(seed)
     lo = rng.uniform(-1, 1, 3)
     r_lo = r_max / ratio
-    vx = D.plan_voxels(r_lo, r_max, L, max_voxels=40**3)
+    vx = D.plan_voxels(r_lo, r_max, L, max_voxels=40**3, r_hi=r_max)
     if not vx.on:
         return
     c = lo + rng.random(3) * L
     rj = rng.uniform(r_lo, r_max)
-    K._mark(c[0], c[1], c[2], rj, vx.bitmap(0.0), lo, np.array(per))
-    bits = np.unpackbits(vx.bits, bitorder="little")[: int(np.prod(vx.n))].reshape(tuple(vx.n))
-    idx = np.argwhere(bits)
+    K._mark(c[0], c[1], c[2], rj, vx.level_map(0.0), lo, np.array(per))
+    lev = vx.lev.reshape(tuple(vx.n))
+    idx = np.argwhere(lev < K.LEVEL_FREE)
+    reach = rj + r_lo + lev[tuple(idx.T)] * vx.dr
     for corner in itertools.product((0, 1), repeat=3):
         p = lo + (idx + np.array(corner)) * vx.s
         d = p - c
         d = np.where(per, d - L * np.round(d / L), d)
-        assert np.all(np.linalg.norm(d, axis=1) < rj + r_lo)
+        assert np.all(np.linalg.norm(d, axis=1) < reach)
+    # the level of a radius: blocked exactly where the voxel's level is lower
+    bm = vx.level_map(0.0)
+    for r in (r_lo, 0.5 * (r_lo + r_max), r_max, 2 * r_max):
+        q = K.radius_level(r, bm)
+        assert 1 <= q <= K.LEVEL_FREE and r >= r_lo + (q - 1) * vx.dr - 1e-12 * r_max
     # and it does block something when the voxels are small against the sphere
     if np.all(vx.s * np.sqrt(3) < 0.5 * (rj + r_lo)):
-        assert idx.size > 0
+        assert np.any(lev == 0)
+
+
+@pytest.mark.parametrize("per", [(False,) * 3, (True, False, True)])
+def test_free_counts_follow_the_marks(per):
+    """Marking spheres one by one keeps each radius class's count of free core voxels
+    equal to a recount, and the core lies where the largest sphere fits."""
+    lo, L = np.array([0.1, -0.2, 0.3]), np.array([1.0, 0.8, 1.2])
+    per = np.array(per)
+    pad = 4.0 * np.spacing(np.maximum(np.abs(lo), np.abs(lo + L)))
+    vx = D.plan_voxels(0.03, 0.04, L, r_hi=0.06)
+    vx.set_core(lo, pad, L, per, 0.06)
+    vx.lev[:] = K.LEVEL_FREE
+    vx.build_free(0.0)
+    rng = np.random.default_rng(7)
+    for a in range(3):
+        c0 = lo[a] + vx.core[0, a] * vx.s[a]
+        c1 = lo[a] + vx.core[1, a] * vx.s[a]
+        if per[a]:
+            assert vx.core[0, a] == 0 and vx.core[1, a] == vx.n[a]
+        else:
+            assert c0 >= lo[a] + 0.06 + pad[a] and c1 <= lo[a] + L[a] - 0.06 - pad[a]
+            assert c0 - vx.s[a] < lo[a] + 0.06 + pad[a]      # and no voxel more
+    for _ in range(60):
+        x = lo + rng.random(3) * L
+        K._mark(x[0], x[1], x[2], rng.uniform(0.03, 0.06), vx.level_map(0.0), lo, per)
+    counted = vx.cnt[0].copy()
+    vx.build_free(0.0)
+    np.testing.assert_array_equal(counted, vx.cnt[0])
+    assert counted[0] > counted[-1] > 0
 
 
 @pytest.mark.parametrize("per", [(False,) * 3, (True,) * 3, (True, False, True)])
-def test_bitmap_never_changes_the_packing(per):
+def test_map_never_changes_the_packing(per):
     L = np.array([1.0, 0.8, 1.2])
     out = []
     for voxels in (True, False):
         rng = np.random.default_rng(2)
         res = D.run_rsa(np.array([0.1, -0.2, 0.3]), L, per, lambda n: rng.uniform(0.02, 0.05, n),
                         rng, target_volume=0.3 * L.prod(), max_failures=20_000, r_floor=0.02,
-                        r_bound=0.05, voxels=voxels)
+                        r_bound=0.05, voxels=voxels, skip=False)
         out.append(res)
     assert out[0].voxels > 0 and out[1].voxels == 0
     np.testing.assert_array_equal(out[0].positions, out[1].positions)
     assert out[0].attempts == out[1].attempts and len(out[0].radii) > 1000
+
+
+# --- skipping the certain failures: the same law -----------------------------------------
+def frozen_bed(per):
+    """A bed near saturation for its largest spheres (radii in [0.04, 0.06], box 1.6 x 1.4
+    x 1.8 at lo = (0.1, -0.2, 0.3)) with its index and map, ready for one more sphere."""
+    lo, L = np.array([0.1, -0.2, 0.3]), np.array([1.6, 1.4, 1.8])
+    rng = np.random.default_rng(1)
+    res = D.run_rsa(lo, L, per, lambda n: rng.uniform(0.04, 0.06, n), rng,
+                    target_volume=0.27 * L.prod(), max_failures=10**6, r_floor=0.04,
+                    r_bound=0.06, skip=False)
+    n = len(res.radii)
+    pos, rad = np.zeros((n + 1, 3)), np.zeros(n + 1)
+    pos[:n], rad[:n] = res.positions, res.radii
+    sph = K.Spheres(pos, rad, np.empty(n + 1, np.int64))
+    index = D.plan_index(0.06, 0.04, L, sample=rad[:n], expected=n)
+    K._build(n, sph, index.grid, lo)
+    pad = 4.0 * np.spacing(np.maximum(np.abs(lo), np.abs(lo + L)))
+    box = K.Cuboid(lo, L, np.array(per), pad)
+    vx = D.plan_voxels(0.04, 0.05, L, r_hi=0.06)
+    vx.set_core(lo, pad, L, np.array(per), 0.06)
+    K._mark_all(n, sph, vx.level_map(0.0), lo, np.array(per))
+    vx.build_free(0.0)
+    return n, sph, index, box, vx
+
+
+@pytest.mark.parametrize("per", [(False,) * 3, (True,) * 3])
+def test_skipping_places_the_next_sphere_with_the_same_law(per):
+    """From one frozen bed, 2000 times each: the plain loop and the skipping loop try to
+    place one sphere of radius 0.045 (one attempt in about 35-70 succeeds). The number of
+    attempts (geometric) and where the sphere goes (uniform in the free space) must follow
+    the same law: two-sample KS tests at the 0.1 % level on attempts and each coordinate,
+    and the mean attempts within 4 standard errors. Seeds are fixed, so the test never
+    flickers. Its power, measured by planting errors in the skipping loop: leaving out the
+    shell between the core and the walls fails it, and so does counting the free core
+    volume 1.3x (walls) or 1.15x (periodic, no shell) too large; errors of a few per cent
+    would need some 10^4 repeats to show."""
+    n, sph, index, box, vx = frozen_bed(per)
+    lim = K.Limits(K.MODE_BOX, False, math.inf, 10**7, n + 1, 2**62)
+    radii = np.full(4, 0.045)
+    state = (index.head, index.lev_cnt, vx.lev, vx.free, vx.cnt)
+    keep = [a.copy() for a in state]
+    out = {}
+    for name, run in (("plain", K._rsa_run), ("skip", S._rsa_skip)):
+        rng = np.random.default_rng(11)
+        att, where, skipped = [], [], 0
+        for _ in range(2000):
+            st = K.new_state()
+            st["n"] = n
+            u = rng.random((4096, 3))
+            run(st, sph, index.grid, box, vx.level_map(0.0),
+                K.Draws(radii, u, np.empty((0, 3)), np.empty(0)), lim)
+            assert st["code"][0] == K.STOP_SPHERES
+            att.append(int(st["attempts"][0]))
+            where.append(sph.pos[n].copy())
+            skipped += int(st["skipped"][0])
+            for a, b in zip(state, keep):      # back to the frozen bed
+                a[...] = b
+        out[name] = np.array(att), np.array(where), skipped
+    (a0, x0, s0), (a1, x1, s1) = out["plain"], out["skip"]
+    assert s0 == 0 and s1 > 0.5 * a1.sum()          # most attempts were skipped
+    assert scipy.stats.ks_2samp(a0, a1).pvalue > 1e-3
+    for k in range(3):
+        assert scipy.stats.ks_2samp(x0[:, k], x1[:, k]).pvalue > 1e-3
+    se = math.sqrt(a0.var() / len(a0) + a1.var() / len(a1))
+    assert abs(a0.mean() - a1.mean()) < 4 * se
+    assert 10 < a0.mean() < 500
+
+
+def test_skipping_reaches_the_same_outcome_in_law(monkeypatch):
+    """Whole runs to saturation (walls, radii in [0.05, 0.08], 300 consecutive failures),
+    150 seeds each with and without skipping: the number of spheres, the fraction reached
+    and the attempts must agree in law (two-sample KS at the 0.1 % level, means within 4
+    standard errors)."""
+    monkeypatch.setattr(D, "UNIFORM_CHUNK", 256)
+    monkeypatch.setattr(D, "VOXEL_ACCEPTANCE", 0.6)
+    rows = {True: [], False: []}
+    for skip in (True, False):
+        for seed in range(150):
+            rng = np.random.default_rng(1000 + seed)
+            res = D.run_rsa(np.zeros(3), np.ones(3), (False,) * 3,
+                            lambda n: rng.uniform(0.05, 0.08, n), rng, target_volume=1.0,
+                            max_failures=300, r_floor=0.05, r_bound=0.08, skip=skip)
+            rows[skip].append((len(res.radii), res.volume, res.attempts, res.skipped))
+    a, b = np.array(rows[True]), np.array(rows[False])
+    assert b[:, 3].sum() == 0 and a[:, 3].sum() > 0.3 * a[:, 2].sum()
+    for k in range(3):
+        assert scipy.stats.ks_2samp(a[:, k], b[:, k]).pvalue > 1e-3
+        se = math.sqrt(a[:, k].var() / len(a) + b[:, k].var() / len(b))
+        assert abs(a[:, k].mean() - b[:, k].mean()) < 4 * se
 
 
 def test_index_replanned_when_a_level_crowds(monkeypatch):
@@ -279,7 +412,7 @@ def test_index_replanned_when_a_level_crowds(monkeypatch):
 
     rng, sample = make()
     res = D.run_rsa(np.zeros(3), np.ones(3), (True,) * 3, sample, rng, target_volume=0.05,
-                    max_failures=400, r_bound=0.05)
+                    max_failures=400, r_bound=0.05, skip=False)
     rng, sample = make()
     pos, rad, reason, _ = rsa_twin(np.zeros(3), np.ones(3), (True,) * 3, sample, rng, 0.05, 400)
     assert res.levels >= 3 and res.rebuilds >= 1 and len(rad) > 300

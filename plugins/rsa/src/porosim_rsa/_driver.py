@@ -35,6 +35,9 @@ VOXELS_PER_RADIUS = 4.0
 #: The map is built once the acceptance over a chunk of attempts falls below this
 #: (before, most attempts succeed and marking would cost more than it saves).
 VOXEL_ACCEPTANCE = 0.15
+#: Radius classes of the skipping loop, each with its list of free voxels: a candidate
+#: draws from the list of its class, so more classes leave fewer certain failures to draw.
+RADIUS_CLASSES = 6
 #: Most voxels in the exclusion map (one byte each, 16 MiB, and up to 4 bytes each in
 #: the list of free core voxels).
 MAX_VOXELS = 1 << 24
@@ -125,8 +128,10 @@ class Voxels:
     dr: float
     core: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((2, 3), np.int64))
     r_core: float = 0.0
+    cls: np.ndarray = dataclasses.field(default_factory=lambda: np.ones(1, np.int64))
     free: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(1, np.int32))
-    cnt: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2, np.int64))
+    start: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2, np.int64))
+    cnt: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((2, 1), np.int64))
 
     @classmethod
     def off(cls) -> "Voxels":
@@ -136,13 +141,14 @@ class Voxels:
     def level_map(self, pad: float) -> K.LevelMap:
         """The map as the kernels take it, with the absolute safety margin ``pad`` (m)."""
         return K.LevelMap(self.lev, self.n, self.s, self.on, self.r_lo, self.dr, pad,
-                          self.core, self.r_core, self.free, self.cnt)
+                          self.core, self.r_core, self.cls, self.free, self.start, self.cnt)
 
     def set_core(self, lo: np.ndarray, pad: np.ndarray, lengths: np.ndarray,
                  periodic: np.ndarray, r_core: float) -> None:
         """The core: on each wall axis the voxels ``[i0, i1)`` that lie, in floating point
         as the kernels compute them, wholly within ``[lo + r + pad, hi - r - pad]`` for
-        every ``r <= r_core``; every voxel on a periodic axis. Allocates the free list."""
+        every ``r <= r_core``; every voxel on a periodic axis. The radius classes split the
+        levels 1..254 evenly in RADIUS_CLASSES."""
         core = np.zeros((2, 3), np.int64)
         for a in range(3):
             n = int(self.n[a])
@@ -162,7 +168,12 @@ class Voxels:
         if np.any(core[1] <= core[0]):
             core[:] = 0
         self.core, self.r_core = core, float(r_core)
-        self.free = np.zeros(max(int(np.prod(core[1] - core[0])), 1), np.int32)
+        self.cls = 1 + (np.arange(RADIUS_CLASSES) * (K.LEVEL_FREE - 2)) // RADIUS_CLASSES
+        self.cnt = np.zeros((2, RADIUS_CLASSES), np.int64)
+
+    def build_free(self, pad: float) -> None:
+        """The free lists of the radius classes, from the levels."""
+        self.free, self.start = S.build_free(self.level_map(pad))
 
 
 def plan_voxels(r_lo: float, r_mean: float, lengths: np.ndarray,
@@ -286,7 +297,7 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
                 vx.set_core(lo, pad, L, per, r_hi)
             K._mark_all(n, K.Spheres(pos, rad, nxt), vx.level_map(vpad), lo, per)
             if skip_ok:
-                S.build_free(vx.level_map(vpad))
+                vx.build_free(vpad)
         return vx
 
     def replan(r_max: float, n: int) -> Index:

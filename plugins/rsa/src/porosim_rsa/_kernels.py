@@ -111,9 +111,10 @@ class LevelMap(NamedTuple):
     ``r_lo`` m it was built for, the level step ``dr`` m, the absolute safety margin
     ``pad`` m; for the skipping of :mod:`porosim_rsa._skip`: the core, voxel index ranges
     ``core`` (2, 3) [first, end) whose voxels lie wholly where a sphere of radius
-    ``r_core`` m fits, the list ``free`` of core voxels not blocked for every radius
-    (lazily pruned: it may hold blocked ones), and ``cnt`` (2,): free core voxels, list
-    length."""
+    ``r_core`` m fits, and per radius class ``c`` (levels from ``cls[c]`` on) the list of
+    core voxels free for it (level >= ``cls[c]``) in ``free[start[c]:start[c+1]]`` (lazily
+    pruned: it may hold blocked ones), their number ``cnt[0, c]`` and the list's length
+    ``cnt[1, c]``."""
 
     lev: np.ndarray
     n: np.ndarray
@@ -124,7 +125,9 @@ class LevelMap(NamedTuple):
     pad: float
     core: np.ndarray
     r_core: float
+    cls: np.ndarray
     free: np.ndarray
+    start: np.ndarray
     cnt: np.ndarray
 
 
@@ -315,7 +318,7 @@ def _in_core(ix, iy, iz, core):
 
 
 @numba.njit(cache=True)
-def _mark(x, y, z, rj, bm, lo, per):
+def _mark(x, y, z, rj, bm, lo, per, count=True):
     """Lower the levels of the voxels near sphere (x, y, z, rj) to what it blocks.
 
     A voxel whose farthest point (nearest periodic image) lies at ``D`` from the centre
@@ -324,9 +327,10 @@ def _mark(x, y, z, rj, bm, lo, per):
     margin (``1e-9`` relative, ``pad`` of a few ulps of the coordinates, absolute) covers
     the round-off of the cell arithmetic and of the level quantisation. Only voxels with
     ``t`` below the top level are visited: ``D < (rj + r_lo + (LEVEL_FREE - 1) dr)(1 - 1e-9)
-    - pad``. A core voxel whose level falls to 0 leaves the free count ``cnt[0]``.
+    - pad``. With ``count``, a core voxel whose level falls below a class's first level
+    leaves that class's free count ``cnt[0, c]``.
     """
-    lev, vox_n, vox_s, core, cnt = bm.lev, bm.n, bm.s, bm.core, bm.cnt
+    lev, vox_n, vox_s, core, cnt, cls = bm.lev, bm.n, bm.s, bm.core, bm.cnt, bm.cls
     r_lo, dr, pad = bm.r_lo, bm.dr, bm.pad
     R = (rj + r_lo + (LEVEL_FREE - 1) * dr) * (1.0 - 1e-9) - pad
     if R <= 0.0:
@@ -387,22 +391,13 @@ def _mark(x, y, z, rj, bm, lo, per):
                 elif iz >= nz:
                     iz -= nz
                 k = base + iz
-                if q < lev[k]:
-                    if q == 0 and _in_core(ix, iy, iz, core):
-                        cnt[0] -= 1
+                old = lev[k]
+                if q < old:
+                    if count and q < cls[-1] and _in_core(ix, iy, iz, core):
+                        for c in range(cls.shape[0]):
+                            if q < cls[c] <= old:
+                                cnt[0, c] -= 1
                     lev[k] = q
-
-
-@numba.njit(cache=True)
-def _mark_all(n, sph, bm, lo, per):
-    """(Re)build the map from the first ``n`` spheres; the free count starts at the core's
-    size (the free list is rebuilt apart, :func:`porosim_rsa._skip.build_free`)."""
-    bm.lev[:] = LEVEL_FREE
-    c = bm.core
-    bm.cnt[0] = (c[1, 0] - c[0, 0]) * (c[1, 1] - c[0, 1]) * (c[1, 2] - c[0, 2])
-    pos, rad = sph.pos, sph.rad
-    for j in range(n):
-        _mark(pos[j, 0], pos[j, 1], pos[j, 2], rad[j], bm, lo, per)
 
 
 @numba.njit(cache=True, inline="always")
@@ -413,6 +408,20 @@ def voxel_of(x, y, z, bm, lo):
     iy = _cell_index(y, lo[1], vox_s[1], vox_n[1])
     iz = _cell_index(z, lo[2], vox_s[2], vox_n[2])
     return (ix * vox_n[1] + iy) * vox_n[2] + iz
+
+
+@numba.njit(cache=True)
+def _mark_all(n, sph, bm, lo, per):
+    """(Re)build the map from the first ``n`` spheres, in the order of their voxels (the
+    voxels of consecutive spheres then share cache lines: measured 2x faster than in the
+    order placed); the free counts are left to :func:`porosim_rsa._skip.build_free`."""
+    bm.lev[:] = LEVEL_FREE
+    pos, rad = sph.pos, sph.rad
+    key = np.empty(n, np.int64)
+    for j in range(n):
+        key[j] = voxel_of(pos[j, 0], pos[j, 1], pos[j, 2], bm, lo)
+    for j in np.argsort(key):
+        _mark(pos[j, 0], pos[j, 1], pos[j, 2], rad[j], bm, lo, per, False)
 
 
 @numba.njit(cache=True)

@@ -44,31 +44,54 @@ PICKS = 32
 
 @numba.njit(cache=True)
 def build_free(bm):
-    """Fill ``bm.free`` with the core voxels above level 0; both counts to their number."""
-    lev, n, core, free, cnt = bm.lev, bm.n, bm.core, bm.free, bm.cnt
-    m = 0
+    """The free lists of the radius classes from the levels: ``(free, off)``, class ``c``'s
+    list ``free[off[c]:off[c + 1]]`` holding the core voxels with level >= ``bm.cls[c]``;
+    both counts of each class (``bm.cnt``) set to its length."""
+    lev, n, core, cls, cnt = bm.lev, bm.n, bm.core, bm.cls, bm.cnt
+    nc = cls.shape[0]
+    upto = np.zeros(K.LEVEL_FREE + 1, np.int64)    # classes free at each level
+    for q in range(K.LEVEL_FREE + 1):
+        for c in range(nc):
+            if q >= cls[c]:
+                upto[q] = c + 1
+    hist = np.zeros(nc + 1, np.int64)             # voxels free for exactly u classes
     for ix in range(core[0, 0], core[1, 0]):
         for iy in range(core[0, 1], core[1, 1]):
             base = (ix * n[1] + iy) * n[2]
             for iz in range(core[0, 2], core[1, 2]):
-                if lev[base + iz] > 0:
-                    free[m] = base + iz
-                    m += 1
-    cnt[0] = m
-    cnt[1] = m
+                hist[upto[lev[base + iz]]] += 1
+    cnt[:, :] = 0
+    for c in range(nc):                           # free for class c: level >= cls[c]
+        cnt[0, c] = hist[c + 1:].sum()
+    start = np.zeros(nc + 1, np.int64)
+    for c in range(nc):
+        start[c + 1] = start[c] + cnt[0, c]
+    free = np.empty(max(start[nc], 1), np.int32)
+    m = start[:nc].copy()
+    for ix in range(core[0, 0], core[1, 0]):
+        for iy in range(core[0, 1], core[1, 1]):
+            base = (ix * n[1] + iy) * n[2]
+            for iz in range(core[0, 2], core[1, 2]):
+                for c in range(upto[lev[base + iz]]):
+                    free[m[c]] = base + iz
+                    m[c] += 1
+    for c in range(nc):
+        cnt[1, c] = cnt[0, c]
+    return free, start
 
 
 @numba.njit(cache=True)
-def _compact(bm):
-    """Drop the list entries that reached level 0."""
-    lev, free, cnt = bm.lev, bm.free, bm.cnt
+def _compact(bm, c):
+    """Drop the entries of class ``c``'s list that fell below its first level."""
+    lev, free, cnt, t = bm.lev, bm.free, bm.cnt, bm.cls[c]
+    i0 = bm.start[c]
     m = 0
-    for i in range(cnt[1]):
-        k = free[i]
-        if lev[k] > 0:
-            free[m] = k
+    for i in range(cnt[1, c]):
+        k = free[i0 + i]
+        if lev[k] >= t:
+            free[i0 + m] = k
             m += 1
-    cnt[1] = m
+    cnt[1, c] = m
 
 
 @numba.njit(cache=True, inline="always")
@@ -135,7 +158,8 @@ def _rsa_skip(state, sph, grid, box, bm, draws, lim):
         VC *= c1[a] - c0[a]
     r_grid = lev_R[0]
     nq = radii.shape[0]
-    free = bm.free
+    free, cls, off = bm.free, bm.cls, bm.start
+    ncls = cls.shape[0]
     while True:
         r = radii[min(st.ri, nq - 1)]
         code = K.stop_code(st, lim, cap, nq, st.ui + NEED <= nw, r, r_grid, bm.r_lo)
@@ -143,6 +167,9 @@ def _rsa_skip(state, sph, grid, box, bm, draws, lim):
             st.code = code
             return
         ell = K.radius_level(r, bm)
+        cl = 0                            # the highest class whose levels ell covers
+        while cl + 1 < ncls and cls[cl + 1] <= ell:
+            cl += 1
         fits = True
         VR = 1.0
         for a in range(3):
@@ -171,9 +198,9 @@ def _rsa_skip(state, sph, grid, box, bm, draws, lim):
                 c[a] = min(x, m1[a])
             st.ui += 3
         else:
-            if cnt[1] > 2 * cnt[0] + 64:
-                _compact(bm)
-            nfree = cnt[0]
+            if cnt[1, cl] > 2 * cnt[0, cl] + 64:
+                _compact(bm, cl)
+            nfree = cnt[0, cl]
             free_vol = VC * nfree / ncore
             rest = free_vol + max(VR - VC, 0.0)     # volume of R_r not blocked in the core
             if rest <= 0.0:                         # every attempt fails
@@ -201,10 +228,10 @@ def _rsa_skip(state, sph, grid, box, bm, draws, lim):
                 # stale (reached level 0); after PICKS stale ones the list is compacted
                 for i in range(PICKS + 1):
                     if i == PICKS:
-                        _compact(bm)      # now every entry is free
-                    k = free[_draw_index(w[st.ui], cnt[1])]
+                        _compact(bm, cl)  # now every entry is free
+                    k = free[off[cl] + _draw_index(w[st.ui], cnt[1, cl])]
                     st.ui += 1
-                    if lev[k] > 0:
+                    if lev[k] >= cls[cl]:
                         break
                 nz = bm.n[2]
                 ny = bm.n[1]
