@@ -85,6 +85,7 @@ def run_porosim(side, periodic, law, phi, seed):
     p = packer.pack(box, radii, seed=seed)
     wall, cpu = time.perf_counter() - t, time.process_time() - c
     return dict(wall=wall, cpu=cpu, n=len(p), attempts=p.info["attempts"],
+                drawn=p.info["attempts"] - p.info["skipped_attempts"],
                 phi=p.info["volume_fraction_reached"], pos=p.positions, rad=p.radii,
                 fixed=wall - p.info["kernel_time"])
 
@@ -118,7 +119,7 @@ def run_packlab(side, periodic, law, phi, seed):
     rad = np.asarray(cfg.radii.to("meter").magnitude, dtype=float)
     st = res.statistics
     return dict(wall=wall, cpu=cpu, n=int(st.sphere_count), attempts=int(st.attempted_insertions),
-                phi=float(st.packing_fraction_geometry), pos=pos, rad=rad)
+                drawn=int(st.attempted_insertions), phi=float(st.packing_fraction_geometry), pos=pos, rad=rad)
 
 
 def summarise(runs, side, periodic):
@@ -126,10 +127,11 @@ def summarise(runs, side, periodic):
     cpu = statistics.median(r["cpu"] for r in runs)
     n = statistics.median(r["n"] for r in runs)
     att = statistics.median(r["attempts"] for r in runs)
+    drawn = statistics.median(r["drawn"] for r in runs)
     phi = statistics.median(r["phi"] for r in runs)
     ov = sum(count_overlaps(r["pos"], r["rad"], side, periodic) for r in runs)
     fixed = statistics.median(r.get("fixed", math.nan) for r in runs)
-    return dict(wall=wall, cpu=cpu, n=n, attempts=att, phi=phi, rate=n / wall,
+    return dict(wall=wall, cpu=cpu, n=n, attempts=att, drawn=drawn, phi=phi, rate=n / wall,
                 arate=att / wall, overlaps=ov, fixed=fixed)
 
 
@@ -145,8 +147,9 @@ def main(argv=None) -> None:
     if args.first:
         cases = cases[:args.first]
 
-    t = time.perf_counter()   # compile (or load from cache) the numba kernels
-    run_porosim(200 * UM, True, ("constant", 10 * UM), 0.05, 0)
+    t = time.perf_counter()   # compile (or load from cache) the numba kernels, all paths
+    import porosim_rsa.warmup
+    porosim_rsa.warmup.warmup()
     warm = time.perf_counter() - t
 
     rows = []
@@ -164,19 +167,19 @@ def main(argv=None) -> None:
               + (f"packlab {theirs['wall']:.3f} s" if theirs else "packlab missing"), flush=True)
 
     head = ("| case | box side | target | code | spheres | fraction reached | attempts "
-            "| wall time (s) | CPU time (s) | CPU per attempt (ns) | outside the kernel (s, wall) "
-            "| spheres/s (wall) | overlaps | speed-up (wall, CPU) |")
-    lines = [head, "|" + "---|" * 14]
+            "| attempts drawn | wall time (s) | CPU time (s) | CPU per attempt (ns) "
+            "| outside the kernel (s, wall) | spheres/s (wall) | overlaps | speed-up (wall, CPU) |")
+    lines = [head, "|" + "---|" * 15]
     for name, side, phi, ours, theirs in rows:
         for code, r in (("porosim rsa", ours), (f"packlab {PACKLAB}", theirs)):
             if r is None:
                 lines.append(f"| {name} | {side / units.mm:g} mm | {phi:g} | packlab | not installed "
-                             "| | | | | | | | | |")
+                             "| | | | | | | | | | |")
                 continue
             speed = (f"{theirs['wall'] / r['wall']:.1f}x, {theirs['cpu'] / r['cpu']:.1f}x"
                      if theirs and code.startswith("porosim") else "")
             lines.append(f"| {name} | {side / units.mm:g} mm | {phi:g} | {code} | {r['n']:.0f} "
-                         f"| {r['phi']:.4f} | {r['attempts']:,.0f} | {r['wall']:.3f} "
+                         f"| {r['phi']:.4f} | {r['attempts']:,.0f} | {r['drawn']:,.0f} | {r['wall']:.3f} "
                          f"| {r['cpu']:.3f} | {r['cpu'] / max(r['attempts'], 1) * 1e9:.0f} "
                          f"| {'' if math.isnan(r['fixed']) else format(r['fixed'], '.3f')} "
                          f"| {r['rate']:,.0f} | {r['overlaps']} | {speed} |")
@@ -204,10 +207,12 @@ in the log-normal case, where both draw a new radius after each failure
 Both are single-threaded, so CPU time (`time.process_time`) is the fairer measure on a
 shared machine: wall time includes waiting for the cores other jobs hold. "outside the
 kernel" is porosim's wall time spent outside its numba attempt loop (`info["kernel_time"]`):
-drawing radii and centres, building and marking the exclusion bitmap, the index rebuilds,
-and building the `Packing` — the fixed costs. "CPU per attempt" is the CPU time over the
-attempts (placements tried): the cost of the attempt loop, which is where the time goes once
-the bed fills. The issue's target: 10x packlab's rate in wall time on the first case.
+drawing radii and centres, building and marking the exclusion map, the index rebuilds,
+and building the `Packing` — the fixed costs. "attempts" counts every placement tried,
+"attempts drawn" those porosim actually drew: in a box without redraw, once the exclusion
+map is built, the attempts certain to fail are counted by a geometric random number instead
+(the same law of outcomes; `info["skipped_attempts"]`). "CPU per attempt" is the CPU time
+over all attempts. The issue's target: 10x packlab's rate in wall time on the first case.
 
 {table}
 """
