@@ -30,9 +30,11 @@ class RSAPacker(porosim.Packer):
 
     Overlap tests use a hierarchy of cell lists (one per factor of two in radius, cells at
     least twice the largest radius of their level), so an attempt costs O(1) and only
-    mildly more for wide size ratios; periodic axes use the minimum image. Once most attempts fail, a bitmap
-    of voxels that lie wholly inside some sphere's exclusion zone rejects most of them with
-    one memory read (it never changes the packing). The whole accept/reject loop
+    mildly more for wide size ratios; periodic axes use the minimum image. Once most attempts fail, a map
+    of voxels, each with the radius from which it lies wholly inside some sphere's exclusion
+    zone, rejects most of them with one memory read, and in a box the attempts certain to
+    fail are counted by a geometric random number instead of drawn (same law of outcomes,
+    ``info["skipped_attempts"]``). The whole accept/reject loop
     runs in numba; radii and centre coordinates are drawn in numpy in chunks from the
     packer's generator, so a seed fixes the packing.
 
