@@ -51,8 +51,15 @@ def cell_span(c, r):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _voxelise(centres, radii, shape, periodic, solid):
+def _voxelise(centres, radii, shape, periodic, axis, lo, solid):
+    """Solid cells of the window ``lo : lo + m`` along ``axis`` (0 = x, 1 = y, 2 = z; m the
+    extent of ``solid`` along it) of the grid ``shape``; the whole grid is axis 2, lo 0."""
     nz, ny, nx = shape[0], shape[1], shape[2]
+    # per axis: the window's first cell and its width (the whole axis but along ``axis``);
+    # a wrapped index outside the grid is -1, so one test per index drops both (along x
+    # only for a window along x: the innermost loop of the whole image stays as it was)
+    ox, oy, oz = (lo if axis == 0 else 0), (lo if axis == 1 else 0), (lo if axis == 2 else 0)
+    mz, my, mx = solid.shape[0], solid.shape[1], solid.shape[2]
     for s in range(radii.size):
         cx, cy, cz = centres[s, 0], centres[s, 1], centres[s, 2]
         r = radii[s]
@@ -62,10 +69,16 @@ def _voxelise(centres, radii, shape, periodic, solid):
             kw = wrap_index(k, nz, periodic[2])
             if kw < 0:
                 continue
+            kw -= oz
+            if kw < 0 or kw >= mz:
+                continue
             dz = k + 0.5 - cz
             for j in range(y0, y1 + 1):
                 jw = wrap_index(j, ny, periodic[1])
                 if jw < 0:
+                    continue
+                jw -= oy
+                if jw < 0 or jw >= my:
                     continue
                 dy = j + 0.5 - cy
                 rem = r2 - dy * dy - dz * dz
@@ -76,7 +89,16 @@ def _voxelise(centres, radii, shape, periodic, solid):
                 h = math.sqrt(rem)
                 a0 = max(x0, math.floor(cx - h - 0.5) - 1)
                 a1 = min(x1, math.ceil(cx + h - 0.5) + 1)
-                for i in range(a0, a1 + 1):
+                if axis == 0:  # a window along x: the row's cells are checked
+                    for i in range(a0, a1 + 1):
+                        iw = wrap_index(i, nx, periodic[0]) - ox
+                        if iw < 0 or iw >= mx:
+                            continue
+                        dx = i + 0.5 - cx
+                        if dx * dx + dy * dy + dz * dz < r2:
+                            solid[kw, jw, iw] = True
+                    continue
+                for i in range(a0, a1 + 1):  # the whole row (the loop of the whole image)
                     iw = wrap_index(i, nx, periodic[0])
                     if iw < 0:
                         continue
@@ -145,18 +167,34 @@ def _fractions(centres, radii, shape, periodic, samples, frac):
     return frac
 
 
-def voxelise(centres, radii, shape, periodic=(False, False, False)):
+def voxelise(centres, radii, shape, periodic=(False, False, False), *, window=None):
     """Solid mask ``[z, y, x]`` of ``shape`` for spheres given in lattice units.
 
     ``centres`` (N, 3) are (x, y, z) positions measured from the grid origin in cells,
     ``radii`` (N,) in cells, ``periodic`` per axis (x, y, z). A cell is solid when its
-    centre lies strictly inside a sphere.
+    centre lies strictly inside a sphere.  ``window=(axis, start, stop)`` (axis "x", "y" or
+    "z") gives only the cells ``start:stop`` along that axis - the same cells as the slice
+    of the whole mask (an MPI rank's slab).
     """
     centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 3)
     radii = np.ascontiguousarray(radii, dtype=np.float64).ravel()
-    solid = np.zeros(tuple(int(s) for s in shape), dtype=np.bool_)
+    shape = tuple(int(s) for s in shape)
+    axis, lo, hi = 2, 0, shape[0]
+    if window is not None:
+        try:
+            name, lo, hi = window
+        except (TypeError, ValueError):
+            raise ParameterError(f"window={window!r} is invalid: give (axis, start, stop), e.g. "
+                                 "('z', 0, 16)") from None
+        axis = AXES.index(check_choice("window axis", name, AXES))
+        n = shape[2 - axis]
+        lo = check_int("window start", lo, minimum=0, maximum=n)
+        hi = check_int("window stop", hi, minimum=lo, maximum=n)
+    out = list(shape)
+    out[2 - axis] = hi - lo
+    solid = np.zeros(tuple(out), dtype=np.bool_)
     return _voxelise(centres, radii, np.array(shape, dtype=np.int64),
-                     np.array(periodic, dtype=np.bool_), solid)
+                     np.array(periodic, dtype=np.bool_), axis, lo, solid)
 
 
 def solid_fractions(centres, radii, shape, periodic=(False, False, False), samples=4):

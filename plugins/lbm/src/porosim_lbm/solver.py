@@ -9,7 +9,9 @@ for accuracy.  Units: SI throughout (m, s, Pa, kg); the lattice is an internal d
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import os
 import time
 import warnings
 from typing import ClassVar
@@ -21,7 +23,7 @@ import porosim
 from porosim.validate import check_choice, check_int, check_positive
 from porosim.errors import ConvergenceError, ParameterError
 
-from . import _comm, connectivity
+from . import _comm, _fields, connectivity
 from ._driver import Diverged, FlowProblem, solve
 from ._pores import PoreProblem
 from .lattice import CS2, MAGIC, viscosity
@@ -47,11 +49,19 @@ ADVISED_CELLS = 18.0  # the resolution advised in the warning gives at least thi
 NEAR_HALF = 0.6
 FASTEST_TAU = 1.0
 
+# fields="auto" (MPI) gathers the result fields on rank 0 up to this many bytes (33 per
+# cell: velocity, pressure, solid), and above it leaves them in per-rank pieces.
+GATHER_UP_TO = 2 ** 30
+
 # kernel="auto" takes the pore list up to this porosity.  Measured (one core): on a 128^3
 # bed of 16-cell grains at porosity 0.4 the list's time step is 2.1-2.4x shorter; on a
 # 64^3 RSA bed at porosity 0.70 (CLI, the whole solver run) the two kernels took the same
 # time (4.5-6.3 s of CPU each, interleaved).
 PORES_UP_TO = 0.6
+
+# warm_start="auto" starts from the coarse grid's pressure from this resolution on (see
+# docs/benchmarks/lbm_warmstart.md for the measurements behind it).
+WARM_FROM = 128
 _PORES_PRESSURE = ("kernel='pores' is invalid with the pressure drive (the pore list has "
                    "the body-force drive only): use kernel='dense' or 'auto', or drive='force'")
 
@@ -174,11 +184,23 @@ class LBMSolver(porosim.Solver):
     balance : {"fluid", "volume"}
         What the automatic cuts share equally between ranks: fluid cells (default) or
         planes.
-    warm_start : bool
-        Start from the interpolated converged flow at half the resolution
-        (:mod:`porosim_lbm.warmstart`).  Off by default: measured, it does not pay yet
-        (the interpolated field's divergence next to walls leaves a slowly decaying
-        pressure mode that costs steps and fools the stopping rule; docs/plugins/lbm.md).
+    fields : {"auto", "gather", "pieces"}
+        Where an MPI run's result fields (velocity, pressure, solid) live.  ``gather``: rank
+        0 gathers them and every rank returns them in memory.  ``pieces``: every rank writes
+        its slab to ``fields_folder/fields_<rank>.nc`` and every rank returns a Dataset that
+        reads them lazily (dask, chunks of at most a slab and 64 MiB), so no process holds
+        the whole fields.  ``auto``: ``pieces`` when the fields would exceed ``GATHER_UP_TO`` bytes
+        (1 GiB, about 320^3 cells), else ``gather``.  One process: always in memory.
+    fields_folder : str or None
+        Folder for the pieces (created; its parent must exist).  None: a new temporary folder
+        (``$TMPDIR``), made by rank 0.  Every rank must see it: on a cluster give a folder on
+        the shared file system.  The pieces stay there (the Dataset reads them).
+    warm_start : bool or "auto"
+        ``True``: start from the interpolated converged pressure at half the resolution, at
+        rest (:mod:`porosim_lbm.warmstart`); one process only.  ``"auto"``: on from
+        ``WARM_FROM`` (128) cells along the longest side in one process, cold under MPI.
+        Off by default: measured at 64^3 only so far (docs/benchmarks/lbm_warmstart.md,
+        docs/plugins/lbm.md "Warm starts").
 
     Notes
     -----
@@ -201,7 +223,7 @@ class LBMSolver(porosim.Solver):
                  check_every=50,
                  viscosity=1.0016e-3, fluid_density=998.2, pressure_gradient=1.0e3,
                  mpi="auto", mpi_timeout=300.0, decomposition=None, balance="fluid",
-                 warm_start=False):
+                 fields="auto", fields_folder=None, warm_start=False):
         self.resolution = check_int("resolution", resolution, minimum=4)
         self.axis = check_choice("axis", axis, _AXES)
         self.collision = check_choice("collision", collision, ("trt", "bgk"))
@@ -240,9 +262,26 @@ class LBMSolver(porosim.Solver):
             decomposition = counts
         self.decomposition = decomposition
         self.balance = check_choice("balance", balance, ("fluid", "volume"))
-        if warm_start not in (True, False):
-            raise ParameterError(f"warm_start={warm_start!r} is invalid: give True or False")
+        self.fields = check_choice("fields", fields, ("auto", "gather", "pieces"))
+        if self.fields == "pieces" and importlib.util.find_spec("dask") is None:
+            raise ParameterError("fields='pieces' needs dask, which is not installed: pip "
+                                 "install 'porosim-lbm[mpi]' (or dask), or use fields='gather'")
+        if fields_folder is not None and not isinstance(fields_folder, (str, os.PathLike)):
+            raise ParameterError(f"fields_folder={fields_folder!r} is invalid: give None or a "
+                                 "folder path (str)")
+        self.fields_folder = None if fields_folder is None else os.fspath(fields_folder)
+        if not (warm_start is True or warm_start is False or warm_start == "auto"):
+            raise ParameterError(f"warm_start={warm_start!r} is invalid: give True, False or "
+                                 f"'auto' (on from resolution={WARM_FROM} in one process)")
         self.warm_start = warm_start
+
+    def warm_starts(self, ranks=1):
+        """Whether a run on ``ranks`` MPI ranks starts warm: ``True``/``False`` as given;
+        ``"auto"`` from ``WARM_FROM`` cells along the longest side in one process (a parallel
+        run starts cold; ``warm_start=True`` is refused there)."""
+        if self.warm_start == "auto":
+            return ranks == 1 and self.resolution >= WARM_FROM
+        return bool(self.warm_start)
 
     # ------------------------------------------------------------------------------------
     def grid(self, packing):
@@ -428,7 +467,7 @@ class LBMSolver(porosim.Solver):
                           threads=threads, streaming=streaming)
             drho = min(force * isolid.shape[0] / CS2, 1e-2)
             start, warm = None, None
-            if self.warm_start and self.resolution // 2 >= 8:
+            if self.warm_starts() and self.resolution // 2 >= 8:
                 from . import warmstart
                 t0 = time.perf_counter()
                 coarse = warmstart.coarse_fields(self, packing)
@@ -455,6 +494,7 @@ class LBMSolver(porosim.Solver):
             result["kernel"] = problem.kernel
             result["warm"] = warm
             rho, u = problem.fields(force if drive == "force" else 0.0)
+            problem = None  # free the populations before the result's fields are built
         else:
             warnings.warn("lbm: the pore space has no connected path along "
                           f"axis={self.axis!r}: permeability is 0", stacklevel=3)
@@ -481,58 +521,39 @@ class LBMSolver(porosim.Solver):
     # ------------------------------------------------------------------------------------
     def _dataset(self, packing, dx, solid, porosity, drive, sample, nb, perm, order, rho, u,
                  result, force, nu, mean_d, connected):
+        """The result of one process: fields and scalars from the whole lattice."""
         z0, z1 = sample
-        rho = rho[z0:z1]
-        u = u[:, z0:z1]
+        rho, u = rho[z0:z1], u[:, z0:z1]
         fluid = ~solid.transpose(perm)
         k_lat = result["permeability"] if result else 0.0
-        k = k_lat * dx * dx
-        # lattice pressure gradient (per cell) across the sample, to scale the fields to
-        # physical units: the force, or (pressure drive) Darcy's nu q / k of the sample
-        if result is None or k_lat <= 0:
-            g_lat = 1.0
-        elif drive == "force":
-            g_lat = force
-        else:
-            g_lat = nu * float(u[2].mean()) / k_lat
-        s_u = dx * dx * self.pressure_gradient * nu / (self.viscosity * g_lat)
-        s_p = self.pressure_gradient * dx / g_lat
-        zc = np.arange(rho.shape[0]) + 0.5
-        if drive == "force":
-            p_lat = CS2 * (rho - 1.0) - g_lat * (zc - rho.shape[0] / 2)[:, None, None]
-        else:
-            p_lat = CS2 * (rho - 1.0)
-        p_lat = np.where(fluid, p_lat, np.nan)
-        p_lat = p_lat - np.nanmean(p_lat) if fluid.any() else p_lat
-        # back to the physical frame: arrays [z, y, x], components (x, y, z)
-        u_phys = np.empty_like(u)
-        for i in range(3):
-            u_phys[order[i]] = u[i]
-        u_phys = np.ascontiguousarray(u_phys.transpose((0,) + tuple(1 + p for p in perm))) * s_u
-        pressure = np.ascontiguousarray(p_lat.transpose(perm)) * s_p
+        n = rho.shape[0]
+        sums = _fields.plane_sums(rho, u, fluid, drive, _fields.force_gradient(force, k_lat), 0, n)
+        sc = self._scale(sums, drive, force, k_lat, nu, dx, fluid.size)
+        velocity, pressure = _fields.physical(rho, u, fluid, sc, drive, 0, n, perm, order)
         lo = np.asarray(packing.domain.bounds[0], dtype=float)
-        nz, ny, nx = solid.shape
-        coords = {
-            "x": ("x", lo[0] + (np.arange(nx) + 0.5) * dx,
-                  {"units": "m", "long_name": "cell centre x", "axis": "X"}),
-            "y": ("y", lo[1] + (np.arange(ny) + 0.5) * dx,
-                  {"units": "m", "long_name": "cell centre y", "axis": "Y"}),
-            "z": ("z", lo[2] + (np.arange(nz) + 0.5) * dx,
-                  {"units": "m", "long_name": "cell centre z", "axis": "Z"}),
-            "component": ("component", list(_AXES), {"long_name": "velocity component"}),
-        }
-        ax = _AXES.index(self.axis)
-        ufl = u_phys[:, ~solid]
-        u_axis = ufl[ax].mean() if ufl.size else 0.0
-        darcy = u_phys[ax].mean()
-        speed = np.sqrt((ufl ** 2).sum(axis=0)).mean() if ufl.size else 0.0
+        fields = _fields.field_dataset(lo, dx, velocity, pressure, solid.astype(np.int8), self.axis)
+        return self._assemble(packing, dx, fields, sc, porosity, drive, nb, result, force, nu,
+                              mean_d, connected)
+
+    def _scale(self, sums, drive, force, k_lat, nu, dx, n_cells):
+        return _fields.scale(sums, drive, force, k_lat, nu, dx, self.pressure_gradient,
+                             self.viscosity, n_cells)
+
+    def _assemble(self, packing, dx, fields, sc, porosity, drive, nb, result, force, nu, mean_d,
+                  connected):
+        """The Dataset: ``fields`` (velocity, pressure, solid: in memory or lazy) and the
+        scalars of :class:`porosim_lbm._fields.Scale` ``sc``."""
+        k_lat = result["permeability"] if result else 0.0
+        k = k_lat * dx * dx
+        u_axis = sc.s_u * sc.uz_fluid if sc.n_fluid else 0.0
+        darcy = sc.s_u * sc.uz_all
+        speed = sc.s_u * sc.speed_fluid if sc.n_fluid else 0.0
         tort = float(speed / u_axis) if u_axis > 0 else float("nan")
         hist_steps = result["history_steps"] if result else np.zeros(0, dtype=int)
         hist_k = result["history_k"] * dx * dx if result else np.zeros(0)
         reynolds_phys = self.fluid_density * float(u_axis) * mean_d * dx / self.viscosity
-        umax_lat = float(np.sqrt((u ** 2).sum(axis=0)).max()) if result else 0.0
-        re_lat = (float(np.abs(u[2][fluid]).mean()) * mean_d / nu
-                  if result and fluid.any() else 0.0)
+        umax_lat = sc.speed_max if result else 0.0
+        re_lat = sc.abs_uz_fluid * mean_d / nu if result and sc.n_fluid else 0.0
         if self.equilibrium == "navier-stokes" and (re_lat > 0.1 or umax_lat > 0.1):
             warnings.warn(f"lbm: lattice pore Reynolds number {re_lat:.3g}, Mach "
                           f"{umax_lat / math.sqrt(CS2):.3g}: beyond the Darcy regime; lower "
@@ -544,13 +565,9 @@ class LBMSolver(porosim.Solver):
                 "porosity": ((), porosity, {"units": "1", "long_name": "porosity of the voxel image"}),
                 "packing_porosity": ((), 1.0 - float(packing.volume_fraction),
                                      {"units": "1", "long_name": "porosity of the packing (exact)"}),
-                "velocity": (("component", "z", "y", "x"), u_phys,
-                             {"units": "m s-1", "long_name": "fluid velocity"}),
-                "pressure": (("z", "y", "x"), pressure,
-                             {"units": "Pa", "long_name": "pressure relative to its mean "
-                              "(NaN in solids)"}),
-                "solid": (("z", "y", "x"), solid.astype(np.int8),
-                          {"units": "1", "long_name": "voxel is solid (1) or pore (0)"}),
+                "velocity": fields["velocity"],
+                "pressure": fields["pressure"],
+                "solid": fields["solid"],
                 "darcy_velocity": ((), float(darcy), {"units": "m s-1",
                                                       "long_name": f"superficial velocity along {self.axis}"}),
                 "mean_pore_velocity": ((), float(u_axis), {"units": "m s-1",
@@ -560,7 +577,7 @@ class LBMSolver(porosim.Solver):
                 "permeability_history": (("step",), hist_k, {"units": "m2",
                                                             "long_name": "permeability during the run"}),
             },
-            coords={**coords, "step": ("step", hist_steps, {"units": "1", "long_name": "time step"})},
+            coords={"step": ("step", hist_steps, {"units": "1", "long_name": "time step"})},
         )
         ds.attrs.update({
             "Conventions": "CF-1.8",
@@ -572,7 +589,7 @@ class LBMSolver(porosim.Solver):
             "connected": int(connected),
             "drive": drive,
             "lattice_spacing": dx,
-            "lattice_shape": list(solid.shape),
+            "lattice_shape": [int(v) for v in fields["solid"].shape],
             "buffer_layers": int(nb),
             "lattice_force": float(force) if drive == "force" else 0.0,
             "lattice_density_drop": float(result["drho"]) if result and drive == "pressure" else 0.0,
@@ -585,7 +602,7 @@ class LBMSolver(porosim.Solver):
             "warm_start_resolution": int(result["warm"][0]) if result and result.get("warm") else 0,
             "warm_start_steps": int(result["warm"][1]) if result and result.get("warm") else 0,
             "warm_start_wall_time": float(result["warm"][2]) if result and result.get("warm") else 0.0,
-            "voxel_solid_fraction": float(solid.mean()),
+            "voxel_solid_fraction": (sc.n_cells - sc.n_fluid) / sc.n_cells,
             "packing_volume_fraction": float(packing.volume_fraction),
             "method": (f"D3Q19 {self.collision.upper()} (magic 3/16)" if self.collision == "trt"
                        else "D3Q19 BGK") + f", tau={self.tau}, {self.equilibrium} equilibrium, "
