@@ -5,11 +5,14 @@
 * the whole attempt loop (``run_rsa`` with ``skip=False``) against a pure-Python
   take-and-place that draws the same random numbers in the same order and checks every
   placed sphere: the two must give the same packing bit for bit;
-* the exclusion map's levels against the distances they claim, its free counts against a
-  recount;
-* the skipping loop (``skip=True``, another use of the random numbers) against the plain
-  one in law: from one frozen packing, the attempts to place the next sphere and where it
-  goes; over many seeds, what a whole run reaches.
+* the exclusion bitmap's voxels and the level map's levels against the distances they
+  claim, the level map's free counts against a recount;
+* the skipping loop (another use of the random numbers) against the plain one in law: from
+  one frozen packing, the attempts to place the next sphere and where it goes; over many
+  seeds, what a whole run reaches;
+* the rule that builds the level map: its forecast on an exponential law of acceptance,
+  its decisions on the measured chunks of the benchmark's cases, and a run for which it
+  never fires is the plain loop's bit for bit.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from hypothesis import strategies as st
 
 from porosim_rsa import _driver as D
 from porosim_rsa import _kernels as K
+from porosim_rsa import _levels as LV
 from porosim_rsa import _skip as S
 
 
@@ -225,7 +229,34 @@ def test_max_spheres_and_non_box_pending_path():
     assert d.min() >= 0.1
 
 
-# --- the exclusion map ------------------------------------------------------------------
+# --- the exclusion bitmap ----------------------------------------------------------------
+@given(stored_spheres())
+def test_marked_voxels_lie_wholly_within_the_exclusion_ball(case):
+    """Every marked voxel (all 8 corners, nearest periodic image) is closer than
+    r_j + r_lo to the centre of the one sphere marked: a candidate there must overlap."""
+    per, L, ratio, r_max, _, seed = case
+    rng = np.random.default_rng(seed)
+    lo = rng.uniform(-1, 1, 3)
+    r_lo = r_max / ratio
+    vx = D.plan_voxels(r_lo, r_max, L, max_voxels=40**3)
+    if not vx.on:
+        return
+    c = lo + rng.random(3) * L
+    rj = rng.uniform(r_lo, r_max)
+    K._mark(c[0], c[1], c[2], rj, vx.bitmap(0.0), lo, np.array(per))
+    bits = np.unpackbits(vx.bits, bitorder="little")[: int(np.prod(vx.n))].reshape(tuple(vx.n))
+    idx = np.argwhere(bits)
+    for corner in itertools.product((0, 1), repeat=3):
+        p = lo + (idx + np.array(corner)) * vx.s
+        d = p - c
+        d = np.where(per, d - L * np.round(d / L), d)
+        assert np.all(np.linalg.norm(d, axis=1) < rj + r_lo)
+    # and it does block something when the voxels are small against the sphere
+    if np.all(vx.s * np.sqrt(3) < 0.5 * (rj + r_lo)):
+        assert idx.size > 0
+
+
+# --- the level map ----------------------------------------------------------------------
 @given(stored_spheres())
 def test_voxel_levels_lie_wholly_within_the_exclusion_ball(case):
     """A voxel of level q blocks every radius r of a higher level, the lowest of them
@@ -235,14 +266,14 @@ def test_voxel_levels_lie_wholly_within_the_exclusion_ball(case):
     rng = np.random.default_rng(seed)
     lo = rng.uniform(-1, 1, 3)
     r_lo = r_max / ratio
-    vx = D.plan_voxels(r_lo, r_max, L, max_voxels=40**3, r_hi=r_max)
+    vx = D.plan_levels(r_lo, r_max, L, max_voxels=40**3, r_hi=r_max)
     if not vx.on:
         return
     c = lo + rng.random(3) * L
     rj = rng.uniform(r_lo, r_max)
-    K._mark(c[0], c[1], c[2], rj, vx.level_map(0.0), lo, np.array(per))
+    LV._mark(c[0], c[1], c[2], rj, vx.level_map(0.0), lo, np.array(per))
     lev = vx.lev.reshape(tuple(vx.n))
-    idx = np.argwhere(lev < K.LEVEL_FREE)
+    idx = np.argwhere(lev < LV.LEVEL_FREE)
     reach = rj + r_lo + lev[tuple(idx.T)] * vx.dr
     for corner in itertools.product((0, 1), repeat=3):
         p = lo + (idx + np.array(corner)) * vx.s
@@ -252,8 +283,8 @@ def test_voxel_levels_lie_wholly_within_the_exclusion_ball(case):
     # the level of a radius: blocked exactly where the voxel's level is lower
     bm = vx.level_map(0.0)
     for r in (r_lo, 0.5 * (r_lo + r_max), r_max, 2 * r_max):
-        q = K.radius_level(r, bm)
-        assert 1 <= q <= K.LEVEL_FREE and r >= r_lo + (q - 1) * vx.dr - 1e-12 * r_max
+        q = LV.radius_level(r, bm)
+        assert 1 <= q <= LV.LEVEL_FREE and r >= r_lo + (q - 1) * vx.dr - 1e-12 * r_max
     # and it does block something when the voxels are small against the sphere
     if np.all(vx.s * np.sqrt(3) < 0.5 * (rj + r_lo)):
         assert np.any(lev == 0)
@@ -266,9 +297,9 @@ def test_free_counts_follow_the_marks(per):
     lo, L = np.array([0.1, -0.2, 0.3]), np.array([1.0, 0.8, 1.2])
     per = np.array(per)
     pad = 4.0 * np.spacing(np.maximum(np.abs(lo), np.abs(lo + L)))
-    vx = D.plan_voxels(0.03, 0.04, L, r_hi=0.06)
+    vx = D.plan_levels(0.03, 0.04, L, r_hi=0.06)
     vx.set_core(lo, pad, L, per, 0.06)
-    vx.lev[:] = K.LEVEL_FREE
+    vx.lev[:] = LV.LEVEL_FREE
     vx.build_free(0.0)
     rng = np.random.default_rng(7)
     for a in range(3):
@@ -281,7 +312,7 @@ def test_free_counts_follow_the_marks(per):
             assert c0 - vx.s[a] < lo[a] + 0.06 + pad[a]      # and no voxel more
     for _ in range(60):
         x = lo + rng.random(3) * L
-        K._mark(x[0], x[1], x[2], rng.uniform(0.03, 0.06), vx.level_map(0.0), lo, per)
+        LV._mark(x[0], x[1], x[2], rng.uniform(0.03, 0.06), vx.level_map(0.0), lo, per)
     counted = vx.cnt[0].copy()
     vx.build_free(0.0)
     np.testing.assert_array_equal(counted, vx.cnt[0])
@@ -320,9 +351,9 @@ def frozen_bed(per):
     K._build(n, sph, index.grid, lo)
     pad = 4.0 * np.spacing(np.maximum(np.abs(lo), np.abs(lo + L)))
     box = K.Cuboid(lo, L, np.array(per), pad)
-    vx = D.plan_voxels(0.04, 0.05, L, r_hi=0.06)
+    vx = D.plan_levels(0.04, 0.05, L, r_hi=0.06)
     vx.set_core(lo, pad, L, np.array(per), 0.06)
-    K._mark_all(n, sph, vx.level_map(0.0), lo, np.array(per))
+    LV._mark_all(n, sph, vx.level_map(0.0), lo, np.array(per))
     vx.build_free(0.0)
     return n, sph, index, box, vx
 
@@ -344,6 +375,7 @@ def test_skipping_places_the_next_sphere_with_the_same_law(per):
     state = (index.head, index.lev_cnt, vx.lev, vx.free, vx.cnt)
     keep = [a.copy() for a in state]
     out = {}
+    maps = {"plain": D.Voxels.off().bitmap(0.0), "skip": vx.level_map(0.0)}
     for name, run in (("plain", K._rsa_run), ("skip", S._rsa_skip)):
         rng = np.random.default_rng(11)
         att, where, skipped = [], [], 0
@@ -351,7 +383,7 @@ def test_skipping_places_the_next_sphere_with_the_same_law(per):
             st = K.new_state()
             st["n"] = n
             u = rng.random((4096, 3))
-            run(st, sph, index.grid, box, vx.level_map(0.0),
+            run(st, sph, index.grid, box, maps[name],
                 K.Draws(radii, u, np.empty((0, 3)), np.empty(0)), lim)
             assert st["code"][0] == K.STOP_SPHERES
             att.append(int(st["attempts"][0]))
@@ -374,7 +406,8 @@ def test_skipping_reaches_the_same_outcome_in_law(monkeypatch):
     """Whole runs to saturation (walls, radii in [0.05, 0.08], 300 consecutive failures),
     150 seeds each with and without skipping: the number of spheres, the fraction reached
     and the attempts must agree in law (two-sample KS at the 0.1 % level, means within 4
-    standard errors)."""
+    standard errors). ``skip=True``: the level map is built as soon as the bitmap has run
+    a chunk."""
     monkeypatch.setattr(D, "UNIFORM_CHUNK", 256)
     monkeypatch.setattr(D, "VOXEL_ACCEPTANCE", 0.6)
     rows = {True: [], False: []}
@@ -384,6 +417,7 @@ def test_skipping_reaches_the_same_outcome_in_law(monkeypatch):
             res = D.run_rsa(np.zeros(3), np.ones(3), (False,) * 3,
                             lambda n: rng.uniform(0.05, 0.08, n), rng, target_volume=1.0,
                             max_failures=300, r_floor=0.05, r_bound=0.08, skip=skip)
+            assert (res.levels_at > 0) == skip
             rows[skip].append((len(res.radii), res.volume, res.attempts, res.skipped))
     a, b = np.array(rows[True]), np.array(rows[False])
     assert b[:, 3].sum() == 0 and a[:, 3].sum() > 0.3 * a[:, 2].sum()
@@ -418,3 +452,78 @@ def test_index_replanned_when_a_level_crowds(monkeypatch):
     assert res.levels >= 3 and res.rebuilds >= 1 and len(rad) > 300
     np.testing.assert_array_equal(res.positions, pos)
     np.testing.assert_array_equal(res.radii, rad)
+
+
+# --- when the level map is built -----------------------------------------------------------
+def test_forecast_of_the_attempts_left_on_an_exponential_acceptance():
+    """Acceptance a(v) = a(v0) exp(-(v - v0) / lam) in the volume v placed, spheres of
+    volume 1: the attempts from v to the target T are the integral of 1 / a, (lam / a(v))
+    (exp((T - v) / lam) - 1); the forecast from two chunks of such a law finds it, capped at
+    FORECAST_CAP times what the present acceptance alone gives."""
+    T = 3000.0
+    # chunks of 1000 attempts: the mid-chunk volumes are 900 and 1100, the acceptance halves
+    p = D.Chunk(1, 1000, 200, 0, True, 1000.0, T, 1000)
+    c = D.Chunk(2, 1000, 100, 0, True, 1150.0, T, 1150)
+    m0, m1 = 1000.0 - 100.0, 1150.0 - 50.0
+    lam_seen = (m1 - m0) / math.log(2.0)
+    exact = lam_seen / 0.1 * math.expm1((T - 1150.0) / lam_seen)
+    stay = (T - 1150.0) / 0.1
+    assert D.attempts_left(p, c, 10) == pytest.approx(min(exact, D.FORECAST_CAP * stay))
+    # a gentle fall: under the cap, the exponential forecast itself
+    c2 = D.Chunk(2, 1000, 190, 0, True, 1195.0, T, 1195)
+    lam2 = ((1195.0 - 95.0) - m0) / math.log(200 / 190)
+    got = D.attempts_left(p, c2, 10)
+    assert got == pytest.approx(lam2 / 0.19 * math.expm1((T - 1195.0) / lam2))
+    assert (T - 1195.0) / 0.19 < got < D.FORECAST_CAP * (T - 1195.0) / 0.19
+    # acceptance not falling: what it gives; no target: the failure budget; none accepted: inf
+    assert D.attempts_left(c, p._replace(volume=1200.0, n=1200), 10) == pytest.approx(1800.0 / 0.2)
+    assert D.attempts_left(p, c._replace(target=math.inf), 12345) == 12345
+    assert D.attempts_left(p, c._replace(accepted=0), 10) == math.inf
+
+
+def _measured_chunk(i, acc, tested, phi, side, phi_target, n_final, bitmap=True):
+    v = side**3
+    return D.Chunk(i, 65536, round(acc * 65536), round(tested * 65536), bitmap, phi * v,
+                   phi_target * v, round(phi / phi_target * n_final))
+
+
+@pytest.mark.parametrize("name, prev, chunk, visits, voxels, build", [
+    # chunks measured in benchmarks/rsa_vs_packlab.py's cases (seed 0, the bitmap loop):
+    # acceptance, fraction tested, fraction reached; the level map's marking visits and voxels
+    ("issue 14, chunk 3", (2, .0199, 1.0, .2391, 600e-6, .3, 14847, False),
+     (3, .0101, .3079, .2527, 600e-6, .3, 14847), 497, 2406104, False),
+    ("issue 14, chunk 4", (3, .0101, .3079, .2527, 600e-6, .3, 14847),
+     (4, .0050, .2881, .2594, 600e-6, .3, 14847), 497, 2406104, True),
+    ("monodisperse walls, chunk 12", (11, .0118, .155, .2567, 1e-3, .3, 71620),
+     (12, .0108, .1520, .2585, 1e-3, .3, 71620), 272, 8120601, False),
+    ("monodisperse walls, chunk 28", (27, .0036, .108, .2838, 1e-3, .3, 71620),
+     (28, .0034, .1067, .2845, 1e-3, .3, 71620), 272, 8120601, False),
+    ("uniform [20, 40] um, chunk 7", (6, .0227, .4934, .2319, 3e-3, .25, 53686),
+     (7, .0179, .4835, .2373, 3e-3, .25, 53686), 736, 13824000, False),
+])
+def test_level_map_rule_on_measured_chunks(name, prev, chunk, visits, voxels, build):
+    """The rule builds the map where the sweep of benchmarks/rsa_vs_packlab.py's cases
+    (the map forced at chunk k = 1 ... 30) found it to pay, and only there: issue 14's case
+    from chunk 2 on (0.18-0.20 s against 0.36 s never), never the monodisperse beds nor the
+    wide law (+0.15 s and +0.45 s whenever built)."""
+    p, c = _measured_chunk(*prev), _measured_chunk(*chunk)
+    assert D.levels_pay(p, c, visits, voxels, 100_000) is build
+    # no decision without two chunks of the bitmap loop behind it, or without a map
+    assert not D.levels_pay(None, c, visits, voxels, 100_000)
+    assert not D.levels_pay(p, c, visits, 0, 100_000)
+
+
+@pytest.mark.parametrize("per", [(False,) * 3, (True,) * 3])
+def test_a_run_that_never_builds_the_level_map_is_the_plain_loop_bit_for_bit(per):
+    """A monodisperse bed to 0.3: the rule never builds the level map, so the default
+    (skip=None) gives the packing of skip=False (the plain loop with the bitmap) exactly."""
+    L = np.array([1.0, 0.8, 1.2])
+    out = []
+    for skip in (None, False):
+        rng = np.random.default_rng(5)
+        out.append(D.run_rsa(np.zeros(3), L, per, lambda n: np.full(n, 0.03), rng,
+                             target_volume=0.3 * L.prod(), max_failures=20_000,
+                             r_floor=0.03, r_bound=0.03, skip=skip))
+    assert out[0].levels_at == 0 and out[0].skipped == 0 and out[0].voxels > 0
+    np.testing.assert_array_equal(out[0].positions, out[1].positions)
+    assert out[0].attempts == out[1].attempts and len(out[0].radii) > 1000

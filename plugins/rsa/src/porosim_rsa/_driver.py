@@ -10,12 +10,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
 from porosim.jit import KernelClock
 
 from . import _kernels as K
+from . import _levels as V
 from . import _skip as S
 
 #: Size ratio between the radius bounds of consecutive index levels.
@@ -30,17 +32,33 @@ CELLS_PER_SPHERE = 2.0
 UNIFORM_CHUNK = 1 << 16
 #: Radii drawn per chunk.
 RADIUS_CHUNK = 1 << 14
-#: Voxel side of the exclusion map = (r_lo + mean radius) / this.
+#: Voxel side of the exclusion bitmap and map = (r_lo + mean radius) / this.
 VOXELS_PER_RADIUS = 4.0
-#: The map is built once the acceptance over a chunk of attempts falls below this
+#: The bitmap is built once the acceptance over a chunk of attempts falls below this
 #: (before, most attempts succeed and marking would cost more than it saves).
 VOXEL_ACCEPTANCE = 0.15
+#: Most voxels in the exclusion bitmap (one bit each: 2**28 bits = 32 MiB).
+MAX_VOXELS = 1 << 28
 #: Radius classes of the skipping loop, each with its list of free voxels: a candidate
 #: draws from the list of its class, so more classes leave fewer certain failures to draw.
 RADIUS_CLASSES = 6
-#: Most voxels in the exclusion map (one byte each, 16 MiB, and up to 4 bytes each in
-#: the list of free core voxels).
-MAX_VOXELS = 1 << 24
+#: Measured costs (s) that decide when the level map is built (:func:`levels_pay`,
+#: docs/plugins/rsa.md): marking a sphere into the level map, per voxel it visits ...
+LEVEL_COST_VISIT = 9e-9
+#: ... building the free lists of the skipping loop, per voxel ...
+LEVEL_COST_VOXEL = 6e-9
+#: ... marking a sphere into the bitmap (which the level map's marking replaces) ...
+BITMAP_COST_SPHERE = 1.4e-6
+#: ... and the saving of the skipping loop per attempt that reached the cell lists in the
+#: bitmap loop (measured 230 ns on the monodisperse bed, 410 ns on issue 14's case, about
+#: 500 ns on the wide law: the lower end, so that a monodisperse bed keeps the bitmap).
+LEVEL_SAVES_TESTED = 300e-9
+#: The forecast of the attempts left is at most this many times the forecast at the
+#: present acceptance (:func:`attempts_left`).
+FORECAST_CAP = 3.0
+#: Most voxels in the map of radius levels (one byte each, 16 MiB, and up to 4 bytes each
+#: per radius class in the lists of free core voxels).
+MAX_LEVEL_VOXELS = 1 << 24
 
 REASONS = {K.STOP_TARGET: "target", K.STOP_FAILURES: "max_failures",
            K.STOP_SPHERES: "max_spheres", K.STOP_ATTEMPTS: "max_attempts"}
@@ -118,7 +136,53 @@ def plan_index(r_max: float, r_min: float, lengths: np.ndarray,
 
 @dataclasses.dataclass
 class Voxels:
-    """The exclusion map (see :mod:`porosim_rsa._kernels`); ``on`` False: not used."""
+    """The exclusion bitmap (see :mod:`porosim_rsa._kernels`); ``on`` False: not used."""
+
+    bits: np.ndarray
+    n: np.ndarray
+    s: np.ndarray
+    on: bool
+    r_lo: float
+
+    @classmethod
+    def off(cls) -> "Voxels":
+        return cls(np.zeros(1, np.uint8), np.ones(3, np.int64), np.ones(3), False, 0.0)
+
+    def bitmap(self, pad: float) -> K.Bitmap:
+        """The bitmap as the kernels take it, with the absolute safety margin ``pad`` (m)."""
+        return K.Bitmap(self.bits, self.n, self.s, self.on, self.r_lo, pad)
+
+
+def plan_voxels(r_lo: float, r_mean: float, lengths: np.ndarray,
+                per_radius: float | None = None, max_voxels: int | None = None) -> Voxels:
+    """Voxels of side about ``(r_lo + r_mean) / per_radius`` (larger if that would exceed
+    ``max_voxels``); off when they would be too coarse to block much (side > (r_lo + r_mean) / 2)
+    or when ``r_lo < r_mean / 2``: the bitmap blocks only within ``r_j + r_lo`` of a centre,
+    little of the exclusion zone ``r_j + r`` of a typical candidate of a wide law (measured:
+    it then costs more than it saves).
+
+    ``r_lo`` bounds every radius still to come from below; ``r_mean`` is a typical radius:
+    the exclusion ball of a typical sphere, radius ``r_mean + r_lo``, is then about eight
+    voxels across — fine enough to block most of it, coarse enough to mark cheaply.
+    """
+    per_radius = VOXELS_PER_RADIUS if per_radius is None else per_radius
+    max_voxels = MAX_VOXELS if max_voxels is None else max_voxels
+    s = max((r_lo + r_mean) / per_radius, (float(np.prod(lengths)) / max_voxels) ** (1.0 / 3.0))
+    if not (s <= (r_lo + r_mean) / 2.0 and r_lo >= 0.5 * r_mean):
+        return Voxels.off()
+    while True:
+        n = np.maximum(1, np.ceil(lengths / s)).astype(np.int64)
+        if int(np.prod(n)) <= max_voxels:
+            break
+        s *= 1.02
+    bits = np.zeros((int(np.prod(n)) + 7) // 8, np.uint8)
+    return Voxels(bits, n, lengths / n, True, float(r_lo))
+
+
+@dataclasses.dataclass
+class Levels:
+    """The map of radius levels and the free lists of the skipping loop (see
+    :mod:`porosim_rsa._levels`, :mod:`porosim_rsa._skip`); ``on`` False: not used."""
 
     lev: np.ndarray
     n: np.ndarray
@@ -134,13 +198,13 @@ class Voxels:
     cnt: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((2, 1), np.int64))
 
     @classmethod
-    def off(cls) -> "Voxels":
-        return cls(np.full(1, K.LEVEL_FREE, np.uint8), np.ones(3, np.int64), np.ones(3),
+    def off(cls) -> "Levels":
+        return cls(np.full(1, V.LEVEL_FREE, np.uint8), np.ones(3, np.int64), np.ones(3),
                    False, 0.0, 1.0)
 
-    def level_map(self, pad: float) -> K.LevelMap:
+    def level_map(self, pad: float) -> V.LevelMap:
         """The map as the kernels take it, with the absolute safety margin ``pad`` (m)."""
-        return K.LevelMap(self.lev, self.n, self.s, self.on, self.r_lo, self.dr, pad,
+        return V.LevelMap(self.lev, self.n, self.s, self.on, self.r_lo, self.dr, pad,
                           self.core, self.r_core, self.cls, self.free, self.start, self.cnt)
 
     def set_core(self, lo: np.ndarray, pad: np.ndarray, lengths: np.ndarray,
@@ -168,7 +232,7 @@ class Voxels:
         if np.any(core[1] <= core[0]):
             core[:] = 0
         self.core, self.r_core = core, float(r_core)
-        self.cls = 1 + (np.arange(RADIUS_CLASSES) * (K.LEVEL_FREE - 2)) // RADIUS_CLASSES
+        self.cls = 1 + (np.arange(RADIUS_CLASSES) * (V.LEVEL_FREE - 2)) // RADIUS_CLASSES
         self.cnt = np.zeros((2, RADIUS_CLASSES), np.int64)
 
     def build_free(self, pad: float) -> None:
@@ -176,9 +240,25 @@ class Voxels:
         self.free, self.start = S.build_free(self.level_map(pad))
 
 
-def plan_voxels(r_lo: float, r_mean: float, lengths: np.ndarray,
+def level_grid(r_lo: float, r_mean: float, lengths: np.ndarray,
+               per_radius: float | None = None, max_voxels: int | None = None,
+               ) -> np.ndarray | None:
+    """Voxels per axis of the level map (:func:`plan_levels`), None if it would be off."""
+    per_radius = VOXELS_PER_RADIUS if per_radius is None else per_radius
+    max_voxels = MAX_LEVEL_VOXELS if max_voxels is None else max_voxels
+    s = max((r_lo + r_mean) / per_radius, (float(np.prod(lengths)) / max_voxels) ** (1.0 / 3.0))
+    if not (s <= (r_lo + r_mean) / 2.0 and r_lo >= 0.5 * r_mean):
+        return None
+    while True:
+        n = np.maximum(1, np.ceil(lengths / s)).astype(np.int64)
+        if int(np.prod(n)) <= max_voxels:
+            return n
+        s *= 1.02
+
+
+def plan_levels(r_lo: float, r_mean: float, lengths: np.ndarray,
                 per_radius: float | None = None, max_voxels: int | None = None,
-                r_hi: float | None = None) -> Voxels:
+                r_hi: float | None = None) -> Levels:
     """Voxels of side about ``(r_lo + r_mean) / per_radius`` (larger if that would exceed
     ``max_voxels``); off when they would be too coarse to block much (side > (r_lo + r_mean) / 2)
     or when ``r_lo < r_mean / 2``: the map's level 0 blocks only within ``r_j + r_lo`` of
@@ -191,20 +271,77 @@ def plan_voxels(r_lo: float, r_mean: float, lengths: np.ndarray,
     ``r_hi`` (default ``2 r_mean``) is the largest radius the levels resolve: 254 steps
     between ``r_lo`` and ``r_hi`` (a larger radius is blocked where ``r_hi`` is).
     """
-    per_radius = VOXELS_PER_RADIUS if per_radius is None else per_radius
-    max_voxels = MAX_VOXELS if max_voxels is None else max_voxels
     r_hi = 2.0 * r_mean if r_hi is None else r_hi
-    s = max((r_lo + r_mean) / per_radius, (float(np.prod(lengths)) / max_voxels) ** (1.0 / 3.0))
-    if not (s <= (r_lo + r_mean) / 2.0 and r_lo >= 0.5 * r_mean):
-        return Voxels.off()
-    while True:
-        n = np.maximum(1, np.ceil(lengths / s)).astype(np.int64)
-        if int(np.prod(n)) <= max_voxels:
-            break
-        s *= 1.02
-    dr = max((r_hi - r_lo) / (K.LEVEL_FREE - 2), 1e-6 * max(r_hi, r_lo))
-    lev = np.full(int(np.prod(n)), K.LEVEL_FREE, np.uint8)
-    return Voxels(lev, n, lengths / n, True, float(r_lo), float(dr))
+    n = level_grid(r_lo, r_mean, lengths, per_radius, max_voxels)
+    if n is None:
+        return Levels.off()
+    dr = max((r_hi - r_lo) / (V.LEVEL_FREE - 2), 1e-6 * max(r_hi, r_lo))
+    lev = np.full(int(np.prod(n)), V.LEVEL_FREE, np.uint8)
+    return Levels(lev, n, lengths / n, True, float(r_lo), float(dr))
+
+
+class Chunk(NamedTuple):
+    """What the plain loop did in its last chunk of UNIFORM_CHUNK attempts: the chunk's
+    number ``index`` (from 1), its ``attempts``, ``accepted`` spheres and ``tested``
+    candidates (those that reached the cell lists), whether the bitmap was on, and the
+    run's solid ``volume`` (m3), ``target`` volume (m3, inf: none) and spheres ``n``."""
+
+    index: int
+    attempts: int
+    accepted: int
+    tested: int
+    bitmap: bool
+    volume: float
+    target: float
+    n: int
+
+
+def attempts_left(prev: Chunk, chunk: Chunk, max_failures: int) -> float:
+    """Forecast of the attempts left after ``chunk`` (the one after ``prev``).
+
+    With ``a`` the chunk's acceptance, ``v`` the mean volume of a sphere placed and ``D``
+    the volume left to the target: ``D / (v a)`` if the acceptance stayed; falling on
+    exponentially in the volume placed as from ``prev``'s to ``chunk``'s (mid-chunk
+    volumes ``m``, ``lam = (m - m_prev) / ln(a_prev / a)``), ``(lam / v) / a * (exp(D / lam)
+    - 1)``, at most FORECAST_CAP times the former. Without a target: ``max_failures`` (the
+    final run of failures alone, a lower bound)."""
+    if not math.isfinite(chunk.target):
+        return float(max_failures)
+    a = chunk.accepted / chunk.attempts
+    if a <= 0.0:
+        return math.inf
+    v = chunk.volume / chunk.n
+    rest = max(chunk.target - chunk.volume, 0.0)
+    stay = rest / (v * a)
+    a0 = prev.accepted / prev.attempts
+    m = chunk.volume - 0.5 * chunk.accepted * v
+    m0 = prev.volume - 0.5 * prev.accepted * v
+    if not (a0 > a and m > m0):
+        return stay
+    lam = (m - m0) / math.log(a0 / a)
+    return min(lam / (v * a) * math.expm1(min(rest / lam, 700.0)), FORECAST_CAP * stay)
+
+
+def levels_pay(prev: Chunk | None, chunk: Chunk, visits: float, voxels: int,
+               max_failures: int) -> bool:
+    """Whether the level map and the skipping loop pay for themselves from now on.
+
+    They save about LEVEL_SAVES_TESTED per attempt that reaches the cell lists in the
+    bitmap loop (a fraction ``tested / attempts`` of the last chunk's, measured with the
+    bitmap on) over the attempts left (:func:`attempts_left`); they cost marking the
+    ``n`` spheres placed, LEVEL_COST_VISIT per voxel within ``r_j + r_hi`` of a centre
+    (``visits`` such voxels a sphere), LEVEL_COST_VOXEL per voxel for the free lists, and
+    for each sphere still to come its marking less the bitmap's (BITMAP_COST_SPHERE).
+    Decided from counts alone, so a seed still fixes the packing."""
+    if prev is None or not (chunk.bitmap and prev.bitmap) or chunk.n == 0 or voxels == 0:
+        return False
+    left = attempts_left(prev, chunk, max_failures)
+    saved = left * LEVEL_SAVES_TESTED * chunk.tested / chunk.attempts
+    mark = LEVEL_COST_VISIT * visits
+    to_come = min(left * chunk.accepted / chunk.attempts,
+                  max(chunk.target - chunk.volume, 0.0) * chunk.n / chunk.volume)
+    cost = mark * chunk.n + LEVEL_COST_VOXEL * voxels + (mark - BITMAP_COST_SPHERE) * to_come
+    return saved > cost
 
 
 @dataclasses.dataclass
@@ -220,7 +357,9 @@ class Result:
     domain_checks: int     # calls of the domain's own contains (non-box domains)
     levels: int
     last_radius: float     # radius of the sphere being tried at the stop (nan if none)
-    voxels: int            # voxels of the exclusion map (0: not used)
+    voxels: int            # voxels of the exclusion bitmap at the end (0: not used)
+    level_voxels: int      # voxels of the level map at the end (0: not used)
+    levels_at: int         # attempts when the level map was built (0: never)
     skipped: int           # attempts counted without being drawn (certain failures)
 
 
@@ -230,7 +369,7 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
             redraw_radius: bool = False, r_bound: float = math.inf,
             contains: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
             signed_distance: Callable[[np.ndarray], np.ndarray] | None = None,
-            r_floor: float = 0.0, voxels: bool = True, skip: bool = True,
+            r_floor: float = 0.0, voxels: bool = True, skip: bool | None = None,
             expected_count: float | None = None, progress: Callable[[float], None] | None = None,
             ) -> Result:
     """Random sequential addition in the box ``[lo, lo + lengths]``.
@@ -240,11 +379,14 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     has it) or by ``signed_distance`` and ``contains`` (a domain's own test, called once
     per candidate that overlaps nothing). ``sample_radii(n)`` draws ``n`` radii;
     ``r_bound`` is an upper bound of every radius if known and ``r_floor`` a lower bound
-    (the law's support). ``voxels`` allows the exclusion map; it never changes the
-    result. ``skip`` lets a box without ``redraw_radius`` skip the attempts that the map
-    says must fail (:mod:`porosim_rsa._skip`): the same law of outcomes, another use of the
-    random numbers, so another packing for a seed. ``progress(volume)`` is called after
-    each chunk of attempts.
+    (the law's support). ``voxels`` allows the exclusion bitmap; it never changes the
+    result. In a box without ``redraw_radius`` the level map and the skipping loop
+    (:mod:`porosim_rsa._skip`: the attempts the map says must fail are counted, not drawn;
+    the same law of outcomes, another use of the random numbers, so another packing for a
+    seed) take over from the bitmap loop: with ``skip=None`` when :func:`levels_pay` says
+    they pay, with ``skip=True`` after the first chunk the bitmap ran, never with
+    ``skip=False``. Until they do, the packing is the plain loop's, bit for bit.
+    ``progress(volume)`` is called after each chunk of attempts.
     """
     lo = np.ascontiguousarray(lo, dtype=float)
     L = np.ascontiguousarray(lengths, dtype=float)
@@ -289,27 +431,46 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
 
     def make_voxels(r_lo: float) -> Voxels:
         n = int(st["n"][0])
-        r_hi = float(index.lev_R[0])
-        vx = plan_voxels(r_lo, float(rad[:n].mean()) if n else float(radii_q.mean()), L,
-                         r_hi=r_hi)
+        vx = plan_voxels(r_lo, float(rad[:n].mean()) if n else float(radii_q.mean()), L)
         if vx.on:
-            if skip_ok:
-                vx.set_core(lo, pad, L, per, r_hi)
-            K._mark_all(n, K.Spheres(pos, rad, nxt), vx.level_map(vpad), lo, per)
-            if skip_ok:
-                vx.build_free(vpad)
+            K._mark_all(n, K.Spheres(pos, rad, nxt), vx.bitmap(vpad), lo, per)
         return vx
+
+    def make_levels(r_lo: float) -> Levels:
+        n = int(st["n"][0])
+        r_hi = float(index.lev_R[0])
+        lv = plan_levels(r_lo, float(rad[:n].mean()) if n else float(radii_q.mean()), L,
+                         r_hi=r_hi)
+        if lv.on:
+            lv.set_core(lo, pad, L, per, r_hi)
+            V._mark_all(n, K.Spheres(pos, rad, nxt), lv.level_map(vpad), lo, per)
+            lv.build_free(vpad)
+        return lv
+
+    def level_costs() -> tuple[float, int]:
+        """Voxels a sphere's marking visits in the level map make_levels would build, and
+        its voxels (0, 0 if it would be off)."""
+        n = int(st["n"][0])
+        r_mean = float(rad[:n].mean()) if n else float(radii_q.mean())
+        grid = level_grid(vx_lo, r_mean, L)
+        if grid is None:
+            return 0.0, 0
+        s = float(np.min(L / grid))
+        reach = r_mean + float(index.lev_R[0])
+        return K.FOUR_THIRDS_PI * (reach / s) ** 3, int(np.prod(grid))
 
     def replan(r_max: float, n: int) -> Index:
         sample = np.concatenate([rad[:n], radii_q])
         return plan_index(r_max, float(sample.min()), L, max_cells=max_cells, sample=sample,
                           expected=max(expected_count, 2.0 * n))
 
-    vx = Voxels.off()           # built when the acceptance falls (see VOXEL_ACCEPTANCE)
-    skip_ok = bool(skip) and mode == K.MODE_BOX and not redraw_radius
-    flat = False                # the uniforms are read one by one (the skipping loop)
+    vx = Voxels.off()           # the bitmap, built when the acceptance falls (VOXEL_ACCEPTANCE)
+    lv = Levels.off()           # the level map of the skipping loop, built when it pays
+    levels_ok = bool(voxels) and skip is not False and mode == K.MODE_BOX and not redraw_radius
+    flat = False                # the skipping loop runs (it reads the uniforms one by one)
     vx_lo = r_floor if r_floor > 0 else 0.9 * float(radii_q.min())
-    last_n = last_attempts = 0
+    last_n = last_attempts = last_tested = chunks = levels_at = 0
+    prev = None
     pos = np.empty((cap, 3))
     rad = np.empty(cap)
     nxt = np.empty(cap, np.int64)
@@ -329,16 +490,19 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     rebuilds = checks = 0
     kernel_time = 0.0
     while True:
-        if flat != (skip_ok and vx.on):   # the other loop reads the uniforms otherwise
-            flat = not flat
+        if flat != lv.on:               # the other loop reads the uniforms otherwise
+            flat = lv.on
             if int(st["ui"][0]):
                 u = rng.random((UNIFORM_CHUNK, 3))
                 X, sd = centres(u)
                 st["ui"] = 0
-        run = S._rsa_skip if flat else K._rsa_run
         clock = KernelClock().start()   # compile time stays out of kernel_time
-        run(st, K.Spheres(pos, rad, nxt), index.grid, box, vx.level_map(vpad),
-            K.Draws(radii_q, u, X, sd), lim)
+        if flat:
+            S._rsa_skip(st, K.Spheres(pos, rad, nxt), index.grid, box, lv.level_map(vpad),
+                        K.Draws(radii_q, u, X, sd), lim)
+        else:
+            K._rsa_run(st, K.Spheres(pos, rad, nxt), index.grid, box, vx.bitmap(vpad),
+                       K.Draws(radii_q, u, X, sd), lim)
         kernel_time += clock.stop()
         code = int(st["code"][0])
         if code in REASONS:
@@ -349,12 +513,23 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
             st["ui"] = 0
             if progress is not None:
                 progress(float(st["volume"][0]))
-            n, att = int(st["n"][0]), int(st["attempts"][0])
-            if (voxels and not vx.on and att > last_attempts
-                    and (n - last_n) < VOXEL_ACCEPTANCE * (att - last_attempts)):
-                vx = make_voxels(vx_lo)
-                voxels = vx.on          # if it does not fit, do not try again
-            last_n, last_attempts = n, att
+            n, att, tested = (int(st[f][0]) for f in ("n", "attempts", "tested"))
+            if not flat:
+                chunks += 1
+                chunk = Chunk(chunks, att - last_attempts, n - last_n, tested - last_tested,
+                              vx.on, float(st["volume"][0]), float(target_volume), n)
+                if levels_ok and (chunk.bitmap if skip else
+                                  levels_pay(prev, chunk, *level_costs(), max_failures)):
+                    lv = make_levels(vx_lo)
+                    levels_ok = False   # built, or it does not fit: do not try again
+                    if lv.on:
+                        vx, levels_at = Voxels.off(), att   # the bitmap is no longer kept
+                elif (voxels and not vx.on and att > last_attempts
+                        and (n - last_n) < VOXEL_ACCEPTANCE * (att - last_attempts)):
+                    vx = make_voxels(vx_lo)
+                    voxels = vx.on      # if it does not fit, do not try again
+                prev = chunk
+            last_n, last_attempts, last_tested = n, att, tested
             if index.crowded():         # more spheres on a level than its cells planned
                 index = replan(float(index.lev_R[0]), n)
                 K._build(n, K.Spheres(pos, rad, nxt), index.grid, lo)
@@ -369,7 +544,12 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
             rebuilds += 1
         elif code == K.STOP_VOXELS:
             vx_lo = 0.9 * float(radii_q[int(st["ri"][0]):].min())
-            vx = make_voxels(vx_lo)
+            if lv.on:
+                lv = make_levels(vx_lo)
+                if not lv.on:           # back to the plain loop, with the bitmap
+                    vx = make_voxels(vx_lo)
+            else:
+                vx = make_voxels(vx_lo)
             rebuilds += 1
         elif code == K.STOP_FULL:
             cap = 2 * cap
@@ -382,7 +562,7 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
             checks += 1
             if bool(np.asarray(contains(x[None, :], np.array([r])))[0]):
                 K._place(x[0], x[1], x[2], r, st, K.Spheres(pos, rad, nxt), index.grid, box,
-                         vx.level_map(vpad))
+                         vx.bitmap(vpad))
             else:
                 K._reject(st, redraw_radius)
         else:  # pragma: no cover - a kernel bug
@@ -396,4 +576,6 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
                   attempts=int(st["attempts"][0]), failures=int(st["fails"][0]), reason=REASONS[code],
                   rebuilds=rebuilds, kernel_time=kernel_time, domain_checks=checks,
                   levels=int(index.lev_R.size), last_radius=last,
-                  voxels=int(vx.n.prod()) if vx.on else 0, skipped=int(st["skipped"][0]))
+                  voxels=int(vx.n.prod()) if vx.on else 0,
+                  level_voxels=int(lv.n.prod()) if lv.on else 0, levels_at=levels_at,
+                  skipped=int(st["skipped"][0]))

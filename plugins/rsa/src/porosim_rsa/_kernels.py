@@ -11,26 +11,26 @@ so an insertion costs O(1).
 
 Periodic axes wrap: distances use the minimum image and the cell range wraps around.
 
-An exclusion map speeds up the rejections, which are most attempts once the packing
-fills: the bounding box is cut into small voxels, and each voxel holds a level (one byte)
-that says from which candidate radius on a centre anywhere in it certainly overlaps a
-placed sphere: ``t(v) = min_j (maxdist(v, c_j) - r_j)`` (with a safety margin), quantised
-downwards on 254 steps between ``r_lo``, a lower bound of every radius still to come, and
-``r_hi``, the largest radius expected. A candidate of radius ``r`` in voxel ``v`` is
-rejected with one memory read when its own level ``level(r)`` exceeds the voxel's; level
-0 blocks every radius, 255 none. The map only ever rejects candidates the cell lists would
-reject too: the packing is the same with or without it, bit for bit.
+An exclusion bitmap speeds up the rejections, which are most attempts once the packing
+fills: the bounding box is cut into small voxels, and a voxel is marked when every point
+of it lies closer than ``r_j + r_lo`` (minus a safety margin) to the centre of a placed
+sphere ``j``, where ``r_lo`` is a lower bound of every radius still to come. A candidate
+centre in a marked voxel overlaps sphere ``j`` whatever its radius, so it is rejected
+with one memory read. The bitmap only ever rejects candidates the cell lists would reject
+too: the packing is the same with or without it, bit for bit. (The finer map of radius
+levels that the skipping loop of a box uses is :mod:`porosim_rsa._levels`.)
 
 State travels in named records (numba compiles a namedtuple of arrays into a struct and
 reads its fields by name, at no cost): :class:`Spheres` (the placed spheres), :class:`Grid`
-(the cell lists), :class:`Cuboid` (the bounding box), :class:`LevelMap` (the exclusion
-map), :class:`Draws` (the random numbers of one chunk) and :class:`Limits` (the stop
+(the cell lists), :class:`Cuboid` (the bounding box), :class:`Bitmap` (the exclusion
+bitmap), :class:`Draws` (the random numbers of one chunk) and :class:`Limits` (the stop
 conditions). The counters shared by Python and the attempt loop (``_rsa_run``) are one
 record of the structured dtype :data:`STATE`: spheres placed ``n``, index of the current
 radius in the radius queue ``ri``, index of the next unit triple ``ui``, consecutive
 failures ``fails``, attempts so far ``attempts`` (of which ``skipped`` were counted without
-being drawn, see :mod:`porosim_rsa._skip`), stop code ``code`` (``STOP_*``), solid
-volume placed ``volume`` (m3) and, after ``STOP_PENDING``, the candidate ``x, y, z, r``
+being drawn, see :mod:`porosim_rsa._skip`), candidates that reached the cell lists
+``tested`` (neither out of the domain nor in a marked voxel), stop code ``code``
+(``STOP_*``), solid volume placed ``volume`` (m3) and, after ``STOP_PENDING``, the candidate ``x, y, z, r``
 waiting for the domain's own ``contains`` test.
 """
 
@@ -51,20 +51,18 @@ STOP_NEED_RADII = 6
 STOP_FULL = 7         # the position arrays are full: grow them
 STOP_PENDING = 8      # a candidate overlaps nothing: the caller checks domain.contains
 STOP_GROW_GRID = 9    # the next radius exceeds the largest radius the index was built for
-STOP_VOXELS = 10      # the next radius is below the map's lower bound r_lo: rebuild it
+STOP_VOXELS = 10      # the next radius is below the bitmap's lower bound r_lo: rebuild it
 
 MODE_BOX = 0          # the domain is its bounding box
 MODE_SDF = 1          # inside iff signed_distance(centre) <= -r (the base Domain.contains)
 MODE_ASK = 2          # the domain's own contains decides (STOP_PENDING)
 
 FOUR_THIRDS_PI = 4.0 / 3.0 * math.pi
-#: Level of a voxel that blocks no radius (the map's initial value).
-LEVEL_FREE = 255
 
 #: The counters of one run (one record; see the module docstring).
 STATE = np.dtype([("n", np.int64), ("ri", np.int64), ("ui", np.int64), ("fails", np.int64),
-                  ("attempts", np.int64), ("skipped", np.int64), ("code", np.int64),
-                  ("volume", np.float64),
+                  ("attempts", np.int64), ("skipped", np.int64), ("tested", np.int64),
+                  ("code", np.int64), ("volume", np.float64),
                   ("x", np.float64), ("y", np.float64), ("z", np.float64), ("r", np.float64)])
 
 
@@ -105,30 +103,17 @@ class Cuboid(NamedTuple):
     pad: np.ndarray
 
 
-class LevelMap(NamedTuple):
-    """The exclusion map: ``lev`` (one uint8 level per voxel, x-major), voxels per axis
-    ``n`` (3,), voxel sides ``s`` (3,) m, ``on`` (False: unused), the radius lower bound
-    ``r_lo`` m it was built for, the level step ``dr`` m, the absolute safety margin
-    ``pad`` m; for the skipping of :mod:`porosim_rsa._skip`: the core, voxel index ranges
-    ``core`` (2, 3) [first, end) whose voxels lie wholly where a sphere of radius
-    ``r_core`` m fits, and per radius class ``c`` (levels from ``cls[c]`` on) the list of
-    core voxels free for it (level >= ``cls[c]``) in ``free[start[c]:start[c+1]]`` (lazily
-    pruned: it may hold blocked ones), their number ``cnt[0, c]`` and the list's length
-    ``cnt[1, c]``."""
+class Bitmap(NamedTuple):
+    """The exclusion bitmap: ``bits`` (one per voxel), voxels per axis ``n`` (3,), voxel
+    sides ``s`` (3,) m, ``on`` (False: unused), the radius lower bound ``r_lo`` m it was
+    built for and the absolute safety margin ``pad`` m."""
 
-    lev: np.ndarray
+    bits: np.ndarray
     n: np.ndarray
     s: np.ndarray
     on: bool
     r_lo: float
-    dr: float
     pad: float
-    core: np.ndarray
-    r_core: float
-    cls: np.ndarray
-    free: np.ndarray
-    start: np.ndarray
-    cnt: np.ndarray
 
 
 class Draws(NamedTuple):
@@ -301,44 +286,18 @@ def _overlaps(x, y, z, r, sph, grid, box):
     return False
 
 
-@numba.njit(cache=True, inline="always")
-def radius_level(r, bm):
-    """The level of a candidate radius ``r`` (>= ``r_lo``): it is blocked in a voxel whose
-    level is lower. ``1 + floor((r - r_lo) / dr)``, at most ``LEVEL_FREE``."""
-    q = (r - bm.r_lo) * (1.0 / bm.dr)
-    if q >= LEVEL_FREE - 1:
-        return LEVEL_FREE
-    return 1 + int(math.floor(q))
-
-
-@numba.njit(cache=True, inline="always")
-def _in_core(ix, iy, iz, core):
-    return (core[0, 0] <= ix < core[1, 0] and core[0, 1] <= iy < core[1, 1]
-            and core[0, 2] <= iz < core[1, 2])
-
-
 @numba.njit(cache=True)
-def _mark(x, y, z, rj, bm, lo, per, count=True):
-    """Lower the levels of the voxels near sphere (x, y, z, rj) to what it blocks.
+def _mark(x, y, z, rj, bm, lo, per):
+    """Mark the voxels that lie wholly within ``(rj + r_lo)(1 - 1e-9) - pad`` of (x, y, z).
 
-    A voxel whose farthest point (nearest periodic image) lies at ``D`` from the centre
-    gets the threshold ``t = (D + pad) / (1 - 1e-9) - rj``: a candidate of radius r > t
-    anywhere in it has centre distance < (rj + r)(1 - 1e-9) - pad, so it overlaps; the
-    margin (``1e-9`` relative, ``pad`` of a few ulps of the coordinates, absolute) covers
-    the round-off of the cell arithmetic and of the level quantisation. Only voxels with
-    ``t`` below the top level are visited: ``D < (rj + r_lo + (LEVEL_FREE - 1) dr)(1 - 1e-9)
-    - pad``. With ``count``, a core voxel whose level falls below a class's first level
-    leaves that class's free count ``cnt[0, c]``.
+    The margin (``1e-9`` relative, ``pad`` of a few ulps of the coordinates, absolute)
+    covers the round-off of the cell arithmetic.
     """
-    lev, vox_n, vox_s, core, cnt, cls = bm.lev, bm.n, bm.s, bm.core, bm.cnt, bm.cls
-    r_lo, dr, pad = bm.r_lo, bm.dr, bm.pad
-    R = (rj + r_lo + (LEVEL_FREE - 1) * dr) * (1.0 - 1e-9) - pad
+    vox, vox_n, vox_s = bm.bits, bm.n, bm.s
+    R = (rj + bm.r_lo) * (1.0 - 1e-9) - bm.pad
     if R <= 0.0:
         return
     R2 = R * R
-    inv = 1.0 / (1.0 - 1e-9)
-    shift = pad * inv - rj - r_lo
-    idr = 1.0 / dr
     nx = vox_n[0]
     ny = vox_n[1]
     nz = vox_n[2]
@@ -359,8 +318,7 @@ def _mark(x, y, z, rj, bm, lo, per, count=True):
                 continue
             b = lo[1] + iy_ * sy
             fy = max(abs(y - b), abs(y - b - sy))
-            fxy2 = fx2 + fy * fy
-            rest = R2 - fxy2
+            rest = R2 - fx2 - fy * fy
             if rest <= 0.0:
                 continue
             zr = math.sqrt(rest)
@@ -371,38 +329,25 @@ def _mark(x, y, z, rj, bm, lo, per, count=True):
             if not per[2]:
                 iz0 = max(iz0, 0)
                 iz1 = min(iz1, nz - 1)
-            iy = iy_ % ny
-            base = (ix * ny + iy) * nz
-            dz0 = lo[2] - z
+            base = (ix * ny + iy_ % ny) * nz
             for iz_ in range(iz0, iz1 + 1):
-                dz = dz0 + iz_ * sz
-                fz = max(abs(dz), abs(dz + sz))
-                # t - r_lo in level steps, t = (D + pad) / (1 - 1e-9) - rj
-                tq = (math.sqrt(fxy2 + fz * fz) * inv + shift) * idr
-                if tq < 0.0:
-                    q = 0
-                elif tq >= LEVEL_FREE - 1:
-                    continue
-                else:
-                    q = 1 + int(tq)
-                iz = iz_
-                if iz < 0:                # a periodic image (else iz0, iz1 are clamped)
-                    iz += nz
-                elif iz >= nz:
-                    iz -= nz
-                k = base + iz
-                old = lev[k]
-                if q < old:
-                    if count and q < cls[-1] and _in_core(ix, iy, iz, core):
-                        for c in range(cls.shape[0]):
-                            if q < cls[c] <= old:
-                                cnt[0, c] -= 1
-                    lev[k] = q
+                k = base + iz_ % nz
+                vox[k >> 3] |= np.uint8(1 << (k & 7))
+
+
+@numba.njit(cache=True)
+def _mark_all(n, sph, bm, lo, per):
+    """(Re)build the bitmap from the first ``n`` spheres."""
+    bm.bits[:] = 0
+    pos, rad = sph.pos, sph.rad
+    for j in range(n):
+        _mark(pos[j, 0], pos[j, 1], pos[j, 2], rad[j], bm, lo, per)
 
 
 @numba.njit(cache=True, inline="always")
 def voxel_of(x, y, z, bm, lo):
-    """Index of the voxel holding (x, y, z) (clamped into the map)."""
+    """Index of the voxel of map ``bm`` (any with voxels per axis ``n`` and sides ``s``)
+    holding (x, y, z), clamped into the map."""
     vox_n, vox_s = bm.n, bm.s
     ix = _cell_index(x, lo[0], vox_s[0], vox_n[0])
     iy = _cell_index(y, lo[1], vox_s[1], vox_n[1])
@@ -410,27 +355,28 @@ def voxel_of(x, y, z, bm, lo):
     return (ix * vox_n[1] + iy) * vox_n[2] + iz
 
 
-@numba.njit(cache=True)
-def _mark_all(n, sph, bm, lo, per):
-    """(Re)build the map from the first ``n`` spheres, in the order of their voxels (the
-    voxels of consecutive spheres then share cache lines: measured 2x faster than in the
-    order placed); the free counts are left to :func:`porosim_rsa._skip.build_free`."""
-    bm.lev[:] = LEVEL_FREE
-    pos, rad = sph.pos, sph.rad
-    key = np.empty(n, np.int64)
-    for j in range(n):
-        key[j] = voxel_of(pos[j, 0], pos[j, 1], pos[j, 2], bm, lo)
-    for j in np.argsort(key):
-        _mark(pos[j, 0], pos[j, 1], pos[j, 2], rad[j], bm, lo, per, False)
+@numba.njit(cache=True, inline="always")
+def _blocked(x, y, z, bm, lo):
+    vox, vox_n, vox_s = bm.bits, bm.n, bm.s
+    ix = _cell_index(x, lo[0], vox_s[0], vox_n[0])
+    iy = _cell_index(y, lo[1], vox_s[1], vox_n[1])
+    iz = _cell_index(z, lo[2], vox_s[2], vox_n[2])
+    k = (ix * vox_n[1] + iy) * vox_n[2] + iz
+    return (vox[k >> 3] >> (k & 7)) & 1
 
 
 @numba.njit(cache=True)
 def _place(x, y, z, r, state, sph, grid, box, bm):
-    """Store and index an accepted sphere; mark the map; reset the failure count; next
-    radius."""
-    st = state[0]
+    """Mark the bitmap; store and index an accepted sphere (:func:`_store`)."""
     if bm.on:
         _mark(x, y, z, r, bm, box.lo, box.per)
+    _store(x, y, z, r, state, sph, grid, box)
+
+
+@numba.njit(cache=True)
+def _store(x, y, z, r, state, sph, grid, box):
+    """Store and index an accepted sphere; reset the failure count; next radius."""
+    st = state[0]
     n = st.n
     sph.pos[n, 0] = x
     sph.pos[n, 1] = y
@@ -500,18 +446,39 @@ def _rsa_run(state, sph, grid, box, bm, draws, lim):
     radii, u, X, sd = draws
     mode, redraw = lim.mode, lim.redraw
     lev_R = grid.lev_R
-    vox_on = bm.on
-    r_grid = lev_R[0]
-    r_map = bm.r_lo if vox_on else 0.0
+    vox_on, vox_rlo = bm.on, bm.r_lo
     cap = sph.pos.shape[0]
     nq = radii.shape[0]
     nu = u.shape[0]
     c = np.empty(3)
     while True:
-        r = radii[min(st.ri, nq - 1)]
-        code = stop_code(st, lim, cap, nq, st.ui < nu, r, r_grid, r_map)
-        if code:
-            st.code = code
+        if st.volume >= lim.target_volume:
+            st.code = STOP_TARGET
+            return
+        if st.n >= lim.max_spheres:
+            st.code = STOP_SPHERES
+            return
+        if st.fails >= lim.max_failures:
+            st.code = STOP_FAILURES
+            return
+        if st.attempts >= lim.max_attempts:
+            st.code = STOP_ATTEMPTS
+            return
+        if st.n >= cap:
+            st.code = STOP_FULL
+            return
+        if st.ri >= nq:
+            st.code = STOP_NEED_RADII
+            return
+        if st.ui >= nu:
+            st.code = STOP_NEED_UNIFORMS
+            return
+        r = radii[st.ri]
+        if r > lev_R[0]:
+            st.code = STOP_GROW_GRID
+            return
+        if vox_on and r < vox_rlo:
+            st.code = STOP_VOXELS
             return
         t = st.ui
         st.ui = t + 1
@@ -548,10 +515,11 @@ def _rsa_run(state, sph, grid, box, bm, draws, lim):
         elif fits and mode == MODE_ASK:
             fits = sd[t] < 0.0
         if fits and vox_on:
-            fits = bm.lev[voxel_of(c[0], c[1], c[2], bm, lo)] >= radius_level(r, bm)
+            fits = _blocked(c[0], c[1], c[2], bm, lo) == 0
         if not fits:
             _reject(state, redraw)
             continue
+        st.tested += 1
         if _overlaps(c[0], c[1], c[2], r, sph, grid, box):
             _reject(state, redraw)
             continue

@@ -1,6 +1,6 @@
 """The attempt loop of a box that skips the attempts certain to fail (lengths in metres).
 
-Once the exclusion map (:class:`~porosim_rsa._kernels.LevelMap`) is built, most attempts
+Once the exclusion map (:class:`~porosim_rsa._levels.LevelMap`) is built, most attempts
 land in a voxel of level 0 — within reach of a placed sphere whatever the radius — and
 fail. This loop does not draw them. The voxels wholly inside the region where every
 sphere of radius ``<= r_core`` fits are the *core*; ``nfree`` of its ``ncore`` voxels are
@@ -35,6 +35,7 @@ import numba
 import numpy as np
 
 from . import _kernels as K
+from . import _levels as V
 
 #: Most uniforms one attempt can take (geometric, where, 33 list draws, 3 coordinates).
 NEED = 40
@@ -49,8 +50,8 @@ def build_free(bm):
     both counts of each class (``bm.cnt``) set to its length."""
     lev, n, core, cls, cnt = bm.lev, bm.n, bm.core, bm.cls, bm.cnt
     nc = cls.shape[0]
-    upto = np.zeros(K.LEVEL_FREE + 1, np.int64)    # classes free at each level
-    for q in range(K.LEVEL_FREE + 1):
+    upto = np.zeros(V.LEVEL_FREE + 1, np.int64)    # classes free at each level
+    for q in range(V.LEVEL_FREE + 1):
         for c in range(nc):
             if q >= cls[c]:
                 upto[q] = c + 1
@@ -166,7 +167,7 @@ def _rsa_skip(state, sph, grid, box, bm, draws, lim):
         if code:
             st.code = code
             return
-        ell = K.radius_level(r, bm)
+        ell = V.radius_level(r, bm)
         cl = 0                            # the highest class whose levels ell covers
         while cl + 1 < ncls and cls[cl + 1] <= ell:
             cl += 1
@@ -248,7 +249,11 @@ def _rsa_skip(state, sph, grid, box, bm, draws, lim):
                 st.ui += 4
         if k < 0:
             k = K.voxel_of(c[0], c[1], c[2], bm, lo)
-        if lev[k] < ell or K._overlaps(c[0], c[1], c[2], r, sph, grid, box):
+        if lev[k] < ell:
             K._reject(state, False)
             continue
-        K._place(c[0], c[1], c[2], r, state, sph, grid, box, bm)
+        st.tested += 1
+        if K._overlaps(c[0], c[1], c[2], r, sph, grid, box):
+            K._reject(state, False)
+            continue
+        V._place(c[0], c[1], c[2], r, state, sph, grid, box, bm)

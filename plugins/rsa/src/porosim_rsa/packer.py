@@ -179,6 +179,8 @@ class RSAPacker(porosim.Packer):
             "index_levels": res.levels,
             "index_rebuilds": res.rebuilds,
             "exclusion_voxels": res.voxels,
+            "level_map_voxels": res.level_voxels,
+            "level_map_at_attempt": res.levels_at,
             "skipped_attempts": res.skipped,
             "contact_tolerance": tol,
         }
