@@ -34,6 +34,8 @@ UNIFORM_CHUNK = 1 << 16
 RADIUS_CHUNK = 1 << 14
 #: Voxel side of the exclusion bitmap and map = (r_lo + mean radius) / this.
 VOXELS_PER_RADIUS = 4.0
+#: Voxel side of the level map = (r_lo + mean radius) / this.
+LEVEL_VOXELS_PER_RADIUS = 4.0
 #: The bitmap is built once the acceptance over a chunk of attempts falls below this
 #: (before, most attempts succeed and marking would cost more than it saves).
 VOXEL_ACCEPTANCE = 0.15
@@ -244,7 +246,7 @@ def level_grid(r_lo: float, r_mean: float, lengths: np.ndarray,
                per_radius: float | None = None, max_voxels: int | None = None,
                ) -> np.ndarray | None:
     """Voxels per axis of the level map (:func:`plan_levels`), None if it would be off."""
-    per_radius = VOXELS_PER_RADIUS if per_radius is None else per_radius
+    per_radius = LEVEL_VOXELS_PER_RADIUS if per_radius is None else per_radius
     max_voxels = MAX_LEVEL_VOXELS if max_voxels is None else max_voxels
     s = max((r_lo + r_mean) / per_radius, (float(np.prod(lengths)) / max_voxels) ** (1.0 / 3.0))
     if not (s <= (r_lo + r_mean) / 2.0 and r_lo >= 0.5 * r_mean):

@@ -64,12 +64,6 @@ def radius_level(r, bm):
     return 1 + int(math.floor(q))
 
 
-@numba.njit(cache=True, inline="always")
-def _in_core(ix, iy, iz, core):
-    return (core[0, 0] <= ix < core[1, 0] and core[0, 1] <= iy < core[1, 1]
-            and core[0, 2] <= iz < core[1, 2])
-
-
 @numba.njit(cache=True)
 def _mark(x, y, z, rj, bm, lo, per, count=True):
     """Lower the levels of the voxels near sphere (x, y, z, rj) to what it blocks.
@@ -89,6 +83,8 @@ def _mark(x, y, z, rj, bm, lo, per, count=True):
     if R <= 0.0:
         return
     R2 = R * R
+    R0 = (rj + r_lo) * (1.0 - 1e-9) - pad
+    R02 = R0 * R0 if R0 > 0.0 else 0.0
     inv = 1.0 / (1.0 - 1e-9)
     shift = pad * inv - rj - r_lo
     idr = 1.0 / dr
@@ -98,6 +94,7 @@ def _mark(x, y, z, rj, bm, lo, per, count=True):
     sx = vox_s[0]
     sy = vox_s[1]
     sz = vox_s[2]
+    isz = 1.0 / sz                  # (round-off of the bounds: covered as that of zr)
     for ix_ in range(int(math.floor((x - R - lo[0]) / sx)), int(math.floor((x + R - lo[0]) / sx)) + 1):
         if not per[0] and (ix_ < 0 or ix_ >= nx):
             continue
@@ -119,38 +116,64 @@ def _mark(x, y, z, rj, bm, lo, per, count=True):
             zr = math.sqrt(rest)
             # voxels [c, c + sz] with z - zr < c and c + sz < z + zr (their far corner
             # is then within R; round-off here is covered by the margin of R)
-            iz0 = int(math.floor((z - zr - lo[2]) / sz)) + 1
-            iz1 = int(math.ceil((z + zr - lo[2]) / sz)) - 2
+            iz0 = int(math.floor((z - zr - lo[2]) * isz)) + 1
+            iz1 = int(math.ceil((z + zr - lo[2]) * isz)) - 2
             if not per[2]:
                 iz0 = max(iz0, 0)
                 iz1 = min(iz1, nz - 1)
             iy = iy_ % ny
             base = (ix * ny + iy) * nz
             dz0 = lo[2] - z
-            for iz_ in range(iz0, iz1 + 1):
-                dz = dz0 + iz_ * sz
-                fz = max(abs(dz), abs(dz + sz))
-                # t - r_lo in level steps, t = (D + pad) / (1 - 1e-9) - rj
-                tq = (math.sqrt(fxy2 + fz * fz) * inv + shift) * idr
-                if tq < 0.0:
-                    q = 0
-                elif tq >= LEVEL_FREE - 1:
-                    continue
-                else:
-                    q = 1 + int(tq)
-                iz = iz_
-                if iz < 0:                # a periodic image (else iz0, iz1 are clamped)
-                    iz += nz
-                elif iz >= nz:
-                    iz -= nz
-                k = base + iz
-                old = lev[k]
-                if q < old:
-                    if count and q < cls[-1] and _in_core(ix, iy, iz, core):
-                        for c in range(cls.shape[0]):
-                            if q < cls[c] <= old:
-                                cnt[0, c] -= 1
-                    lev[k] = q
+            # the voxels wholly within R0 = (rj + r_lo)(1 - 1e-9) - pad, [jz0, jz1], get
+            # level 0 without a square root (t < r_lo there; the bitmap's bounds)
+            jz0, jz1 = iz1 + 1, iz1
+            rest0 = R02 - fxy2
+            if rest0 > 0.0:
+                zr0 = math.sqrt(rest0)
+                jz0 = max(int(math.floor((z - zr0 - lo[2]) * isz)) + 1, iz0)
+                jz1 = min(int(math.ceil((z + zr0 - lo[2]) * isz)) - 2, iz1)
+                if jz1 < jz0:
+                    jz0, jz1 = iz1 + 1, iz1
+            row_core = count and (core[0, 0] <= ix < core[1, 0]) and (core[0, 1] <= iy < core[1, 1])
+            for iz_ in range(iz0, jz0):
+                q = _level_at(fxy2, dz0 + iz_ * sz, sz, inv, shift, idr)
+                if q < LEVEL_FREE:
+                    _lower(bm, base, K._wrap(iz_, nz), q, row_core)
+            for iz_ in range(jz0, jz1 + 1):
+                _lower(bm, base, K._wrap(iz_, nz), 0, row_core)
+            for iz_ in range(jz1 + 1, iz1 + 1):
+                q = _level_at(fxy2, dz0 + iz_ * sz, sz, inv, shift, idr)
+                if q < LEVEL_FREE:
+                    _lower(bm, base, K._wrap(iz_, nz), q, row_core)
+
+
+@numba.njit(cache=True, inline="always")
+def _level_at(fxy2, dz, sz, inv, shift, idr):
+    """The level a voxel [dz, dz + sz] along z from the centre (the rest of its farthest
+    distance squared ``fxy2``) gets: ``t - r_lo`` in steps, ``t = (D + pad) / (1 - 1e-9) -
+    rj``; LEVEL_FREE if it blocks no radius."""
+    fz = max(abs(dz), abs(dz + sz))
+    tq = (math.sqrt(fxy2 + fz * fz) * inv + shift) * idr
+    if tq < 0.0:
+        return 0
+    if tq >= LEVEL_FREE - 1:
+        return LEVEL_FREE
+    return 1 + int(tq)
+
+
+@numba.njit(cache=True, inline="always")
+def _lower(bm, base, iz, q, row_core):
+    """Lower voxel ``base + iz`` to level ``q``; a core voxel (``row_core``: its row is)
+    that falls below a class's first level leaves that class's free count."""
+    lev, cls = bm.lev, bm.cls
+    k = base + iz
+    old = lev[k]
+    if q < old:
+        lev[k] = q
+        if row_core and q < cls[-1] and bm.core[0, 2] <= iz < bm.core[1, 2]:
+            for c in range(cls.shape[0]):
+                if q < cls[c] <= old:
+                    bm.cnt[0, c] -= 1
 
 
 @numba.njit(cache=True)
