@@ -505,12 +505,20 @@ def test_level_map_rule_on_measured_chunks(name, prev, chunk, visits, voxels, bu
     """The rule builds the map where the sweep of benchmarks/rsa_vs_packlab.py's cases
     (the map forced at chunk k = 1 ... 30) found it to pay, and only there: issue 14's case
     from chunk 2 on (0.18-0.20 s against 0.36 s never), never the monodisperse beds nor the
-    wide law (+0.15 s and +0.45 s whenever built)."""
+    wide law (+0.15 s and +0.45 s whenever built). What the map would have saved so far
+    (``paid``) stays below its cost in all of them: 2 ms a chunk on the monodisperse bed
+    against 0.2 s, 9 ms on the wide law against 0.45 s."""
     p, c = _measured_chunk(*prev), _measured_chunk(*chunk)
     assert D.levels_pay(p, c, visits, voxels, 100_000) is build
-    # no decision without two chunks of the bitmap loop behind it, or without a map
+    # no decision without a chunk before it, nor from a chunk without the bitmap, nor
+    # without a map
     assert not D.levels_pay(None, c, visits, voxels, 100_000)
+    assert not D.levels_pay(p, c._replace(bitmap=False), visits, voxels, 100_000)
     assert not D.levels_pay(p, c, visits, 0, 100_000)
+    # the ski-rental part: once what the map would have saved exceeds its cost, build it
+    build_cost = D.LEVEL_COST_VISIT * visits * c.n + D.LEVEL_COST_VOXEL * voxels
+    assert D.levels_pay(p, c, visits, voxels, 100_000, paid=1.01 * build_cost)
+    assert D.levels_pay(p, c, visits, voxels, 100_000, paid=0.99 * build_cost) is build
 
 
 @pytest.mark.parametrize("per", [(False,) * 3, (True,) * 3])

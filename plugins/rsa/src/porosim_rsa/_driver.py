@@ -325,17 +325,21 @@ def attempts_left(prev: Chunk, chunk: Chunk, max_failures: int) -> float:
 
 
 def levels_pay(prev: Chunk | None, chunk: Chunk, visits: float, voxels: int,
-               max_failures: int) -> bool:
+               max_failures: int, paid: float = 0.0) -> bool:
     """Whether the level map and the skipping loop pay for themselves from now on.
 
     They save about LEVEL_SAVES_TESTED per attempt that reaches the cell lists in the
     bitmap loop (a fraction ``tested / attempts`` of the last chunk's, measured with the
-    bitmap on) over the attempts left (:func:`attempts_left`); they cost marking the
-    ``n`` spheres placed, LEVEL_COST_VISIT per voxel within ``r_j + r_hi`` of a centre
+    bitmap on) over the attempts left (:func:`attempts_left`; the acceptance, which the
+    bitmap does not change, from ``prev`` and ``chunk``); they cost marking the ``n``
+    spheres placed, LEVEL_COST_VISIT per voxel within ``r_j + r_hi`` of a centre
     (``visits`` such voxels a sphere), LEVEL_COST_VOXEL per voxel for the free lists, and
     for each sphere still to come its marking less the bitmap's (BITMAP_COST_SPHERE).
-    Decided from counts alone, so a seed still fixes the packing."""
-    if prev is None or not (chunk.bitmap and prev.bitmap) or chunk.n == 0 or voxels == 0:
+    Built when the saving forecast exceeds the cost, or when what the map would have saved
+    in the bitmap chunks so far (``paid``, s) does (the ski-rental rule: whatever the
+    attempts left, never more than about twice the cost of the better choice in
+    hindsight). Decided from counts alone, so a seed still fixes the packing."""
+    if prev is None or not chunk.bitmap or chunk.n == 0 or voxels == 0:
         return False
     left = attempts_left(prev, chunk, max_failures)
     saved = left * LEVEL_SAVES_TESTED * chunk.tested / chunk.attempts
@@ -343,7 +347,7 @@ def levels_pay(prev: Chunk | None, chunk: Chunk, visits: float, voxels: int,
     to_come = min(left * chunk.accepted / chunk.attempts,
                   max(chunk.target - chunk.volume, 0.0) * chunk.n / chunk.volume)
     cost = mark * chunk.n + LEVEL_COST_VOXEL * voxels + (mark - BITMAP_COST_SPHERE) * to_come
-    return saved > cost
+    return saved > cost or paid > mark * chunk.n + LEVEL_COST_VOXEL * voxels
 
 
 @dataclasses.dataclass
@@ -473,6 +477,7 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     vx_lo = r_floor if r_floor > 0 else 0.9 * float(radii_q.min())
     last_n = last_attempts = last_tested = chunks = levels_at = 0
     prev = None
+    paid = 0.0                  # what the level map would have saved in the bitmap chunks (s)
     pos = np.empty((cap, 3))
     rad = np.empty(cap)
     nxt = np.empty(cap, np.int64)
@@ -520,8 +525,10 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
                 chunks += 1
                 chunk = Chunk(chunks, att - last_attempts, n - last_n, tested - last_tested,
                               vx.on, float(st["volume"][0]), float(target_volume), n)
+                if vx.on:
+                    paid += LEVEL_SAVES_TESTED * chunk.tested
                 if levels_ok and (chunk.bitmap if skip else
-                                  levels_pay(prev, chunk, *level_costs(), max_failures)):
+                                  levels_pay(prev, chunk, *level_costs(), max_failures, paid)):
                     lv = make_levels(vx_lo)
                     levels_ok = False   # built, or it does not fit: do not try again
                     if lv.on:
