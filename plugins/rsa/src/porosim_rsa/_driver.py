@@ -527,8 +527,8 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
                               vx.on, float(st["volume"][0]), float(target_volume), n)
                 if vx.on:
                     paid += LEVEL_SAVES_TESTED * chunk.tested
-                if levels_ok and (chunk.bitmap if skip else
-                                  levels_pay(prev, chunk, *level_costs(), max_failures, paid)):
+                if levels_ok and chunk.bitmap and (skip or (prev is not None and levels_pay(
+                        prev, chunk, *level_costs(), max_failures, paid))):
                     lv = make_levels(vx_lo)
                     levels_ok = False   # built, or it does not fit: do not try again
                     if lv.on:
