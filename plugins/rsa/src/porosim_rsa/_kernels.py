@@ -59,11 +59,13 @@ MODE_ASK = 2          # the domain's own contains decides (STOP_PENDING)
 
 FOUR_THIRDS_PI = 4.0 / 3.0 * math.pi
 
-#: The counters of one run (one record; see the module docstring).
+#: The counters of one run (one record; see the module docstring). The skipping loop's
+#: counters come last: placed before ``code`` and ``volume`` they cost the plain loop 2-4 %
+#: (measured; its hot fields then no longer share the record's first 64 bytes).
 STATE = np.dtype([("n", np.int64), ("ri", np.int64), ("ui", np.int64), ("fails", np.int64),
-                  ("attempts", np.int64), ("skipped", np.int64), ("tested", np.int64),
-                  ("code", np.int64), ("volume", np.float64),
-                  ("x", np.float64), ("y", np.float64), ("z", np.float64), ("r", np.float64)])
+                  ("attempts", np.int64), ("code", np.int64), ("volume", np.float64),
+                  ("x", np.float64), ("y", np.float64), ("z", np.float64), ("r", np.float64),
+                  ("skipped", np.int64), ("tested", np.int64)])
 
 
 def new_state() -> np.ndarray:
@@ -373,9 +375,10 @@ def _place(x, y, z, r, state, sph, grid, box, bm):
     _store(x, y, z, r, state, sph, grid, box)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _store(x, y, z, r, state, sph, grid, box):
-    """Store and index an accepted sphere; reset the failure count; next radius."""
+    """Store and index an accepted sphere; reset the failure count; next radius (inlined:
+    a call that takes arrays costs their reference counting)."""
     st = state[0]
     n = st.n
     sph.pos[n, 0] = x
@@ -389,7 +392,7 @@ def _store(x, y, z, r, state, sph, grid, box):
     st.volume += FOUR_THIRDS_PI * r * r * r
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _reject(state, redraw):
     st = state[0]
     st.fails += 1
@@ -451,35 +454,36 @@ def _rsa_run(state, sph, grid, box, bm, draws, lim):
     nq = radii.shape[0]
     nu = u.shape[0]
     c = np.empty(3)
+    tested = 0                  # kept in a register, added to st.tested at the stop
     while True:
         if st.volume >= lim.target_volume:
             st.code = STOP_TARGET
-            return
+            break
         if st.n >= lim.max_spheres:
             st.code = STOP_SPHERES
-            return
+            break
         if st.fails >= lim.max_failures:
             st.code = STOP_FAILURES
-            return
+            break
         if st.attempts >= lim.max_attempts:
             st.code = STOP_ATTEMPTS
-            return
+            break
         if st.n >= cap:
             st.code = STOP_FULL
-            return
+            break
         if st.ri >= nq:
             st.code = STOP_NEED_RADII
-            return
+            break
         if st.ui >= nu:
             st.code = STOP_NEED_UNIFORMS
-            return
+            break
         r = radii[st.ri]
         if r > lev_R[0]:
             st.code = STOP_GROW_GRID
-            return
+            break
         if vox_on and r < vox_rlo:
             st.code = STOP_VOXELS
-            return
+            break
         t = st.ui
         st.ui = t + 1
         st.attempts += 1
@@ -519,7 +523,7 @@ def _rsa_run(state, sph, grid, box, bm, draws, lim):
         if not fits:
             _reject(state, redraw)
             continue
-        st.tested += 1
+        tested += 1
         if _overlaps(c[0], c[1], c[2], r, sph, grid, box):
             _reject(state, redraw)
             continue
@@ -529,5 +533,6 @@ def _rsa_run(state, sph, grid, box, bm, draws, lim):
             st.z = c[2]
             st.r = r
             st.code = STOP_PENDING
-            return
+            break
         _place(c[0], c[1], c[2], r, state, sph, grid, box, bm)
+    st.tested += tested
