@@ -58,6 +58,8 @@ LEVEL_SAVES_TESTED = 300e-9
 #: The forecast of the attempts left is at most this many times the forecast at the
 #: present acceptance (:func:`attempts_left`).
 FORECAST_CAP = 3.0
+#: Unit triples of a chunk placed to estimate what the bitmap passes (:func:`bitmap_passes`).
+TESTED_SAMPLE = 1024
 #: Most voxels in the map of radius levels (one byte each, 16 MiB, and up to 4 bytes each
 #: per radius class in the lists of free core voxels).
 MAX_LEVEL_VOXELS = 1 << 24
@@ -284,9 +286,10 @@ def plan_levels(r_lo: float, r_mean: float, lengths: np.ndarray,
 
 class Chunk(NamedTuple):
     """What the plain loop did in its last chunk of UNIFORM_CHUNK attempts: the chunk's
-    number ``index`` (from 1), its ``attempts``, ``accepted`` spheres and ``tested``
-    candidates (those that reached the cell lists), whether the bitmap was on, and the
-    run's solid ``volume`` (m3), ``target`` volume (m3, inf: none) and spheres ``n``."""
+    number ``index`` (from 1), its ``attempts``, ``accepted`` spheres, ``tested``: of its
+    attempts, those the bitmap passes to the cell lists (estimated, :func:`bitmap_passes`;
+    0 without the bitmap), whether the bitmap was on, and the run's solid ``volume`` (m3),
+    ``target`` volume (m3, inf: none) and spheres ``n``."""
 
     index: int
     attempts: int
@@ -296,6 +299,25 @@ class Chunk(NamedTuple):
     volume: float
     target: float
     n: int
+
+
+def bitmap_passes(vx: Voxels, u: np.ndarray, r: float, box: K.Cuboid) -> float:
+    """Fraction of candidates of radius ``r`` that the bitmap passes to the cell lists: of
+    the first TESTED_SAMPLE unit triples of ``u`` (the next chunk's), placed in the box as
+    the plain loop places them, those not in a marked voxel (0 if ``r`` fits nowhere).
+    Counting this in the attempt loop itself cost it 2-4 % (measured)."""
+    lo, L, per, pad = box
+    q = u[:TESTED_SAMPLE]
+    m0 = np.where(per, lo, lo + r + pad)
+    m1 = np.where(per, lo + L, lo + L - r - pad)
+    if np.any(m1 < m0):
+        return 0.0
+    x = np.minimum(m0 + q * (m1 - m0), m1)
+    x = np.where(per & (x >= lo + L), lo, x)
+    i = np.clip(np.floor((x - lo) / vx.s).astype(np.int64), 0, vx.n - 1)
+    k = (i[:, 0] * vx.n[1] + i[:, 1]) * vx.n[2] + i[:, 2]
+    marked = (vx.bits[k >> 3] >> (k & 7)) & 1
+    return 1.0 - float(marked.mean())
 
 
 def attempts_left(prev: Chunk, chunk: Chunk, max_failures: int) -> float:
@@ -329,16 +351,17 @@ def levels_pay(prev: Chunk | None, chunk: Chunk, visits: float, voxels: int,
     """Whether the level map and the skipping loop pay for themselves from now on.
 
     They save about LEVEL_SAVES_TESTED per attempt that reaches the cell lists in the
-    bitmap loop (a fraction ``tested / attempts`` of the last chunk's, measured with the
-    bitmap on) over the attempts left (:func:`attempts_left`; the acceptance, which the
-    bitmap does not change, from ``prev`` and ``chunk``); they cost marking the ``n``
+    bitmap loop (a fraction ``tested / attempts``, with the bitmap on) over the attempts
+    left (:func:`attempts_left`; the acceptance, which the bitmap does not change, from
+    ``prev`` and ``chunk``); they cost marking the ``n``
     spheres placed, LEVEL_COST_VISIT per voxel within ``r_j + r_hi`` of a centre
     (``visits`` such voxels a sphere), LEVEL_COST_VOXEL per voxel for the free lists, and
     for each sphere still to come its marking less the bitmap's (BITMAP_COST_SPHERE).
     Built when the saving forecast exceeds the cost, or when what the map would have saved
     in the bitmap chunks so far (``paid``, s) does (the ski-rental rule: whatever the
     attempts left, never more than about twice the cost of the better choice in
-    hindsight). Decided from counts alone, so a seed still fixes the packing."""
+    hindsight). Decided from counts and the random numbers alone, so a seed still fixes
+    the packing."""
     if prev is None or not chunk.bitmap or chunk.n == 0 or voxels == 0:
         return False
     left = attempts_left(prev, chunk, max_failures)
@@ -475,7 +498,7 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
     levels_ok = bool(voxels) and skip is not False and mode == K.MODE_BOX and not redraw_radius
     flat = False                # the skipping loop runs (it reads the uniforms one by one)
     vx_lo = r_floor if r_floor > 0 else 0.9 * float(radii_q.min())
-    last_n = last_attempts = last_tested = chunks = levels_at = 0
+    last_n = last_attempts = chunks = levels_at = 0
     prev = None
     paid = 0.0                  # what the level map would have saved in the bitmap chunks (s)
     pos = np.empty((cap, 3))
@@ -520,10 +543,14 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
             st["ui"] = 0
             if progress is not None:
                 progress(float(st["volume"][0]))
-            n, att, tested = (int(st[f][0]) for f in ("n", "attempts", "tested"))
+            n, att = int(st["n"][0]), int(st["attempts"][0])
             if not flat:
                 chunks += 1
-                chunk = Chunk(chunks, att - last_attempts, n - last_n, tested - last_tested,
+                passed = 0
+                if levels_ok and vx.on:
+                    r_now = float(radii_q[min(int(st["ri"][0]), len(radii_q) - 1)])
+                    passed = round((att - last_attempts) * bitmap_passes(vx, u, r_now, box))
+                chunk = Chunk(chunks, att - last_attempts, n - last_n, passed,
                               vx.on, float(st["volume"][0]), float(target_volume), n)
                 if vx.on:
                     paid += LEVEL_SAVES_TESTED * chunk.tested
@@ -538,7 +565,7 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
                     vx = make_voxels(vx_lo)
                     voxels = vx.on      # if it does not fit, do not try again
                 prev = chunk
-            last_n, last_attempts, last_tested = n, att, tested
+            last_n, last_attempts = n, att
             if index.crowded():         # more spheres on a level than its cells planned
                 index = replan(float(index.lev_R[0]), n)
                 K._build(n, K.Spheres(pos, rad, nxt), index.grid, lo)

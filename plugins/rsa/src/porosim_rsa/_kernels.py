@@ -28,9 +28,8 @@ conditions). The counters shared by Python and the attempt loop (``_rsa_run``) a
 record of the structured dtype :data:`STATE`: spheres placed ``n``, index of the current
 radius in the radius queue ``ri``, index of the next unit triple ``ui``, consecutive
 failures ``fails``, attempts so far ``attempts`` (of which ``skipped`` were counted without
-being drawn, see :mod:`porosim_rsa._skip`), candidates that reached the cell lists
-``tested`` (neither out of the domain nor in a marked voxel), stop code ``code``
-(``STOP_*``), solid volume placed ``volume`` (m3) and, after ``STOP_PENDING``, the candidate ``x, y, z, r``
+being drawn, see :mod:`porosim_rsa._skip`), stop code ``code`` (``STOP_*``), solid volume
+placed ``volume`` (m3) and, after ``STOP_PENDING``, the candidate ``x, y, z, r``
 waiting for the domain's own ``contains`` test.
 """
 
@@ -60,12 +59,12 @@ MODE_ASK = 2          # the domain's own contains decides (STOP_PENDING)
 FOUR_THIRDS_PI = 4.0 / 3.0 * math.pi
 
 #: The counters of one run (one record; see the module docstring). The skipping loop's
-#: counters come last: placed before ``code`` and ``volume`` they cost the plain loop 2-4 %
+#: counter comes last: fields placed before ``code`` and ``volume`` cost the plain loop 2-4 %
 #: (measured; its hot fields then no longer share the record's first 64 bytes).
 STATE = np.dtype([("n", np.int64), ("ri", np.int64), ("ui", np.int64), ("fails", np.int64),
                   ("attempts", np.int64), ("code", np.int64), ("volume", np.float64),
                   ("x", np.float64), ("y", np.float64), ("z", np.float64), ("r", np.float64),
-                  ("skipped", np.int64), ("tested", np.int64)])
+                  ("skipped", np.int64)])
 
 
 def new_state() -> np.ndarray:
@@ -454,36 +453,35 @@ def _rsa_run(state, sph, grid, box, bm, draws, lim):
     nq = radii.shape[0]
     nu = u.shape[0]
     c = np.empty(3)
-    tested = 0                  # kept in a register, added to st.tested at the stop
     while True:
         if st.volume >= lim.target_volume:
             st.code = STOP_TARGET
-            break
+            return
         if st.n >= lim.max_spheres:
             st.code = STOP_SPHERES
-            break
+            return
         if st.fails >= lim.max_failures:
             st.code = STOP_FAILURES
-            break
+            return
         if st.attempts >= lim.max_attempts:
             st.code = STOP_ATTEMPTS
-            break
+            return
         if st.n >= cap:
             st.code = STOP_FULL
-            break
+            return
         if st.ri >= nq:
             st.code = STOP_NEED_RADII
-            break
+            return
         if st.ui >= nu:
             st.code = STOP_NEED_UNIFORMS
-            break
+            return
         r = radii[st.ri]
         if r > lev_R[0]:
             st.code = STOP_GROW_GRID
-            break
+            return
         if vox_on and r < vox_rlo:
             st.code = STOP_VOXELS
-            break
+            return
         t = st.ui
         st.ui = t + 1
         st.attempts += 1
@@ -523,7 +521,6 @@ def _rsa_run(state, sph, grid, box, bm, draws, lim):
         if not fits:
             _reject(state, redraw)
             continue
-        tested += 1
         if _overlaps(c[0], c[1], c[2], r, sph, grid, box):
             _reject(state, redraw)
             continue
@@ -533,6 +530,5 @@ def _rsa_run(state, sph, grid, box, bm, draws, lim):
             st.z = c[2]
             st.r = r
             st.code = STOP_PENDING
-            break
+            return
         _place(c[0], c[1], c[2], r, state, sph, grid, box, bm)
-    st.tested += tested

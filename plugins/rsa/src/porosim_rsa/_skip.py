@@ -252,7 +252,6 @@ def _rsa_skip(state, sph, grid, box, bm, draws, lim):
         if lev[k] < ell:
             K._reject(state, False)
             continue
-        st.tested += 1
         if K._overlaps(c[0], c[1], c[2], r, sph, grid, box):
             K._reject(state, False)
             continue
