@@ -535,3 +535,30 @@ def test_a_run_that_never_builds_the_level_map_is_the_plain_loop_bit_for_bit(per
     assert out[0].levels_at == 0 and out[0].skipped == 0 and out[0].voxels > 0
     np.testing.assert_array_equal(out[0].positions, out[1].positions)
     assert out[0].attempts == out[1].attempts and len(out[0].radii) > 1000
+
+
+@pytest.mark.parametrize("per", [(False,) * 3, (True, False, True)])
+def test_passed_fraction_is_what_the_plain_loop_would_test(per):
+    """The rule's estimate of what the bitmap passes to the cell lists: on a random
+    bitmap, the first m unit triples placed as the plain loop places them for radius r
+    and looked up by the plain loop's own voxel test, against NumPy."""
+    lo, L = np.array([0.1, -0.2, 0.3]), np.array([1.0, 0.8, 1.2])
+    per = np.array(per)
+    pad = 4.0 * np.spacing(np.maximum(np.abs(lo), np.abs(lo + L)))
+    vx = D.plan_voxels(0.03, 0.04, L)
+    rng = np.random.default_rng(3)
+    vx.bits[:] = rng.integers(0, 256, vx.bits.size, dtype=np.uint8)
+    u = rng.random((5000, 3))
+    box = K.Cuboid(lo, L, per, pad)
+    r = 0.05
+    m0 = np.where(per, lo, lo + r + pad)
+    m1 = np.where(per, lo + L, lo + L - r - pad)
+    x = np.minimum(m0 + u[:3000] * (m1 - m0), m1)
+    x = np.where(per & (x >= lo + L), lo, x)
+    i = np.clip(np.floor((x - lo) / vx.s).astype(np.int64), 0, vx.n - 1)
+    k = (i[:, 0] * vx.n[1] + i[:, 1]) * vx.n[2] + i[:, 2]
+    marked = (vx.bits[k >> 3] >> (k & 7)) & 1
+    got = K.passed_fraction(vx.bitmap(0.0), box, u, r, 3000)
+    assert got == pytest.approx(1.0 - marked.mean(), abs=1e-12)
+    assert 0.3 < got < 0.7
+    assert K.passed_fraction(vx.bitmap(0.0), box, u, 0.7, 3000) == 0.0   # fits nowhere

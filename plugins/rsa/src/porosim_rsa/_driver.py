@@ -58,7 +58,7 @@ LEVEL_SAVES_TESTED = 300e-9
 #: The forecast of the attempts left is at most this many times the forecast at the
 #: present acceptance (:func:`attempts_left`).
 FORECAST_CAP = 3.0
-#: Unit triples of a chunk placed to estimate what the bitmap passes (:func:`bitmap_passes`).
+#: Unit triples of a chunk placed to estimate what the bitmap passes (:class:`Chunk`).
 TESTED_SAMPLE = 1024
 #: Most voxels in the map of radius levels (one byte each, 16 MiB, and up to 4 bytes each
 #: per radius class in the lists of free core voxels).
@@ -287,8 +287,9 @@ def plan_levels(r_lo: float, r_mean: float, lengths: np.ndarray,
 class Chunk(NamedTuple):
     """What the plain loop did in its last chunk of UNIFORM_CHUNK attempts: the chunk's
     number ``index`` (from 1), its ``attempts``, ``accepted`` spheres, ``tested``: of its
-    attempts, those the bitmap passes to the cell lists (estimated, :func:`bitmap_passes`;
-    0 without the bitmap), whether the bitmap was on, and the run's solid ``volume`` (m3),
+    attempts, those the bitmap passes to the cell lists (estimated from TESTED_SAMPLE of the
+    next chunk's unit triples, :func:`porosim_rsa._kernels.passed_fraction`: counting them
+    in the attempt loop itself cost it 2-4 %, measured; 0 without the bitmap), whether the bitmap was on, and the run's solid ``volume`` (m3),
     ``target`` volume (m3, inf: none) and spheres ``n``."""
 
     index: int
@@ -299,25 +300,6 @@ class Chunk(NamedTuple):
     volume: float
     target: float
     n: int
-
-
-def bitmap_passes(vx: Voxels, u: np.ndarray, r: float, box: K.Cuboid) -> float:
-    """Fraction of candidates of radius ``r`` that the bitmap passes to the cell lists: of
-    the first TESTED_SAMPLE unit triples of ``u`` (the next chunk's), placed in the box as
-    the plain loop places them, those not in a marked voxel (0 if ``r`` fits nowhere).
-    Counting this in the attempt loop itself cost it 2-4 % (measured)."""
-    lo, L, per, pad = box
-    q = u[:TESTED_SAMPLE]
-    m0 = np.where(per, lo, lo + r + pad)
-    m1 = np.where(per, lo + L, lo + L - r - pad)
-    if np.any(m1 < m0):
-        return 0.0
-    x = np.minimum(m0 + q * (m1 - m0), m1)
-    x = np.where(per & (x >= lo + L), lo, x)
-    i = np.clip(np.floor((x - lo) / vx.s).astype(np.int64), 0, vx.n - 1)
-    k = (i[:, 0] * vx.n[1] + i[:, 1]) * vx.n[2] + i[:, 2]
-    marked = (vx.bits[k >> 3] >> (k & 7)) & 1
-    return 1.0 - float(marked.mean())
 
 
 def attempts_left(prev: Chunk, chunk: Chunk, max_failures: int) -> float:
@@ -549,7 +531,8 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
                 passed = 0
                 if levels_ok and vx.on:
                     r_now = float(radii_q[min(int(st["ri"][0]), len(radii_q) - 1)])
-                    passed = round((att - last_attempts) * bitmap_passes(vx, u, r_now, box))
+                    passed = round((att - last_attempts) * K.passed_fraction(
+                        vx.bitmap(vpad), box, u, r_now, min(TESTED_SAMPLE, len(u))))
                 chunk = Chunk(chunks, att - last_attempts, n - last_n, passed,
                               vx.on, float(st["volume"][0]), float(target_volume), n)
                 if vx.on:

@@ -367,11 +367,47 @@ def _blocked(x, y, z, bm, lo):
 
 
 @numba.njit(cache=True)
+def passed_fraction(bm, box, u, r, m):
+    """Of the first ``m`` unit triples of ``u`` placed for radius ``r`` as the box mode of
+    :func:`_rsa_run` places them, the fraction the bitmap ``bm`` passes to the cell lists
+    (0 if ``r`` fits nowhere)."""
+    lo, L, per, pad = box
+    c = np.empty(3)
+    free = 0
+    for t in range(m):
+        for a in range(3):
+            if per[a]:
+                x = lo[a] + u[t, a] * L[a]
+                if x >= lo[a] + L[a]:
+                    x = lo[a]
+            else:
+                m0 = lo[a] + r + pad[a]
+                m1 = lo[a] + L[a] - r - pad[a]
+                if m1 < m0:
+                    return 0.0
+                x = min(m0 + u[t, a] * (m1 - m0), m1)
+            c[a] = x
+        free += 1 - _blocked(c[0], c[1], c[2], bm, lo)
+    return free / m
+
+
+@numba.njit(cache=True)
 def _place(x, y, z, r, state, sph, grid, box, bm):
-    """Mark the bitmap; store and index an accepted sphere (:func:`_store`)."""
+    """Store and index an accepted sphere; reset the failure count; next radius (the level
+    map's :func:`porosim_rsa._levels._place` shares the storing, :func:`_store`)."""
+    st = state[0]
     if bm.on:
         _mark(x, y, z, r, bm, box.lo, box.per)
-    _store(x, y, z, r, state, sph, grid, box)
+    n = st.n
+    sph.pos[n, 0] = x
+    sph.pos[n, 1] = y
+    sph.pos[n, 2] = z
+    sph.rad[n] = r
+    _insert(n, sph, grid, box.lo)
+    st.n = n + 1
+    st.ri += 1
+    st.fails = 0
+    st.volume += FOUR_THIRDS_PI * r * r * r
 
 
 @numba.njit(cache=True, inline="always")
