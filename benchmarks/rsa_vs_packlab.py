@@ -87,7 +87,7 @@ def run_porosim(side, periodic, law, phi, seed):
     return dict(wall=wall, cpu=cpu, n=len(p), attempts=p.info["attempts"],
                 drawn=p.info["attempts"] - p.info["skipped_attempts"],
                 phi=p.info["volume_fraction_reached"], pos=p.positions, rad=p.radii,
-                fixed=wall - p.info["kernel_time"])
+                fixed=wall - p.info["kernel_time"], levels=p.info["level_map_at_attempt"] > 0)
 
 
 def run_packlab(side, periodic, law, phi, seed):
@@ -131,8 +131,9 @@ def summarise(runs, side, periodic):
     phi = statistics.median(r["phi"] for r in runs)
     ov = sum(count_overlaps(r["pos"], r["rad"], side, periodic) for r in runs)
     fixed = statistics.median(r.get("fixed", math.nan) for r in runs)
+    levels = (f"{sum(r['levels'] for r in runs)}/{len(runs)}" if "levels" in runs[0] else "")
     return dict(wall=wall, cpu=cpu, n=n, attempts=att, drawn=drawn, phi=phi, rate=n / wall,
-                arate=att / wall, overlaps=ov, fixed=fixed)
+                arate=att / wall, overlaps=ov, fixed=fixed, levels=levels)
 
 
 def main(argv=None) -> None:
@@ -167,19 +168,21 @@ def main(argv=None) -> None:
               + (f"packlab {theirs['wall']:.3f} s" if theirs else "packlab missing"), flush=True)
 
     head = ("| case | box side | target | code | spheres | fraction reached | attempts "
-            "| attempts drawn | wall time (s) | CPU time (s) | CPU per attempt (ns) "
-            "| outside the kernel (s, wall) | spheres/s (wall) | overlaps | speed-up (wall, CPU) |")
-    lines = [head, "|" + "---|" * 15]
+            "| attempts drawn | level map built | wall time (s) | CPU time (s) "
+            "| CPU per attempt (ns) | outside the kernel (s, wall) | spheres/s (wall) | overlaps "
+            "| speed-up (wall, CPU) |")
+    lines = [head, "|" + "---|" * 16]
     for name, side, phi, ours, theirs in rows:
         for code, r in (("porosim rsa", ours), (f"packlab {PACKLAB}", theirs)):
             if r is None:
                 lines.append(f"| {name} | {side / units.mm:g} mm | {phi:g} | packlab | not installed "
-                             "| | | | | | | | | | |")
+                             "| | | | | | | | | | | |")
                 continue
             speed = (f"{theirs['wall'] / r['wall']:.1f}x, {theirs['cpu'] / r['cpu']:.1f}x"
                      if theirs and code.startswith("porosim") else "")
             lines.append(f"| {name} | {side / units.mm:g} mm | {phi:g} | {code} | {r['n']:.0f} "
-                         f"| {r['phi']:.4f} | {r['attempts']:,.0f} | {r['drawn']:,.0f} | {r['wall']:.3f} "
+                         f"| {r['phi']:.4f} | {r['attempts']:,.0f} | {r['drawn']:,.0f} "
+                         f"| {r['levels']} | {r['wall']:.3f} "
                          f"| {r['cpu']:.3f} | {r['cpu'] / max(r['attempts'], 1) * 1e9:.0f} "
                          f"| {'' if math.isnan(r['fixed']) else format(r['fixed'], '.3f')} "
                          f"| {r['rate']:,.0f} | {r['overlaps']} | {speed} |")
@@ -207,12 +210,14 @@ in the log-normal case, where both draw a new radius after each failure
 Both are single-threaded, so CPU time (`time.process_time`) is the fairer measure on a
 shared machine: wall time includes waiting for the cores other jobs hold. "outside the
 kernel" is porosim's wall time spent outside its numba attempt loop (`info["kernel_time"]`):
-drawing radii and centres, building and marking the exclusion map, the index rebuilds,
-and building the `Packing` — the fixed costs. "attempts" counts every placement tried,
-"attempts drawn" those porosim actually drew: in a box without redraw, once the exclusion
-map is built, the attempts certain to fail are counted by a geometric random number instead
-(the same law of outcomes; `info["skipped_attempts"]`). "CPU per attempt" is the CPU time
-over all attempts. The issue's target: 10x packlab's rate in wall time on the first case.
+drawing radii and centres, building and marking the exclusion bitmap or level map, the index
+rebuilds, and building the `Packing` — the fixed costs. "attempts" counts every placement
+tried, "attempts drawn" those porosim actually drew: in a box without redraw, once the level
+map is built (only when its measured costs say it pays: "level map built" counts the runs
+where it was; the others ran the plain loop with the bitmap, bit for bit), the attempts
+certain to fail are counted by a geometric random number instead (the same law of outcomes;
+`info["skipped_attempts"]`). "CPU per attempt" is the CPU time over all attempts. The
+issue's target: 10x packlab's rate in wall time on the first case.
 
 {table}
 """

@@ -1,0 +1,169 @@
+"""CPU time of rsa on the box cases of rsa_vs_packlab.py: this checkout against another
+one (an older commit's rsa plugin), interleaved in one run.
+
+For each seed two fresh worker processes, one per checkout, each warmed up (kernels
+compiled or loaded from numba's cache), pack every case with that seed in turn -- old
+then new for even seeds, new then old for odd ones -- so both see the same load on a
+shared machine (fresh processes for every seed: a long-lived worker kept a bias of up to
+6 % between two copies of the same code, measured, from where the scheduler put it);
+each pack is timed by ``time.process_time`` in its worker (``Packer.pack`` alone, no
+process start). The table
+gives the median CPU time per case, the median of the per-seed ratios new / old with
+their range, how many seeds gave the same packing bit for bit in both (a SHA-1 of
+positions and radii), and in how many runs this checkout built its level map.
+
+    .venv/bin/python benchmarks/rsa_old_new.py --other-src ../old/plugins/rsa/src \\
+        --other-label 36a3ef3 [--other ../old/.venv/bin/python] [--seeds 8]
+
+``--other-src`` is put first on the other worker's ``PYTHONPATH`` (its ``porosim_rsa``
+then shadows this checkout's); ``--other`` is its interpreter (default: this one).
+Writes ``docs/benchmarks/rsa_old_new.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve()
+sys.path.insert(0, str(HERE.parent))
+from rsa_vs_packlab import CASES as PACKLAB_CASES, MAX_FAILURES  # noqa: E402
+
+#: the cases without redraw (the ones the level map and the skipping can touch)
+CASES = [c for c in PACKLAB_CASES if c[3][0] != "lognormal"]
+
+
+def worker():
+    """Read ``case seed`` lines from stdin, pack, answer one JSON line each."""
+    import warnings
+
+    import porosim
+    import porosim_rsa.warmup
+    warnings.simplefilter("ignore")
+    porosim_rsa.warmup.warmup()
+
+    def pack(k, seed):
+        _, side, periodic, law, phi = CASES[k]
+        box = porosim.domain("box", lengths=(side,) * 3, periodic=(periodic,) * 3)
+        radii = (porosim.FixedRadius(law[1]) if law[0] == "constant" else
+                 porosim.distribution("uniform", low=law[1], high=law[2]))
+        packer = porosim.packer("rsa", volume_fraction=phi, max_failures=MAX_FAILURES,
+                                allow_partial=True)
+        c = time.process_time()
+        p = packer.pack(box, radii, seed=seed)
+        cpu = time.process_time() - c
+        digest = hashlib.sha1(p.positions.tobytes() + p.radii.tobytes()).hexdigest()[:12]
+        return {"cpu": cpu, "kernel": p.info["kernel_time"], "n": len(p),
+                "attempts": p.info["attempts"], "sha": digest,
+                "levels": int(p.info.get("level_map_at_attempt", 0) > 0)}
+
+    print(json.dumps({"rsa": porosim_rsa.__file__}), flush=True)
+    for line in sys.stdin:
+        k, seed = map(int, line.split())
+        print(json.dumps(pack(k, seed)), flush=True)
+
+
+class Worker:
+    def __init__(self, python, src=None):
+        env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1")
+        if src:
+            env["PYTHONPATH"] = os.pathsep.join([str(Path(src).resolve())]
+                                                + env.get("PYTHONPATH", "").split(os.pathsep))
+        self.proc = subprocess.Popen([python, str(HERE), "--worker"], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, text=True, env=env)
+        self.rsa = self._read()["rsa"]
+
+    def _read(self):
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"worker {self.proc.args[0]} died")
+        return json.loads(line)
+
+    def ask(self, k, seed):
+        self.proc.stdin.write(f"{k} {seed}\n")
+        self.proc.stdin.flush()
+        return self._read()
+
+    def close(self):
+        self.proc.stdin.close()
+        self.proc.wait()
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--other-src", required=True,
+                    help="the other checkout's plugins/rsa/src (first on its PYTHONPATH)")
+    ap.add_argument("--other", default=sys.executable, help="python of the other worker")
+    ap.add_argument("--other-label", default="other", help="its name in the table (a commit)")
+    ap.add_argument("--seeds", type=int, default=8)
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "benchmarks" / "rsa_old_new.md")
+    args = ap.parse_args(argv)
+    res = {k: {"old": [], "new": []} for k in range(len(CASES))}
+    for seed in range(args.seeds):
+        order = ("old", "new") if seed % 2 == 0 else ("new", "old")
+        for tag in order:
+            w = Worker(args.other, args.other_src) if tag == "old" else Worker(sys.executable)
+            if seed == 0:
+                print(tag, "worker uses", w.rsa, flush=True)
+            for k in range(len(CASES)):
+                res[k][tag].append(w.ask(k, seed))
+            w.close()
+            if tag == "old":
+                rsa_old = w.rsa
+            else:
+                rsa_new = w.rsa
+        if rsa_old == rsa_new:
+            raise SystemExit(f"both workers import the same rsa plugin ({rsa_new}): "
+                             "check --other-src")
+        print(f"seed {seed + 1}/{args.seeds} done", flush=True)
+    new_label = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                               capture_output=True, text=True).stdout.strip() or "this checkout"
+    lines = ["# RSA: CPU time against an older commit", "",
+             f"Generated by `benchmarks/rsa_old_new.py --other-label {args.other_label}` on "
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} ({platform.machine()}, "
+             f"{os.cpu_count()} logical cores shared with other jobs, Python "
+             f"{platform.python_version()}). Do not edit by hand: re-run the script.", "",
+             "The box cases of `benchmarks/rsa_vs_packlab.py` (no redraw; 100,000 consecutive "
+             f"failures, `allow_partial=True`), seeds 0-{args.seeds - 1}, packed by the rsa plugin "
+             f"of {args.other_label} and of {new_label} (this checkout), each in its own warmed-up "
+             "worker process started afresh for every seed, interleaved (old, new, new, old, ...); "
+             "CPU time of `Packer.pack` "
+             "(`time.process_time`, one thread). \"new / old\": the median over the seeds of the "
+             "per-seed ratio, and its range. \"same packing\": the seeds whose positions and radii "
+             "are identical bit for bit in both. \"level map built\": the runs of this checkout "
+             "that built it (the others ran the bitmap loop throughout).", "",
+             f"| case | CPU {args.other_label} (s) | CPU {new_label} (s) | new / old | range "
+             "| kernel new / old | same packing | level map built |",
+             "|---|---|---|---|---|---|---|---|"]
+    for k, case in enumerate(CASES):
+        o, n = res[k]["old"], res[k]["new"]
+        ratio = [b["cpu"] / a["cpu"] for a, b in zip(o, n)]
+        kern = [b["kernel"] / a["kernel"] for a, b in zip(o, n)]
+        same = sum(a["sha"] == b["sha"] for a, b in zip(o, n))
+        built = sum(b["levels"] for b in n)
+        lines.append(f"| {case[0]} | {statistics.median(a['cpu'] for a in o):.3f} "
+                     f"| {statistics.median(b['cpu'] for b in n):.3f} | {statistics.median(ratio):.3f} "
+                     f"| {min(ratio):.2f}-{max(ratio):.2f} | {statistics.median(kern):.3f} "
+                     f"| {same}/{len(o)} | {built}/{len(n)} |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    tmp = args.out.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(args.out)
+    print("wrote", args.out)
+
+
+if __name__ == "__main__":
+    if "--worker" in sys.argv:
+        worker()
+    else:
+        sys.exit(main())
