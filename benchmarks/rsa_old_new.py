@@ -1,5 +1,5 @@
-"""CPU time of rsa on the box cases of rsa_vs_packlab.py: this checkout against another
-one (an older commit's rsa plugin), interleaved in one run.
+"""CPU time of rsa on the cases of rsa_vs_packlab.py: this checkout against another one
+(an older commit's rsa plugin), interleaved in one run.
 
 For each seed two fresh worker processes, one per checkout, each warmed up (kernels
 compiled or loaded from numba's cache), pack every case with that seed in turn -- old
@@ -38,13 +38,16 @@ HERE = Path(__file__).resolve()
 sys.path.insert(0, str(HERE.parent))
 from rsa_vs_packlab import CASES as PACKLAB_CASES, MAX_FAILURES  # noqa: E402
 
-#: the cases without redraw (the ones the level map and the skipping can touch)
-CASES = [c for c in PACKLAB_CASES if c[3][0] != "lognormal"]
+CASES = PACKLAB_CASES
 
 
 def worker():
     """Read ``case seed`` lines from stdin, pack, answer one JSON line each."""
     import warnings
+
+    import math
+
+    import scipy.stats
 
     import porosim
     import porosim_rsa.warmup
@@ -54,10 +57,15 @@ def worker():
     def pack(k, seed):
         _, side, periodic, law, phi = CASES[k]
         box = porosim.domain("box", lengths=(side,) * 3, periodic=(periodic,) * 3)
-        radii = (porosim.FixedRadius(law[1]) if law[0] == "constant" else
-                 porosim.distribution("uniform", low=law[1], high=law[2]))
+        if law[0] == "constant":
+            radii = porosim.FixedRadius(law[1])
+        elif law[0] == "uniform":
+            radii = porosim.distribution("uniform", low=law[1], high=law[2])
+        else:
+            radii = porosim.distribution(scipy.stats.lognorm(s=math.log(law[2]), scale=law[1]),
+                                         high=law[3])
         packer = porosim.packer("rsa", volume_fraction=phi, max_failures=MAX_FAILURES,
-                                allow_partial=True)
+                                allow_partial=True, redraw_radius=law[0] == "lognormal")
         c = time.process_time()
         p = packer.pack(box, radii, seed=seed)
         cpu = time.process_time() - c
@@ -132,8 +140,8 @@ def main(argv=None):
              f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} ({platform.machine()}, "
              f"{os.cpu_count()} logical cores shared with other jobs, Python "
              f"{platform.python_version()}). Do not edit by hand: re-run the script.", "",
-             "The box cases of `benchmarks/rsa_vs_packlab.py` (no redraw; 100,000 consecutive "
-             f"failures, `allow_partial=True`), seeds 0-{args.seeds - 1}, packed by the rsa plugin "
+             "The cases of `benchmarks/rsa_vs_packlab.py` (100,000 consecutive failures, "
+             f"`allow_partial=True`), seeds 0-{args.seeds - 1}, packed by the rsa plugin "
              f"of {args.other_label} and of {new_label} (this checkout), each in its own warmed-up "
              "worker process started afresh for every seed, interleaved (old, new, new, old, ...); "
              "CPU time of `Packer.pack` "

@@ -562,3 +562,27 @@ def test_passed_fraction_is_what_the_plain_loop_would_test(per):
     assert got == pytest.approx(1.0 - marked.mean(), abs=1e-12)
     assert 0.3 < got < 0.7
     assert K.passed_fraction(vx.bitmap(0.0), box, u, 0.7, 3000) == 0.0   # fits nowhere
+
+
+def test_level_map_rebuilt_for_a_smaller_radius(monkeypatch):
+    """A law without a lower bound in the skipping loop: a radius below the level map's
+    r_lo stops the loop, the map is rebuilt for it (or the bitmap loop takes over if the
+    map would be off), and the packing stays inside the box and overlap-free."""
+    from scipy.spatial import cKDTree
+    monkeypatch.setattr(D, "RADIUS_CHUNK", 5)
+    monkeypatch.setattr(D, "UNIFORM_CHUNK", 256)
+    monkeypatch.setattr(D, "VOXEL_ACCEPTANCE", 1.0)
+    rng = np.random.default_rng(11)
+    plans = []
+    real_plan = D.plan_levels
+    monkeypatch.setattr(D, "plan_levels", lambda *a, **k: plans.append(a[0]) or real_plan(*a, **k))
+    res = D.run_rsa(np.zeros(3), np.ones(3), (False,) * 3,
+                    lambda n: 0.03 * rng.lognormal(0.0, 0.1, n), rng, target_volume=0.25,
+                    max_failures=2000, skip=True)
+    assert res.levels_at > 0 and res.skipped > 0
+    assert len(plans) >= 2 and min(plans[1:]) < plans[0]     # rebuilt for a smaller radius
+    p, r = res.positions, res.radii
+    assert np.all(p - r[:, None] >= 0) and np.all(p + r[:, None] <= 1)
+    pairs = cKDTree(p).query_pairs(2 * r.max(), output_type="ndarray")
+    d = np.linalg.norm(p[pairs[:, 0]] - p[pairs[:, 1]], axis=1)
+    assert np.all(d >= r[pairs[:, 0]] + r[pairs[:, 1]]) and len(r) > 500

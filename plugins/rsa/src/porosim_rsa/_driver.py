@@ -58,8 +58,9 @@ LEVEL_SAVES_TESTED = 300e-9
 #: The forecast of the attempts left is at most this many times the forecast at the
 #: present acceptance (:func:`attempts_left`).
 FORECAST_CAP = 3.0
-#: Unit triples of a chunk placed to estimate what the bitmap passes (:class:`Chunk`).
-TESTED_SAMPLE = 1024
+#: Unit triples of a chunk placed to estimate what the bitmap passes (:class:`Chunk`; each
+#: costs about 75 ns, a cache miss in the bitmap; the fraction to +-0.02 at 0.15).
+TESTED_SAMPLE = 256
 #: Most voxels in the map of radius levels (one byte each, 16 MiB, and up to 4 bytes each
 #: per radius class in the lists of free core voxels).
 MAX_LEVEL_VOXELS = 1 << 24
