@@ -159,7 +159,8 @@ def main(argv=None):
         same = sum(a["sha"] == b["sha"] for a, b in zip(o, n))
         built = sum(b["levels"] for b in n)
         lines.append(f"| {case[0]} | {statistics.median(a['cpu'] for a in o):.3f} "
-                     f"| {statistics.median(b['cpu'] for b in n):.3f} | {statistics.median(ratio):.3f} "
+                     f"| {statistics.median(b['cpu'] for b in n):.3f} "
+                     f"| {statistics.median(ratio):.3f} "
                      f"| {min(ratio):.2f}-{max(ratio):.2f} | {statistics.median(kern):.3f} "
                      f"| {same}/{len(o)} | {built}/{len(n)} |")
     text = "\n".join(lines) + "\n"

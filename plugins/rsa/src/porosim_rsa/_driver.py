@@ -288,10 +288,11 @@ def plan_levels(r_lo: float, r_mean: float, lengths: np.ndarray,
 class Chunk(NamedTuple):
     """What the plain loop did in its last chunk of UNIFORM_CHUNK attempts: the chunk's
     number ``index`` (from 1), its ``attempts``, ``accepted`` spheres, ``tested``: of its
-    attempts, those the bitmap passes to the cell lists (estimated from TESTED_SAMPLE of the
-    next chunk's unit triples, :func:`porosim_rsa._kernels.passed_fraction`: counting them
-    in the attempt loop itself cost it 2-4 %, measured; 0 without the bitmap), whether the bitmap was on, and the run's solid ``volume`` (m3),
-    ``target`` volume (m3, inf: none) and spheres ``n``."""
+    attempts, those the bitmap passes to the cell lists (estimated from TESTED_SAMPLE of
+    the next chunk's unit triples, :func:`porosim_rsa._kernels.passed_fraction`: counting
+    them in the attempt loop itself cost it 2-4 %, measured; 0 without the bitmap),
+    whether the bitmap was on, and the run's solid ``volume`` (m3), ``target`` volume (m3,
+    inf: none) and spheres ``n``."""
 
     index: int
     attempts: int
@@ -336,10 +337,10 @@ def levels_pay(prev: Chunk | None, chunk: Chunk, visits: float, voxels: int,
     They save about LEVEL_SAVES_TESTED per attempt that reaches the cell lists in the
     bitmap loop (a fraction ``tested / attempts``, with the bitmap on) over the attempts
     left (:func:`attempts_left`; the acceptance, which the bitmap does not change, from
-    ``prev`` and ``chunk``); they cost marking the ``n``
-    spheres placed, LEVEL_COST_VISIT per voxel within ``r_j + r_hi`` of a centre
-    (``visits`` such voxels a sphere), LEVEL_COST_VOXEL per voxel for the free lists, and
-    for each sphere still to come its marking less the bitmap's (BITMAP_COST_SPHERE).
+    ``prev`` and ``chunk``); they cost marking the ``n`` spheres placed, LEVEL_COST_VISIT
+    per voxel within ``r_j + r_hi`` of a centre (``visits`` such voxels a sphere),
+    LEVEL_COST_VOXEL per voxel for the free lists, and for each sphere still to come its
+    marking less the bitmap's (BITMAP_COST_SPHERE).
     Built when the saving forecast exceeds the cost, or when what the map would have saved
     in the bitmap chunks so far (``paid``, s) does (the ski-rental rule: whatever the
     attempts left, never more than about twice the cost of the better choice in
@@ -478,7 +479,8 @@ def run_rsa(lo, lengths, periodic, sample_radii: Callable[[int], np.ndarray],
 
     vx = Voxels.off()           # the bitmap, built when the acceptance falls (VOXEL_ACCEPTANCE)
     lv = Levels.off()           # the level map of the skipping loop, built when it pays
-    levels_ok = bool(voxels) and skip is not False and mode == K.MODE_BOX and not redraw_radius
+    levels_ok = (bool(voxels) and skip is not False and mode == K.MODE_BOX
+                 and not redraw_radius)
     flat = False                # the skipping loop runs (it reads the uniforms one by one)
     vx_lo = r_floor if r_floor > 0 else 0.9 * float(radii_q.min())
     last_n = last_attempts = chunks = levels_at = 0

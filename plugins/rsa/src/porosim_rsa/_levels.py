@@ -134,7 +134,8 @@ def _mark(x, y, z, rj, bm, lo, per, count=True):
                 jz1 = min(int(math.ceil((z + zr0 - lo[2]) * isz)) - 2, iz1)
                 if jz1 < jz0:
                     jz0, jz1 = iz1 + 1, iz1
-            row_core = count and (core[0, 0] <= ix < core[1, 0]) and (core[0, 1] <= iy < core[1, 1])
+            row_core = (count and (core[0, 0] <= ix < core[1, 0])
+                        and (core[0, 1] <= iy < core[1, 1]))
             for iz_ in range(iz0, jz0):
                 q = _level_at(fxy2, dz0 + iz_ * sz, sz, inv, shift, idr)
                 if q < LEVEL_FREE:
