@@ -17,7 +17,8 @@ of it lies closer than ``r_j + r_lo`` (minus a safety margin) to the centre of a
 sphere ``j``, where ``r_lo`` is a lower bound of every radius still to come. A candidate
 centre in a marked voxel overlaps sphere ``j`` whatever its radius, so it is rejected
 with one memory read. The bitmap only ever rejects candidates the cell lists would reject
-too: the packing is the same with or without it, bit for bit.
+too: the packing is the same with or without it, bit for bit. (The finer map of radius
+levels that the skipping loop of a box uses is :mod:`porosim_rsa._levels`.)
 
 State travels in named records (numba compiles a namedtuple of arrays into a struct and
 reads its fields by name, at no cost): :class:`Spheres` (the placed spheres), :class:`Grid`
@@ -26,8 +27,9 @@ bitmap), :class:`Draws` (the random numbers of one chunk) and :class:`Limits` (t
 conditions). The counters shared by Python and the attempt loop (``_rsa_run``) are one
 record of the structured dtype :data:`STATE`: spheres placed ``n``, index of the current
 radius in the radius queue ``ri``, index of the next unit triple ``ui``, consecutive
-failures ``fails``, attempts so far ``attempts``, stop code ``code`` (``STOP_*``), solid
-volume placed ``volume`` (m3) and, after ``STOP_PENDING``, the candidate ``x, y, z, r``
+failures ``fails``, attempts so far ``attempts`` (of which ``skipped`` were counted without
+being drawn, see :mod:`porosim_rsa._skip`), stop code ``code`` (``STOP_*``), solid volume
+placed ``volume`` (m3) and, after ``STOP_PENDING``, the candidate ``x, y, z, r``
 waiting for the domain's own ``contains`` test.
 """
 
@@ -56,10 +58,13 @@ MODE_ASK = 2          # the domain's own contains decides (STOP_PENDING)
 
 FOUR_THIRDS_PI = 4.0 / 3.0 * math.pi
 
-#: The counters of one run (one record; see the module docstring).
+#: The counters of one run (one record; see the module docstring). The skipping loop's
+#: counter comes last: fields placed before ``code`` and ``volume`` cost the plain loop 2-4 %
+#: (measured; its hot fields then no longer share the record's first 64 bytes).
 STATE = np.dtype([("n", np.int64), ("ri", np.int64), ("ui", np.int64), ("fails", np.int64),
                   ("attempts", np.int64), ("code", np.int64), ("volume", np.float64),
-                  ("x", np.float64), ("y", np.float64), ("z", np.float64), ("r", np.float64)])
+                  ("x", np.float64), ("y", np.float64), ("z", np.float64), ("r", np.float64),
+                  ("skipped", np.int64)])
 
 
 def new_state() -> np.ndarray:
@@ -341,6 +346,17 @@ def _mark_all(n, sph, bm, lo, per):
 
 
 @numba.njit(cache=True, inline="always")
+def voxel_of(x, y, z, bm, lo):
+    """Index of the voxel of map ``bm`` (any with voxels per axis ``n`` and sides ``s``)
+    holding (x, y, z), clamped into the map."""
+    vox_n, vox_s = bm.n, bm.s
+    ix = _cell_index(x, lo[0], vox_s[0], vox_n[0])
+    iy = _cell_index(y, lo[1], vox_s[1], vox_n[1])
+    iz = _cell_index(z, lo[2], vox_s[2], vox_n[2])
+    return (ix * vox_n[1] + iy) * vox_n[2] + iz
+
+
+@numba.njit(cache=True, inline="always")
 def _blocked(x, y, z, bm, lo):
     vox, vox_n, vox_s = bm.bits, bm.n, bm.s
     ix = _cell_index(x, lo[0], vox_s[0], vox_n[0])
@@ -351,11 +367,54 @@ def _blocked(x, y, z, bm, lo):
 
 
 @numba.njit(cache=True)
+def passed_fraction(bm, box, u, r, m):
+    """Of the first ``m`` unit triples of ``u`` placed for radius ``r`` as the box mode of
+    :func:`_rsa_run` places them, the fraction the bitmap ``bm`` passes to the cell lists
+    (0 if ``r`` fits nowhere)."""
+    lo, L, per, pad = box
+    c = np.empty(3)
+    free = 0
+    for t in range(m):
+        for a in range(3):
+            if per[a]:
+                x = lo[a] + u[t, a] * L[a]
+                if x >= lo[a] + L[a]:
+                    x = lo[a]
+            else:
+                m0 = lo[a] + r + pad[a]
+                m1 = lo[a] + L[a] - r - pad[a]
+                if m1 < m0:
+                    return 0.0
+                x = min(m0 + u[t, a] * (m1 - m0), m1)
+            c[a] = x
+        free += 1 - _blocked(c[0], c[1], c[2], bm, lo)
+    return free / m
+
+
+@numba.njit(cache=True)
 def _place(x, y, z, r, state, sph, grid, box, bm):
-    """Store and index an accepted sphere; reset the failure count; next radius."""
+    """Store and index an accepted sphere; reset the failure count; next radius (the level
+    map's :func:`porosim_rsa._levels._place` shares the storing, :func:`_store`)."""
     st = state[0]
     if bm.on:
         _mark(x, y, z, r, bm, box.lo, box.per)
+    n = st.n
+    sph.pos[n, 0] = x
+    sph.pos[n, 1] = y
+    sph.pos[n, 2] = z
+    sph.rad[n] = r
+    _insert(n, sph, grid, box.lo)
+    st.n = n + 1
+    st.ri += 1
+    st.fails = 0
+    st.volume += FOUR_THIRDS_PI * r * r * r
+
+
+@numba.njit(cache=True, inline="always")
+def _store(x, y, z, r, state, sph, grid, box):
+    """Store and index an accepted sphere; reset the failure count; next radius (inlined:
+    a call that takes arrays costs their reference counting)."""
+    st = state[0]
     n = st.n
     sph.pos[n, 0] = x
     sph.pos[n, 1] = y
@@ -374,6 +433,35 @@ def _reject(state, redraw):
     st.fails += 1
     if redraw:
         st.ri += 1
+
+
+@numba.njit(cache=True, inline="always")
+def stop_code(st, lim, cap, nq, uniforms_left, r_next, r_grid, r_map):
+    """Why the attempt loop must stop before its next attempt (``STOP_*``), or 0: ``st``
+    the record of counters, ``cap`` spheres that fit the arrays, ``nq`` radii in the queue,
+    ``r_next`` the radius at ``st.ri`` (read only if ``st.ri < nq``), ``r_grid`` the largest
+    radius the index takes, ``r_map`` the map's ``r_lo`` (0 without a map). Scalars only:
+    arrays handed to a helper cost reference counting in the hot loop (measured: 200 ns
+    an attempt)."""
+    if st.volume >= lim.target_volume:
+        return STOP_TARGET
+    if st.n >= lim.max_spheres:
+        return STOP_SPHERES
+    if st.fails >= lim.max_failures:
+        return STOP_FAILURES
+    if st.attempts >= lim.max_attempts:
+        return STOP_ATTEMPTS
+    if st.n >= cap:
+        return STOP_FULL
+    if st.ri >= nq:
+        return STOP_NEED_RADII
+    if not uniforms_left:
+        return STOP_NEED_UNIFORMS
+    if r_next > r_grid:
+        return STOP_GROW_GRID
+    if r_next < r_map:
+        return STOP_VOXELS
+    return 0
 
 
 @numba.njit(cache=True)
