@@ -62,6 +62,7 @@ class Engine:
         self.ovl = TINY * self.rbar
         self.atol = ATOL * self.rbar
         self.tol = K.Tolerances(self.delta, self.margin, self.ovl, self.atol)
+        self.tol_tuple = tuple(self.tol)
         self.inside = inside
         self.gdim = np.maximum(1, np.floor(self.L / (2.0 * self.rbar))).astype(np.int64)
         self.csize = self.L / self.gdim
@@ -146,7 +147,7 @@ class Engine:
             self.out = np.empty((maxout, 3))
         while True:
             k = K._attempt_call(int(i), float(r), float(start), tuple(self.spheres()),
-                                tuple(reg), tuple(self.tol), self.local_tuple, self.out)
+                                tuple(reg), self.tol_tuple, self.local_tuple, self.out)
             if k >= 0:
                 break
             self._lbuf *= 2
@@ -159,7 +160,7 @@ class Engine:
         x = np.asarray(x, float)
         while True:
             k = K._is_free_call(x, float(r), tuple(self.spheres()), tuple(self.region()),
-                                tuple(self.tol), self.local_tuple)
+                                self.tol_tuple, self.local_tuple)
             if k >= 0:
                 break
             self._lbuf *= 2
@@ -184,8 +185,9 @@ class Engine:
             self.out = np.empty((2, 3))
         ist, fst = st.ist, st.fst
         while True:
-            status = E._edge(st, rules, draw_record(draw), self.nat, self.spheres(), reg, self.tol,
-                             self.local, self.out)
+            status = E._edge_call(tuple(st), tuple(rules), (draw.buf, draw.kd), self.nat,
+                                  tuple(self.spheres()), tuple(reg), self.tol_tuple,
+                                  self.local_tuple, self.out)
             self.n = int(ist[E.N])
             self.solid = float(fst[E.SOLID])
             self.rmax = float(fst[E.RMAX])
@@ -246,10 +248,12 @@ class Engine:
         stage = K.Stage(np.zeros(11, np.int64), np.array([0.0, self.solid, covered, self.rmax]),
                         np.empty(int(max_deferred) + 1))
         ist, fst = stage.ist, stage.fst
+        rules_t, reg_t = tuple(rules), tuple(reg)
         while True:
             ist[K.N] = self.n
-            status = K._grow(stage, rules, fr, draws, draw_record(draw), self.spheres(), reg,
-                             self.tol, self.local, self.out)
+            status = K._grow_call(tuple(stage), rules_t, tuple(fr), tuple(draws),
+                                  (draw.buf, draw.kd), tuple(self.spheres()), reg_t,
+                                  self.tol_tuple, self.local_tuple, self.out)
             self.n = int(ist[K.N])
             self.solid = float(fst[K.SOLID])
             self.rmax = float(fst[K.RMAX])
@@ -306,7 +310,3 @@ class Engine:
             grown[:, :self.cells.shape[1]] = self.cells
             self.cells = grown
 
-
-def draw_record(draw) -> K.Radii:
-    """The block of radii of a :class:`~._stages.Draw` as the stage kernel takes it."""
-    return K.Radii(draw.buf, draw.kd)

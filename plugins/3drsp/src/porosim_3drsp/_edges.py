@@ -21,8 +21,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from ._kernels import (CHECK, DONE, NEED_LOCAL, NEED_RADII, NEED_ROOM, Spheres, _attempt,
-                       _cell_of)
+from ._kernels import (CHECK, DONE, NEED_LOCAL, NEED_RADII, NEED_ROOM, Radii, Region, Spheres,
+                       Tolerances, _attempt, _cell_of, _local)
 
 # phases (EdgeState.ist[PHASE]): draw a radius, try it at the previous sphere, store the
 # candidate in out[0], wait for Python's inside test
@@ -157,3 +157,11 @@ def _edge(st, rules, radii, nat, sph, reg, tol, loc, out):
             continue
         # CHECKING: Python answers by setting the phase (COMMIT, or DRAW after a failure)
         return CHECK
+
+
+@numba.njit(cache=True)
+def _edge_call(st, rules, radii, nat, sph, reg, tol, loc, out):
+    """:func:`_edge` called from Python, records passed as tuples (see
+    ``_kernels._attempt_call``: numba types a plain tuple in C, a namedtuple in Python)."""
+    return _edge(EdgeState(*st), EdgeRules(*rules), Radii(*radii), nat, Spheres(*sph),
+                 Region(*reg), Tolerances(*tol), _local(loc), out)

@@ -859,6 +859,15 @@ def _attempt_call(i, r, start, sph, reg, tol, loc, out):
 
 
 @numba.njit(cache=True)
+def _grow_call(stage, rules, front, draws, radii, sph, reg, tol, loc, out):
+    """:func:`_grow` called from Python, records passed as tuples (see :func:`_attempt_call`;
+    measured: a stage's call with fresh records cost about 60 us of dispatch, with tuples
+    about 5)."""
+    return _grow(Stage(*stage), Rules(*rules), Front(*front), Draws(*draws), Radii(*radii),
+                 Spheres(*sph), Region(*reg), Tolerances(*tol), _local(loc), out)
+
+
+@numba.njit(cache=True)
 def _is_free_call(x, r, sph, reg, tol, loc):
     """:func:`_is_free` called from Python, records passed as tuples (see :func:`_attempt_call`)."""
     return _is_free(x, r, Spheres(*sph), Region(*reg), Tolerances(*tol), _local(loc))
