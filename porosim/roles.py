@@ -7,6 +7,7 @@ attributes of the same name (scikit-learn style), so :meth:`get_params` can list
 from __future__ import annotations
 
 import abc
+import functools
 import inspect
 import time
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -43,6 +44,15 @@ def _describe(value: Any) -> Any:
         return repr(value)
 
 
+@functools.lru_cache(maxsize=None)
+def _init_keywords(cls) -> tuple[str, ...]:
+    """The keyword parameters of ``cls.__init__``, in order (once per class: reading the
+    signature cost more than a small packing's bookkeeping)."""
+    sig = inspect.signature(cls.__init__)
+    return tuple(k for k, p in sig.parameters.items()
+                 if k != "self" and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD))
+
+
 class _Configurable:
     name: ClassVar[str] = ""
     quantities: ClassVar[dict[str, str]] = {}
@@ -52,10 +62,7 @@ class _Configurable:
 
     def get_params(self) -> dict[str, Any]:
         """The constructor keywords and their current values."""
-        sig = inspect.signature(type(self).__init__)
-        return {k: getattr(self, k) for k, p in sig.parameters.items()
-                if k != "self" and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
-                and hasattr(self, k)}
+        return {k: getattr(self, k) for k in _init_keywords(type(self)) if hasattr(self, k)}
 
     def describe_params(self) -> dict[str, Any]:
         return {k: _describe(v) for k, v in self.get_params().items()}

@@ -10,6 +10,7 @@ their periodic images.
 from __future__ import annotations
 
 import math
+import weakref
 
 import numpy as np
 
@@ -28,6 +29,25 @@ def contact_tolerance(contact, rbar):
     """Gap (m) up to which two spheres, or a sphere and a face, are in contact: epsilon
     times the mean radius, and never below 1e-9 r (so epsilon = 0 means tangent)."""
     return max(float(contact), 1e-9) * float(rbar)
+
+
+_R_LOW: dict[int, tuple[weakref.ref, float]] = {}
+
+
+def r_low_of(law) -> float:
+    """The law's 0.1 % quantile (m), below which a radius lowers no cap (see ``_driver``);
+    computed once per law object (laws are immutable; scipy's ``ppf`` costs about 80 us
+    a call, as much as a few dozen placement attempts)."""
+    key = id(law)
+    hit = _R_LOW.get(key)
+    if hit is not None and hit[0]() is law:
+        return hit[1]
+    value = float(law.ppf(1e-3))
+    try:
+        _R_LOW[key] = (weakref.ref(law, lambda _, key=key: _R_LOW.pop(key, None)), value)
+    except TypeError:       # an object without weak references: not cached
+        pass
+    return value
 
 
 class Draw:
@@ -97,7 +117,7 @@ def fill_method1(lo, hi, law, rng, *, face_goal, body_goal, contact, parent, obs
                   else [f"hemisphere{o}" for o in range(len(obst))])
     eng = Engine(lo, hi, (False,) * 3, walls, obst, [], rbar, parent * rbar, inside=inside)
     draw = Draw(law, rng)
-    r_low = float(law.ppf(1e-3))
+    r_low = r_low_of(law)
     stage: list[int] = []
     report = {"stages": {}}
     volume = float(np.prod(hi - lo)) if volume is None else float(volume)
@@ -266,7 +286,7 @@ def fill_method2(lengths, law, rng, *, face_goal, body_goal, contact, parent,
     cplanes = np.array([[1, 0, 0, 0.0], [0, 1, 0, 0.0], [0, 0, 1, 0.0]])
     eng = Engine(np.zeros(3), L, (True,) * 3, [], [], cplanes, rbar, parent * rbar)
     draw = Draw(law, rng)
-    r_low = float(law.ppf(1e-3))
+    r_low = r_low_of(law)
     stage = [CORNER]
     report = {"stages": {}}
     corner = eng.add(np.zeros(3), rbar)
