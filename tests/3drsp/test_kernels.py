@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import itertools
 
-import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -117,43 +116,37 @@ def test_attempt_finds_exactly_the_free_centres(seed, n, periodic, r):
     assert key(got) == key(want)
 
 
-@numba.njit
-def _numba_argsort(key):
-    return np.argsort(key)
-
-
-@pytest.mark.parametrize("n", [0, 1, 2, 7, 15, 16, 17, 40, 300])
-def test_argsort_is_numbas(n):
-    """The allocation-free sort of the attempt gives numba's np.argsort order, ties
-    included (the order of the neighbours sets the order of the parents, so the packing)."""
-    rng = np.random.default_rng(n)
-    for key in (rng.random(n), np.round(rng.random(n) * 4) / 4, np.zeros(n), np.arange(n)[::-1] * 1.0):
-        loc = K.make_local(max(n, 1))
-        K._argsort(key, n, loc.work.order, loc.work.stack)
-        assert np.array_equal(loc.work.order[:n], _numba_argsort(key))
-
-
-def _parents_twin(key, gap, delta, lim):
-    """The former attempt's parent order: all local spheres sorted by key (numba's
-    argsort), the parents kept in that order."""
-    return [int(m) for m in _numba_argsort(key) if gap[m] <= delta and gap[m] <= lim]
+def _parents_twin(key, gap, lidx, lpos, delta, lim):
+    """The parents (gap <= delta and <= lim) sorted by (key, index, x, y, z)."""
+    par = [m for m in range(len(key)) if gap[m] <= delta and gap[m] <= lim]
+    return sorted(par, key=lambda m: (key[m], lidx[m], *lpos[m]))
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_parents_in_the_order_of_the_full_sort_ties_included(seed):
-    """``_parents`` sorts only the parents, and falls back to the full sort when two of
-    their keys tie, so the order is the former one whatever the ties."""
+def test_parents_order_is_a_total_order_whatever_the_gather_order(seed):
+    """``_parents`` orders the parents by key, then sphere index, then centre (periodic
+    images of one sphere), so shuffling the local list (another cell layout) gives the
+    same parents in the same order."""
     rng = np.random.default_rng(seed)
     for n in (0, 1, 5, 17, 40):
         key = rng.random(n)
         if seed % 2:
             key = np.round(key * 5) / 5            # many ties
         gap = key - 0.3 + 0.2 * rng.random(n) * (seed > 3)
-        loc = K.make_local(max(n, 1))
-        loc.work.key[:n] = key
-        loc.work.gap[:n] = gap
-        cnt = K._parents(n, 0.5, loc, loc.work, 0.4, 1e-11)
-        assert list(loc.work.order[:cnt]) == _parents_twin(key, gap, 0.4, 1.0 + 1e-11)
+        lidx = rng.integers(0, max(n // 2, 1), n)  # repeated indices: periodic images
+        lpos = rng.random((n, 3))
+        orders = []
+        for perm in (np.arange(n), rng.permutation(n)):
+            loc = K.make_local(max(n, 1))
+            loc.work.key[:n] = key[perm]
+            loc.work.gap[:n] = gap[perm]
+            loc.lidx[:n] = lidx[perm]
+            loc.lpos[:n] = lpos[perm]
+            cnt = K._parents(n, 0.5, loc, loc.work, 0.4, 1e-11)
+            got = [int(perm[m]) for m in loc.work.order[:cnt]]
+            assert got == _parents_twin(key, gap, lidx, lpos, 0.4, 1.0 + 1e-11)
+            orders.append(got)
+        assert orders[0] == orders[1]
 
 
 def test_cut_is_solve3_bit_for_bit():

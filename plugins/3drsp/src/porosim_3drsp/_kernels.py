@@ -74,8 +74,8 @@ class Tolerances(NamedTuple):
 class Work(NamedTuple):
     """Scratch arrays of one attempt, allocated once with the neighbour buffers (an
     allocation per attempt cost about a sixth of it): per local sphere the sort key
-    ``key`` (m,) (surface distance to the front sphere) and surface ``gap`` (m,), parent
-    lists ``order``, ``perm`` (m,), the sort's ``stack`` (100, 2); per constraint row
+    ``key`` (m,) (surface distance to the front sphere) and surface ``gap`` (m,), the
+    parent list ``order`` (m,); per constraint row
     (the front sphere, the parents, the required rows) the tables of ``_triplets``:
     ``rows`` (m + PARENT_EXTRA, 5), ``planes`` (m + PARENT_EXTRA, 4) and ``state``
     (m + PARENT_EXTRA,) (0 not reduced yet, 1 reduced, 2 no solution); tangency solutions
@@ -85,8 +85,6 @@ class Work(NamedTuple):
     key: np.ndarray
     gap: np.ndarray
     order: np.ndarray
-    perm: np.ndarray
-    stack: np.ndarray
     rows: np.ndarray
     planes: np.ndarray
     state: np.ndarray
@@ -118,8 +116,8 @@ def make_local(m: int) -> Local:
 
 
 def _work(m, nrows):
-    return Work(np.empty(m), np.empty(m), np.empty(m, np.int64), np.empty(m, np.int64),
-                np.empty((100, 2), np.int64), np.empty((nrows, 5)), np.empty((nrows, 4)),
+    return Work(np.empty(m), np.empty(m), np.empty(m, np.int64), np.empty((nrows, 5)),
+                np.empty((nrows, 4)),
                 np.empty(nrows, np.int8), np.empty((2, 3)), np.empty(3),
                 np.empty((3, m), np.int64), np.empty((3, m)), np.empty((3, m)))
 
@@ -319,87 +317,6 @@ def _own_image(r, sph, ovl):
     return False
 
 
-@numba.njit(cache=True, inline="always")
-def _lt(a, b):
-    """numba's comparison of floats in sorts (NaN last)."""
-    return a < b or (np.isnan(b) and not np.isnan(a))
-
-
-@numba.njit(cache=True)
-def _insertion(key, R, low, high):
-    """Insertion sort of R[low:high + 1] by key (numba's quicksort's, for short runs)."""
-    if high <= low:
-        return
-    for i in range(low + 1, high + 1):
-        k = R[i]
-        v = key[k]
-        j = i
-        while j > low and _lt(v, key[R[j - 1]]):
-            R[j] = R[j - 1]
-            j -= 1
-        R[j] = k
-
-
-@numba.njit(cache=True)
-def _partition(key, R, low, high):
-    """Partition R[low:high + 1] by key around the median of three (numba's quicksort's)."""
-    mid = (low + high) >> 1
-    if _lt(key[R[mid]], key[R[low]]):
-        R[low], R[mid] = R[mid], R[low]
-    if _lt(key[R[high]], key[R[mid]]):
-        R[high], R[mid] = R[mid], R[high]
-    if _lt(key[R[mid]], key[R[low]]):
-        R[low], R[mid] = R[mid], R[low]
-    pivot = key[R[mid]]
-    R[high], R[mid] = R[mid], R[high]
-    i = low
-    j = high - 1
-    while True:
-        while i < high and _lt(key[R[i]], pivot):
-            i += 1
-        while j >= low and _lt(pivot, key[R[j]]):
-            j -= 1
-        if i >= j:
-            break
-        R[i], R[j] = R[j], R[i]
-        i += 1
-        j -= 1
-    R[i], R[high] = R[high], R[i]
-    return i
-
-
-@numba.njit(cache=True)
-def _argsort(key, n, R, stack):
-    """``R[:n] = np.argsort(key[:n])`` as numba computes it (its quicksort: insertion sort
-    below 16 items, ties kept in the same order), without allocating (``stack`` (100, 2))."""
-    for t in range(n):
-        R[t] = t
-    if n < 2:
-        return
-    stack[0, 0] = 0
-    stack[0, 1] = n - 1
-    top = 1
-    while top > 0:
-        top -= 1
-        low = stack[top, 0]
-        high = stack[top, 1]
-        while high - low >= 15:
-            i = _partition(key, R, low, high)
-            if high - i > i - low:
-                if high > i:
-                    stack[top, 0] = i + 1
-                    stack[top, 1] = high
-                    top += 1
-                high = i - 1
-            else:
-                if i > low:
-                    stack[top, 0] = low
-                    stack[top, 1] = i - 1
-                    top += 1
-                low = i + 1
-        _insertion(key, R, low, high)
-
-
 @numba.njit(cache=True)
 def _axis_cells(x, reach, lo, L, cs, g, per, cell, shift, gap2):
     """The cells along one axis within ``reach`` of coordinate x: their index ``cell``
@@ -510,40 +427,42 @@ def _gather_near(xi, ri, r, skip, sph, loc, ovl):
 
 
 @numba.njit(cache=True, inline="always")
+def _before(m, q, key, lidx, lpos):
+    """Whether local sphere m comes before local sphere q among the parents: the nearer
+    surface (smaller ``key``) first; on a tie -- every parent tangent to the front sphere
+    has key ``r_i`` up to round-off, so ties are common -- the older sphere (smaller index)
+    first, and for two periodic images of one sphere the smaller centre (x, then y, z)."""
+    if key[m] != key[q]:
+        return key[m] < key[q]
+    if lidx[m] != lidx[q]:
+        return lidx[m] < lidx[q]
+    for c in range(3):
+        if lpos[m, c] != lpos[q, c]:
+            return lpos[m, c] < lpos[q, c]
+    return False
+
+
+@numba.njit(cache=True, inline="always")
 def _parents(nloc, r, loc, wk, delta, atol):
     """The local spheres that are parents of the attempt (surface gap to the front sphere
-    at most ``delta`` and at most ``2 r + atol``) into ``wk.order``, nearest surface first:
-    the order of the former attempt, which sorted all local spheres by ``key`` with
-    numba's quicksort (:func:`_argsort`) and kept the parents in that order. Only the
-    parents are sorted here; should two parents' keys tie, the whole sort is done as
-    before, so the order is the same whatever the ties. Returns their number."""
+    at most ``delta`` and at most ``2 r + atol``) into ``wk.order``, in the order of
+    :func:`_before`, a total order on the spheres and their images, so the parents' order
+    does not depend on the order the gather found them in (the cell list's layout).
+    Returns their number."""
     key, gap, order = wk.key, wk.gap, wk.order
+    lidx, lpos = loc.lidx, loc.lpos
     cnt = 0
     lim = 2.0 * r + atol
     for m in range(nloc):
         g = gap[m]
         if g <= delta and g <= lim:
-            # insertion into the sorted prefix
-            kv = key[m]
+            # insertion into the sorted prefix (a handful of parents)
             j = cnt
-            while j > 0 and key[order[j - 1]] > kv:
+            while j > 0 and _before(m, order[j - 1], key, lidx, lpos):
                 order[j] = order[j - 1]
                 j -= 1
             order[j] = m
             cnt += 1
-    for s in range(1, cnt):
-        if not (key[order[s - 1]] < key[order[s]]):
-            # a tie (or NaN): the full sort, as the former attempt did
-            perm = wk.perm
-            _argsort(key, nloc, perm, wk.stack)
-            cnt = 0
-            for t in range(nloc):
-                m = perm[t]
-                g = gap[m]
-                if g <= delta and g <= lim:
-                    order[cnt] = m
-                    cnt += 1
-            break
     return cnt
 
 
