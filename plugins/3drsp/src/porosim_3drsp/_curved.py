@@ -37,12 +37,17 @@ def face_area(domain, face, rng, n=200_000):
     return float(np.prod(hi - lo) * shell.mean() / h)
 
 
-def _circles(eng, i, r, lpos, lrad, nloc):
-    """Centre, axis and radius of the circles of centres touching sphere i and a parent."""
+def _circles(eng, i, r, lpos, lrad, lidx, nloc):
+    """Centre, axis and radius of the circles of centres touching sphere i and a parent:
+    the local spheres in the order of ``_kernels._parents`` (nearer surface, then smaller
+    index, then smaller centre), so the circles' order does not depend on the cell list's
+    layout, then the walls."""
     xi, ri = eng.pos[i], eng.rad[i]
     rho = ri + r
     q, e, h = [], [], []
-    for m in range(nloc):
+    p = lpos[:nloc]
+    key = np.linalg.norm(p - xi, axis=1) - lrad[:nloc]
+    for m in np.lexsort((p[:, 2], p[:, 1], p[:, 0], lidx[:nloc], key)):
         d = lpos[m] - xi
         dn = float(np.linalg.norm(d))
         gap = dn - ri - lrad[m]
@@ -77,7 +82,7 @@ def attempt_curved(eng, domain, i, r, rng, face=None, ctol=np.inf):
             break
         eng._lbuf *= 2
         eng._alloc_local()
-    q, e, h = _circles(eng, i, r, eng.lpos, eng.lrad, nloc)
+    q, e, h = _circles(eng, i, r, eng.lpos, eng.lrad, eng.lidx, nloc)
     if len(q) == 0:
         return np.zeros((0, 3))
     # orthonormal frame of each circle's plane
