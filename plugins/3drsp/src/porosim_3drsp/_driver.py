@@ -30,6 +30,10 @@ from . import _kernels as K
 
 TINY = 1e-10      # wall margin and allowed overlap, in units of the mean radius
 ATOL = 1e-11      # tangency residual tolerance, in units of the mean radius
+#: cell side of the cell list, at least this many mean radii (two mean diameters: an
+#: attempt's reach, r_i + 2 r + r_max, is about 4.6 r̄, so it visits 3-5 cells per axis;
+#: measured on the peer cubes against 2 r̄: 0.91x CPU at 15 r̄, 0.86x at 30, 0.84x at 45)
+CELL = 4.0
 
 
 class Engine:
@@ -64,7 +68,7 @@ class Engine:
         self.tol = K.Tolerances(self.delta, self.margin, self.ovl, self.atol)
         self.tol_tuple = tuple(self.tol)
         self.inside = inside
-        self.gdim = np.maximum(1, np.floor(self.L / (2.0 * self.rbar))).astype(np.int64)
+        self.gdim = np.maximum(1, np.floor(self.L / (CELL * self.rbar))).astype(np.int64)
         self.csize = self.L / self.gdim
         self.cells = np.full((int(np.prod(self.gdim)), 8), -1, np.int64)
         self.ccount = np.zeros(len(self.cells), np.int64)

@@ -80,7 +80,9 @@ class Work(NamedTuple):
     ``rows`` (m + PARENT_EXTRA, 5), ``planes`` (m + PARENT_EXTRA, 4) and ``state``
     (m + PARENT_EXTRA,) (0 not reduced yet, 1 reduced, 2 no solution); tangency solutions
     ``sol`` (2, 3), a centre ``x`` (3,); per axis the cells an attempt visits (see
-    :func:`_axis_cells`): ``acell`` (3, m), ``ashift`` (3, m), ``agap`` (3, m)."""
+    :func:`_axis_cells`): ``acell`` (3, m), ``ashift`` (3, m), ``agap`` (3, m), and
+    whether a cell along a required plane's normal is near the plane, ``awin`` (m,) (see
+    :func:`_gather_near`)."""
 
     key: np.ndarray
     gap: np.ndarray
@@ -93,6 +95,7 @@ class Work(NamedTuple):
     acell: np.ndarray
     ashift: np.ndarray
     agap: np.ndarray
+    awin: np.ndarray
 
 
 class Local(NamedTuple):
@@ -119,7 +122,8 @@ def _work(m, nrows):
     return Work(np.empty(m), np.empty(m), np.empty(m, np.int64), np.empty((nrows, 5)),
                 np.empty((nrows, 4)),
                 np.empty(nrows, np.int8), np.empty((2, 3)), np.empty(3),
-                np.empty((3, m), np.int64), np.empty((3, m)), np.empty((3, m)))
+                np.empty((3, m), np.int64), np.empty((3, m)), np.empty((3, m)),
+                np.empty(m, np.bool_))
 
 
 class Front(NamedTuple):
@@ -361,16 +365,25 @@ def _axis_cells(x, reach, lo, L, cs, g, per, cell, shift, gap2):
 
 
 @numba.njit(cache=True, inline="always")
-def _gather_near(xi, ri, r, skip, sph, loc, ovl):
+def _gather_near(xi, ri, r, skip, sph, loc, tol, plane):
     """The local spheres of an attempt: those (all periodic images) that can block a centre
     touching sphere ``skip`` (centre xi, radius ri) for a new sphere of radius r -- centre
-    within ``ri + 2 r + r_j + ovl`` of xi -- into ``loc`` in cell order (sphere ``skip``'s
-    zero-shift image left out), with ``work.key[m] = |x_j - xi| - r_j`` and
-    ``work.gap[m] = |x_j - xi| - ri - r_j``. Cells farther than ``ri + 2 r + rmax + ovl``
-    are skipped. Returns the count, or -1 when the buffers are too small."""
+    within ``ri + 2 r + r_j + ovl`` of xi -- or be its parents, into ``loc`` in cell order
+    (sphere ``skip``'s zero-shift image left out), with ``work.key[m] = |x_j - xi| - r_j``
+    and ``work.gap[m] = |x_j - xi| - ri - r_j``. Cells farther than ``ri + 2 r + rmax +
+    ovl`` are skipped.
+
+    ``plane`` (n0, n1, n2, h, on): when ``on`` > 0 every candidate centre lies within
+    ``atol`` of the plane ``n . x = h`` (a required wall's or centre plane's row), so a
+    sphere farther than ``r + r_j + 4 atol`` from it blocks none: it is gathered only if it
+    is a parent (surface gap at most ``delta`` and ``2 r + atol``), and on an axis-aligned
+    plane whole slabs of cells beyond that distance are skipped unless within a parent's
+    reach. The parents are those of the unrestricted gather, so the attempt is the same.
+    Returns the count, or -1 when the buffers are too small."""
     pos, rad, cells, ccount, lo, L, csize, gdim, per = sph[:9]
     lpos, lrad, lidx, wk = loc
-    key, gap, acell, ashift, agap = wk.key, wk.gap, wk.acell, wk.ashift, wk.agap
+    key, gap, acell, ashift, agap, awin = wk.key, wk.gap, wk.acell, wk.ashift, wk.agap, wk.awin
+    ovl, atol, delta = tol.ovl, tol.atol, tol.delta
     reach = ri + 2.0 * r + sph.rmax + ovl
     r2 = reach * reach
     n0 = _axis_cells(xi[0], reach, lo[0], L[0], csize[0], gdim[0], per[0], acell[0], ashift[0], agap[0])
@@ -378,6 +391,44 @@ def _gather_near(xi, ri, r, skip, sph, loc, ovl):
     n2 = _axis_cells(xi[2], reach, lo[2], L[2], csize[2], gdim[2], per[2], acell[2], ashift[2], agap[2])
     if n0 < 0 or n1 < 0 or n2 < 0:
         return -1
+    pn0, pn1, pn2, ph, on = plane
+    slab = on > 0.0
+    plim = min(delta, 2.0 * r + atol)          # a parent's surface gap at most
+    # the window axis: the plane's normal when it is an axis
+    wa = -1
+    if slab:
+        if abs(pn0) == 1.0:
+            wa = 0
+        elif abs(pn1) == 1.0:
+            wa = 1
+        elif abs(pn2) == 1.0:
+            wa = 2
+    nw = n0 if wa == 0 else (n1 if wa == 1 else n2)
+    for t in range(nw):
+        awin[t] = True
+    rp2 = 0.0
+    if wa >= 0:
+        sg = pn0 + pn1 + pn2                   # the normal's sign along the axis
+        w = r + sph.rmax + 4.0 * atol + ovl
+        wlo = sg * ph - w                      # blockers' coordinates along the axis
+        whi = sg * ph + w
+        x, lo_a, cs, g = xi[wa], lo[wa], csize[wa], gdim[wa]
+        b = int(np.floor((x - lo_a) / cs))
+        if not per[wa]:
+            b = min(max(b, 0), g - 1)
+        kk = int(np.ceil(reach / cs))
+        for t in range(nw):
+            c = b - kk + t
+            a = lo_a + c * cs
+            top = a + cs
+            if not per[wa]:                    # spheres clamped into the end cells
+                if c <= 0:
+                    a = -np.inf
+                if c >= g - 1:
+                    top = np.inf
+            awin[t] = a <= whi + 1e-6 * cs and top >= wlo - 1e-6 * cs
+        rp = ri + sph.rmax + plim + ovl
+        rp2 = rp * rp
     m = 0
     cap = lpos.shape[0]
     two_r = ri + 2.0 * r
@@ -395,7 +446,10 @@ def _gather_near(xi, ri, r, skip, sph, loc, ovl):
             s1 = ashift[1, t1]
             c01 = (c0 * g1 + acell[1, t1]) * g2
             for t2 in range(n2):
-                if e01 + agap[2, t2] > r2:
+                e = e01 + agap[2, t2]
+                if e > r2:
+                    continue
+                if wa >= 0 and e > rp2 and not awin[t0 if wa == 0 else (t1 if wa == 1 else t2)]:
                     continue
                 s2 = ashift[2, t2]
                 c = c01 + acell[2, t2]
@@ -410,18 +464,25 @@ def _gather_near(xi, ri, r, skip, sph, loc, ovl):
                     d1 = p1 - xi[1]
                     d2 = p2 - xi[2]
                     dd = d0 * d0 + d1 * d1 + d2 * d2
-                    lim = two_r + rad[j] + ovl
+                    rj = rad[j]
+                    lim = two_r + rj + ovl
                     if dd <= lim * lim:
+                        dist = np.sqrt(dd)
+                        gj = dist - ri - rj
+                        if slab and not (gj <= delta and gj <= 2.0 * r + atol):
+                            # not a parent: kept only if near enough the plane to block
+                            u = pn0 * p0 + pn1 * p1 + pn2 * p2 - ph
+                            if abs(u) > r + rj + 4.0 * atol + ovl:
+                                continue
                         if m >= cap:
                             return -1
                         lpos[m, 0] = p0
                         lpos[m, 1] = p1
                         lpos[m, 2] = p2
-                        lrad[m] = rad[j]
+                        lrad[m] = rj
                         lidx[m] = j
-                        dist = np.sqrt(dd)
-                        key[m] = dist - rad[j]
-                        gap[m] = dist - ri - rad[j]
+                        key[m] = dist - rj
+                        gap[m] = gj
                         m += 1
     return m
 
@@ -487,7 +548,21 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
         return 0
     xi = sph.pos[i]
     ri = sph.rad[i]
-    nloc = _gather_near(xi, ri, r, i, sph, loc, ovl)
+    # the first required row, when it is a plane (a wall or a centre plane): every centre
+    # lies within atol of n . x = h
+    plane = (0.0, 0.0, 0.0, 0.0, 0.0)
+    if nreq >= 1 and (req[0, 0] == 1 or req[0, 0] == 3):
+        q = req[0, 1]
+        if req[0, 0] == 1:
+            plane = (walls[q, 0], walls[q, 1], walls[q, 2], walls[q, 3] + r + margin, 1.0)
+        else:
+            plane = (cplanes[q, 0], cplanes[q, 1], cplanes[q, 2], cplanes[q, 3], 1.0)
+        # a centre within atol of the plane and of |x - xi| = ri + r needs xi within
+        # ri + r + 2 atol of the plane: no triplet has a solution otherwise
+        u = plane[0] * xi[0] + plane[1] * xi[1] + plane[2] * xi[2] - plane[3]
+        if abs(u) > ri + r + 4.0 * atol:
+            return 0
+    nloc = _gather_near(xi, ri, r, i, sph, loc, tol, plane)
     if nloc < 0:
         return -1
     nsph = _parents(nloc, r, loc, wk, delta, atol)
@@ -539,6 +614,13 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
         return 0
     for k in range(1, npar + nreq + 1):
         state[k] = 0
+    if plane[4] > 0.0:
+        # a parent sphere farther than r + r_j + 2 atol from the plane touches no centre on
+        # it: its triplets have no solution (as _cut would find)
+        for k in range(1, nsph + 1):
+            u = plane[0] * rows[k, 1] + plane[1] * rows[k, 2] + plane[2] * rows[k, 3] - plane[3]
+            if abs(u) > rows[k, 4] + 4.0 * atol:
+                state[k] = 2
     sol, x = wk.sol, wk.x
     s0 = int(start * ntrip)
     if s0 >= ntrip:
