@@ -182,3 +182,22 @@ def test_cut_is_solve3_bit_for_bit():
             assert want == 0
         solved += want > 0
     assert solved > 300       # the random triplets are not all hopeless
+
+
+def test_borrowed_arrays_are_views_of_the_same_data():
+    """``_borrow.borrow`` (arrays without reference counting, anywhere in nested tuples)
+    reads and writes the caller's arrays."""
+    import numba
+
+    from porosim_3drsp._borrow import borrow
+
+    @numba.njit
+    def touch(t):
+        a, (b, c), k = borrow(t)
+        a[0] += 1.0
+        b[1, 2] = 7
+        return a.sum() + c.sum() + k
+
+    a, b, c = np.zeros(3), np.zeros((2, 3), np.int64), np.arange(4.0)
+    assert touch((a, (b, c), 5)) == 1.0 + 6.0 + 5
+    assert a[0] == 1.0 and b[1, 2] == 7

@@ -21,6 +21,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from ._borrow import borrow
 from ._kernels import (CHECK, DONE, NEED_LOCAL, NEED_RADII, NEED_ROOM, Radii, Region, Spheres,
                        Tolerances, _attempt, _cell_of, _local)
 
@@ -162,6 +163,8 @@ def _edge(st, rules, radii, nat, sph, reg, tol, loc, out):
 @numba.njit(cache=True)
 def _edge_call(st, rules, radii, nat, sph, reg, tol, loc, out):
     """:func:`_edge` called from Python, records passed as tuples (see
-    ``_kernels._attempt_call``: numba types a plain tuple in C, a namedtuple in Python)."""
-    return _edge(EdgeState(*st), EdgeRules(*rules), Radii(*radii), nat, Spheres(*sph),
-                 Region(*reg), Tolerances(*tol), _local(loc), out)
+    ``_kernels._attempt_call``: numba types a plain tuple in C, a namedtuple in Python);
+    their arrays are borrowed (:mod:`._borrow`)."""
+    return _edge(EdgeState(*borrow(st)), EdgeRules(*rules), Radii(*borrow(radii)), borrow(nat),
+                 Spheres(*borrow(sph)), Region(*borrow(reg)), Tolerances(*tol), _local(borrow(loc)),
+                 borrow(out))

@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from ._borrow import borrow
 from ._triplets import _cut, _reduce, _too_far
 
 
@@ -148,7 +149,7 @@ class Draws(NamedTuple):
     nat: np.ndarray
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _cell_of(x, lo, csize, gdim, per):
     c = 0
     for a in range(3):
@@ -284,14 +285,14 @@ def _row(kind, idx, r, loc, reg, margin, rows, k):
         rows[k, 4] = reg.cplanes[idx, 3]
 
 
-@numba.njit(cache=True)
-def _free(x, r, loc, nloc, reg, ovl):
-    """Whether a sphere (x, r) overlaps no local sphere and lies inside walls/obstacles.
+@numba.njit(cache=True, inline="always")
+def _free(x, r, lpos, lrad, nloc, walls, obst, ovl):
+    """Whether a sphere (x, r) overlaps none of the ``nloc`` local spheres (``lpos``,
+    ``lrad``) and lies inside the walls and outside the obstacles (tested first).
 
-    The local list is in cell order (gather order); walls and obstacles are tested first.
-    """
-    lpos, lrad = loc.lpos, loc.lrad
-    walls, obst = reg.walls, reg.obst
+    Inlined, with plain arrays rather than records: a call that passes records increments
+    and decrements the reference count of each of their arrays (atomic operations), which
+    took about half of a small pack's CPU time."""
     for w in range(walls.shape[0]):
         if walls[w, 0] * x[0] + walls[w, 1] * x[1] + walls[w, 2] * x[2] - walls[w, 3] - r < 0.0:
             return False
@@ -311,17 +312,17 @@ def _free(x, r, loc, nloc, reg, ovl):
     return True
 
 
-@numba.njit(cache=True)
-def _own_image(r, sph, ovl):
+@numba.njit(cache=True, inline="always")
+def _own_image(r, per, L, ovl):
     """Whether a sphere of radius r overlaps its own periodic image (its diameter exceeds a
-    period by more than ``ovl``): it fits nowhere in that region."""
+    period ``L`` on a periodic axis ``per`` by more than ``ovl``): it fits nowhere there."""
     for a in range(3):
-        if sph.per[a] and sph.L[a] < 2.0 * r - ovl:
+        if per[a] and L[a] < 2.0 * r - ovl:
             return True
     return False
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _axis_cells(x, reach, lo, L, cs, g, per, cell, shift, gap2):
     """The cells along one axis within ``reach`` of coordinate x: their index ``cell``
     (wrapped on a periodic axis), the image ``shift`` (m) and the squared distance
@@ -527,7 +528,7 @@ def _parents(nloc, r, loc, wk, delta, atol):
     return cnt
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _attempt(i, r, start, sph, reg, tol, loc, out):
     """Try to place a sphere of radius r tangent to front sphere i and its parents.
 
@@ -544,7 +545,7 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
     walls, obst, cplanes, req, nreq = reg
     delta, margin, ovl, atol = tol
     wk = loc.work
-    if _own_image(r, sph, ovl):
+    if _own_image(r, sph.per, sph.L, ovl):
         return 0
     xi = sph.pos[i]
     ri = sph.rad[i]
@@ -668,7 +669,7 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
                     for c in range(3):
                         if cplanes[req[q, 1], c] == 1.0:
                             x[c] = cplanes[req[q, 1], 3]
-            if _free(x, r, loc, nloc, reg, ovl):
+            if _free(x, r, loc.lpos, loc.lrad, nloc, walls, obst, ovl):
                 for c in range(3):
                     v = x[c]
                     if per[c]:
@@ -686,12 +687,12 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
 def _is_free(x, r, sph, reg, tol, loc):
     """Whether a sphere (x, r) fits (no overlap, inside walls, outside obstacles); -1 if
     the buffers are too small."""
-    if _own_image(r, sph, tol.ovl):
+    if _own_image(r, sph.per, sph.L, tol.ovl):
         return 0
     nloc = _gather(x, r + sph.rmax + tol.ovl, -1, sph, loc)
     if nloc < 0:
         return -1
-    return 1 if _free(x, r, loc, nloc, reg, tol.ovl) else 0
+    return 1 if _free(x, r, loc.lpos, loc.lrad, nloc, reg.walls, reg.obst, tol.ovl) else 0
 
 
 #: a radius below r_low is tried at this many random front spheres at most
@@ -705,14 +706,14 @@ PARTIAL_TRIES = 64
 # them) lies in bucket b = searchsorted(edges, cap, "right"); the last bucket holds
 # never-failed spheres (cap = inf). A sphere whose cap drops below r_low leaves the front.
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _bucket(edges, c):
     if c == np.inf:
         return edges.shape[0]
     return np.searchsorted(edges, c, side="right")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _put(i, b, front):
     members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     k = counts[b]
@@ -729,7 +730,7 @@ def _put_all(idx, b, front):
         _put(i, b, front)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _remove(i, front):
     members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     b = where_b[i]
@@ -744,7 +745,7 @@ def _remove(i, front):
     where_k[i] = -1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _fail(i, r, front):
     """Radius r failed at sphere i: lower its cap (and drop it below r_low)."""
     if r < front.cap[i]:
@@ -766,7 +767,7 @@ def _place(r, front, draws, sph, reg, tol, loc, out):
     edges, cap, members, counts, r_low = front.edges, front.cap, front.members, front.counts, front.r_low
     us, ui, nat = draws
     nb = counts.shape[0]
-    if _own_image(r, sph, tol.ovl):
+    if _own_image(r, sph.per, sph.L, tol.ovl):
         # wider than a period: it would overlap its own image wherever it went
         return 0, -1, 0
     if r < r_low:
@@ -856,22 +857,25 @@ def _attempt_call(i, r, start, sph, reg, tol, loc, out):
     records took about twice that of 34 plain arguments); the records are rebuilt by
     name here, at no cost. (A fill stage calls no kernel per radius: :func:`_grow`.)
     """
-    return _attempt(i, r, start, Spheres(*sph), Region(*reg), Tolerances(*tol), _local(loc), out)
+    return _attempt(i, r, start, Spheres(*borrow(sph)), Region(*borrow(reg)), Tolerances(*tol),
+                    _local(borrow(loc)), borrow(out))
 
 
 @numba.njit(cache=True)
 def _grow_call(stage, rules, front, draws, radii, sph, reg, tol, loc, out):
     """:func:`_grow` called from Python, records passed as tuples (see :func:`_attempt_call`;
     measured: a stage's call with fresh records cost about 60 us of dispatch, with tuples
-    about 5)."""
-    return _grow(Stage(*stage), Rules(*rules), Front(*front), Draws(*draws), Radii(*radii),
-                 Spheres(*sph), Region(*reg), Tolerances(*tol), _local(loc), out)
+    about 5); their arrays are borrowed (:mod:`._borrow`: no reference counting inside)."""
+    return _grow(Stage(*borrow(stage)), Rules(*rules), Front(*borrow(front)),
+                 Draws(*borrow(draws)), Radii(*borrow(radii)), Spheres(*borrow(sph)),
+                 Region(*borrow(reg)), Tolerances(*tol), _local(borrow(loc)), borrow(out))
 
 
 @numba.njit(cache=True)
 def _is_free_call(x, r, sph, reg, tol, loc):
     """:func:`_is_free` called from Python, records passed as tuples (see :func:`_attempt_call`)."""
-    return _is_free(x, r, Spheres(*sph), Region(*reg), Tolerances(*tol), _local(loc))
+    return _is_free(borrow(x), r, Spheres(*borrow(sph)), Region(*borrow(reg)), Tolerances(*tol),
+                    _local(borrow(loc)))
 
 
 # --- one fill stage in one call ------------------------------------------------------------

@@ -89,7 +89,7 @@ def _residual(rows, f, a, b, x0, x1, x2):
     return worst
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _cut(rows, planes, f, a, b, atol, out):
     """``tangency._solve3`` of the rows (f, a, b), f the first (sphere) row, from the
     reduced planes of a and b; up to two centres into out (2, 3). Returns their number."""
