@@ -235,7 +235,7 @@ class Engine:
             lo_r = max(r_low, 1e-6 * self.rbar)
             edges = self._edges[r_low] = lo_r * np.geomspace(1.0, max(20.0 * self.rbar / lo_r, 2.0), nb - 1)
         m = max(self.n + 64, 16)
-        fr = K.Front(edges, np.full(m, np.inf), np.zeros((nb, m), np.int32),
+        fr = K.Front(edges, np.full(m, np.inf), np.empty((nb, m), np.int32),
                      np.zeros(nb, np.int64), np.full(m, -1, np.int64), np.full(m, -1, np.int64),
                      float(r_low))
         maxout = 8 if self.inside is not None else 1
@@ -294,7 +294,7 @@ class Engine:
         m = len(fr.cap)
         if self.n >= m:
             grow = max(m, self.n + 1 - m)
-            mem = np.zeros((fr.members.shape[0], m + grow), np.int32)
+            mem = np.empty((fr.members.shape[0], m + grow), np.int32)
             mem[:, :m] = fr.members
             fr = fr._replace(cap=np.concatenate([fr.cap, np.full(grow, np.inf)]),
                              where_b=np.concatenate([fr.where_b, np.full(grow, -1, np.int64)]),

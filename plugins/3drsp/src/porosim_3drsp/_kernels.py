@@ -130,7 +130,8 @@ def _work(m, nrows):
 class Front(NamedTuple):
     """The front bucketed by cap (see :func:`_bucket`): bucket ``edges`` (m), per sphere its
     ``cap`` (m) and place ``where_b, where_k`` in ``members`` (buckets, m) with ``counts``
-    (buckets,); radii below ``r_low`` (m) lower no cap."""
+    (buckets,); radii below ``r_low`` (m) lower no cap. Only ``members[b, :counts[b]]`` is
+    ever read, so ``members`` is allocated uninitialised."""
 
     edges: np.ndarray
     cap: np.ndarray
