@@ -182,12 +182,17 @@ def scow_binary():
     return exe if r.returncode == 0 and exe.exists() else None
 
 
+#: a spherical-cow run whose fill stays below this died early (its front emptied); when all
+#: three runs of a size did, three more are made
+SCOW_DIED = 0.3
+
+
 def section_peer(quick):
     """spherical-cow and 3drsp-method1 on the same cube with the same Weibull law.
 
     spherical-cow fills to saturation (its fill is what it reaches); it uses its own
-    thread_rng and its front sometimes dies early, so each size runs three times and the
-    run with the most spheres is shown.
+    thread_rng and its front sometimes dies early, so each size runs three times (six when
+    all three stayed below a fill of ``SCOW_DIED``) and the run with the most spheres is shown.
     3drsp-method1 then runs to the same fill (``body_goal`` = spherical-cow's fill), which
     gives about the same N, and also to saturation (``body_goal=1``)."""
     exe = scow_binary()
@@ -201,7 +206,7 @@ def section_peer(quick):
         goal = 0.55
         if exe is not None:
             runs = []
-            for _ in range(3):
+            while len(runs) < 3 or (len(runs) < 6 and max(r[2] for r in runs) < SCOW_DIED):
                 out = subprocess.run([str(exe), str(h), str(lam), "3.55"], capture_output=True,
                                      text=True, timeout=900)
                 n, t, fill, c = out.stdout.split()
@@ -240,8 +245,8 @@ def breakdown(half, repeats=30):
     import porosim_3drsp._stages as S
     import porosim_3drsp.packer as P
     acc = collections.defaultdict(float)
-    steps = [(K, "_grow", "fill stages: numba kernel (faces, volume)"),
-             (E, "_edge", "edge stage: numba kernel"),
+    steps = [(K, "_grow_call", "fill stages: numba kernel (faces, volume)"),
+             (E, "_edge_call", "edge stage: numba kernel"),
              (D.Engine, "grow", "fill stages: kernel + Python around it"),
              (S, "_fill_edge", "edge stage: kernel + Python around it"),
              (P, "fill_method1", "all stages (corners, edges, faces, volume)"),
@@ -304,7 +309,9 @@ def fixed_cost(repeats=7):
             "print(*out)\n")
     first, second = map(float, subprocess.run([sys.executable, "-c", code], capture_output=True,
                                               text=True, check=True).stdout.split())
-    return {"n": n, "cpu": float(np.median(ts)), "first_call": first, "second_call": second}
+    attempts = pk.pack(box, WEIBULL, seed=0).info["attempts"]
+    return {"n": n, "attempts": attempts, "cpu": float(np.median(ts)), "first_call": first,
+            "second_call": second}
 
 
 def section_study(quick):
@@ -497,7 +504,8 @@ def write_page(res, quick, cmd):
                   "spherical-cow (Rust, crates.io; advancing front, tangent to three, volume only) fills a "
                   "cube to saturation with the same Weibull law (in mean radii). It seeds its own random "
                   "generator and its front sometimes dies early (a low count and fill), so each size ran three "
-                  "times: the run with the most spheres is shown, the three counts in brackets. "
+                  f"times (six when all three stopped below a fill of {SCOW_DIED}): the run with the most "
+                  "spheres is shown, the counts of all runs in brackets. "
                   "`3drsp-method1` (seed 0, ε 0.1, `face_goal=0.8`) then fills the same cube to the same "
                   "fill (`body_goal` = spherical-cow's fill), hence about the same N, and also to "
                   "saturation (`face_goal=1, body_goal=1`). Built with cargo (release) in a temporary directory; "
@@ -511,17 +519,24 @@ def write_page(res, quick, cmd):
                   "rate / spherical-cow's (target: ≥ 2 at every size). spherical-cow's wall time (its "
                   "own `Instant` timer) is given too: on a machine shared with other jobs it includes "
                   "waiting for a core, so a rate from it would understate spherical-cow.", "",
-                  "| cube side (r̄) | spherical-cow N (3 runs) | fill | wall (s) | CPU (s) | rate (1/s, CPU) | method1 N, same fill | CPU (s) | rate (1/s, CPU) | rate ratio (CPU) | method1 to saturation: N | fill | time (s) |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "The column \"ratio, fixed cost apart\" divides our N by our CPU time less the "
+                  "fixed cost per call (below: set-up, Python, the checks and the Packing, measured on "
+                  "a cube that holds 9 spheres), i.e. the rate of the placement work alone; "
+                  "spherical-cow's time has no such part to take off (its timer starts at "
+                  "`pack_spheres`).", "",
+                  "| cube side (r̄) | spherical-cow N (runs) | fill | wall (s) | CPU (s) | rate (1/s, CPU) | method1 N, same fill | CPU (s) | rate (1/s, CPU) | rate ratio (CPU) | ratio, fixed cost apart | method1 to saturation: N | fill | time (s) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
             ours = r["n"] / r["cpu"] if r["cpu"] > 0 else float("nan")
+            work = r["cpu"] - fixed["cpu"]
+            ours_work = r["n"] / work if work > 0 else float("nan")
             if "scow_n" in r:
                 theirs = r["scow_n"] / r["scow_cpu"]
                 sc = (f"{r['scow_n']} ({', '.join(map(str, r['scow_runs']))}) | {r['scow_fill']:.3f} | "
                       f"{r['scow_time']:.3f} | {r['scow_cpu']:.3f} | {theirs:,.0f}")
-                speed = f"{ours / theirs:.2f}×"
+                speed = f"{ours / theirs:.2f}× | {ours_work / theirs:.2f}×"
             else:
-                sc, speed = "– | – | – | – | –", "–"
+                sc, speed = "– | – | – | – | –", "– | –"
             lines.append(f"| {r['side']:g} | {sc} | {r['n']} | {r['cpu']:.3f} | {ours:,.0f} | {speed} | "
                          f"{r['sat_n']} | {r['sat_fill']:.3f} | {r['sat_time']:.2f} |")
         bd = peer.get("breakdown")
@@ -538,7 +553,8 @@ def write_page(res, quick, cmd):
                       f"{kern:.2f} ms, {kern / bd['total']:.0%} of the pack; everything else "
                       f"(Python, scipy, numpy, the kernels' dispatch) {bd['total'] - kern:.2f} ms."]
         lines += ["", f"Fixed cost per call (CPU, the same packer on a 2.2 r̄ cube that holds only "
-                  f"{fixed['n']} spheres): {fixed['cpu'] * 1e3:.1f} ms, median of 7 warm "
+                  f"{fixed['n']} spheres, after {fixed.get('attempts', '?')} placement attempts): "
+                  f"{fixed['cpu'] * 1e3:.1f} ms, median of 7 warm "
                   f"calls. In a fresh process the first call took {fixed['first_call'] * 1e3:.0f} ms "
                   f"(loading the compiled kernels from numba's disk cache: first-call dispatch) and "
                   f"the second {fixed['second_call'] * 1e3:.1f} ms.", ""]
@@ -573,9 +589,16 @@ def write_page(res, quick, cmd):
         lines += ["", "![radius histograms against the law](3drsp_radii.png)", ""]
     if peer_lines:
         head = [line.replace("# 3DRSP benchmarks", "# 3DRSP against spherical-cow") for line in header]
-        (OUT / "3drsp_peer.md").write_text("\n".join(head + peer_lines) + "\n")
+        _write(OUT / "3drsp_peer.md", "\n".join(head + peer_lines) + "\n")
     if any(k != "peer" for k in res):
-        (OUT / "3drsp.md").write_text("\n".join(lines) + "\n")
+        _write(OUT / "3drsp.md", "\n".join(lines) + "\n")
+
+
+def _write(path, text):
+    """Write ``text`` to ``path`` atomically (a temporary file renamed over it)."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 def main(argv=None):
@@ -611,9 +634,9 @@ def main(argv=None):
     write_page(res, quick, cmd)
     dump = {k: (v[0] if isinstance(v, tuple) else v) for k, v in res.items()}
     if "peer" in dump:
-        (OUT / "3drsp_peer.json").write_text(json.dumps(dump.pop("peer"), indent=1, default=str))
+        _write(OUT / "3drsp_peer.json", json.dumps(dump.pop("peer"), indent=1, default=str))
     if dump:
-        (OUT / "3drsp.json").write_text(json.dumps(dump, indent=1, default=str))
+        _write(OUT / "3drsp.json", json.dumps(dump, indent=1, default=str))
     print("wrote", ", ".join(str(OUT / f) for f in (["3drsp.md"] if any(k != "peer" for k in res) else [])
                              + (["3drsp_peer.md"] if "peer" in res else [])))
 

@@ -176,10 +176,11 @@ def main(argv=None):
     lines += ["", f"Geometric mean of new / old: {statistics.geometric_mean(ratios):.2f}.", ""]
     if any(len({r["sha"] for r in res[k]["old"] + res[k]["new"]}) > 1 for k in cases):
         lines += ["A \"no\" is a packing the commits in between changed on purpose (their log says "
-                  "which: e.g. against a63c136, b87a098 makes a Method 2 radius wider than a period "
-                  "of the brick -- the 5.2 bed's is 3.6 r̄ -- fit nowhere before any attempt, which "
-                  "changes the random stream from the first such radius on); its times compare "
-                  "packs of about the same size, not the same pack.", ""]
+                  "which: e.g. 18e16c0 orders an attempt's parents by a total order instead of a "
+                  "quicksort whose order among tied keys depended on the cell list, which changes "
+                  "every pack with faces or a volume; b87a098 made a Method 2 radius wider than a "
+                  "period fit nowhere before any attempt); its times compare packs of about the same "
+                  "size and the same statistics, not the same pack.", ""]
     text = "\n".join(lines)
     print(text)
     tmp = args.out.with_suffix(".md.tmp")
