@@ -242,7 +242,7 @@ class Engine:
         ui = np.zeros(1, np.int64)
         draws = K.Draws(rng.random(8192), ui, self.nat)
         reg = self.region(req)
-        K._put_all(np.asarray(front, np.int64), nb - 1, fr)
+        K._put_all(np.asarray(front, np.int64), nb - 1, tuple(fr))
         if self.out.shape[0] != maxout:
             self.out = np.empty((maxout, 3))
         kind, target = (K.NO_GOAL, 0.0) if goal is None else \

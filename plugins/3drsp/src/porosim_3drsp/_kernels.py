@@ -726,9 +726,11 @@ def _put(i, b, front):
 
 @numba.njit(cache=True)
 def _put_all(idx, b, front):
-    """:func:`_put` of every sphere of ``idx`` in order (a stage's first front)."""
+    """:func:`_put` of every sphere of ``idx`` in order (a stage's first front); called
+    from Python with ``front`` a plain tuple (see :func:`_attempt_call`)."""
+    fr = Front(*borrow(front))
     for i in idx:
-        _put(i, b, front)
+        _put(i, b, fr)
 
 
 @numba.njit(cache=True, inline="always")
