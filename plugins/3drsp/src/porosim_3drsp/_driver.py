@@ -30,6 +30,10 @@ from . import _kernels as K
 
 TINY = 1e-10      # wall margin and allowed overlap, in units of the mean radius
 ATOL = 1e-11      # tangency residual tolerance, in units of the mean radius
+#: cell side of the cell list, at least this many mean radii (two mean diameters: an
+#: attempt's reach, r_i + 2 r + r_max, is about 4.6 r̄, so it visits 3-5 cells per axis;
+#: measured on the peer cubes against 2 r̄: 0.91x CPU at 15 r̄, 0.86x at 30, 0.84x at 45)
+CELL = 4.0
 
 
 class Engine:
@@ -62,8 +66,9 @@ class Engine:
         self.ovl = TINY * self.rbar
         self.atol = ATOL * self.rbar
         self.tol = K.Tolerances(self.delta, self.margin, self.ovl, self.atol)
+        self.tol_tuple = tuple(self.tol)
         self.inside = inside
-        self.gdim = np.maximum(1, np.floor(self.L / (2.0 * self.rbar))).astype(np.int64)
+        self.gdim = np.maximum(1, np.floor(self.L / (CELL * self.rbar))).astype(np.int64)
         self.csize = self.L / self.gdim
         self.cells = np.full((int(np.prod(self.gdim)), 8), -1, np.int64)
         self.ccount = np.zeros(len(self.cells), np.int64)
@@ -146,7 +151,7 @@ class Engine:
             self.out = np.empty((maxout, 3))
         while True:
             k = K._attempt_call(int(i), float(r), float(start), tuple(self.spheres()),
-                                tuple(reg), tuple(self.tol), self.local_tuple, self.out)
+                                tuple(reg), self.tol_tuple, self.local_tuple, self.out)
             if k >= 0:
                 break
             self._lbuf *= 2
@@ -159,7 +164,7 @@ class Engine:
         x = np.asarray(x, float)
         while True:
             k = K._is_free_call(x, float(r), tuple(self.spheres()), tuple(self.region()),
-                                tuple(self.tol), self.local_tuple)
+                                self.tol_tuple, self.local_tuple)
             if k >= 0:
                 break
             self._lbuf *= 2
@@ -184,8 +189,9 @@ class Engine:
             self.out = np.empty((2, 3))
         ist, fst = st.ist, st.fst
         while True:
-            status = E._edge(st, rules, draw_record(draw), self.nat, self.spheres(), reg, self.tol,
-                             self.local, self.out)
+            status = E._edge_call(tuple(st), tuple(rules), (draw.buf, draw.kd), self.nat,
+                                  tuple(self.spheres()), tuple(reg), self.tol_tuple,
+                                  self.local_tuple, self.out)
             self.n = int(ist[E.N])
             self.solid = float(fst[E.SOLID])
             self.rmax = float(fst[E.RMAX])
@@ -229,14 +235,14 @@ class Engine:
             lo_r = max(r_low, 1e-6 * self.rbar)
             edges = self._edges[r_low] = lo_r * np.geomspace(1.0, max(20.0 * self.rbar / lo_r, 2.0), nb - 1)
         m = max(self.n + 64, 16)
-        fr = K.Front(edges, np.full(m, np.inf), np.zeros((nb, m), np.int32),
+        fr = K.Front(edges, np.full(m, np.inf), np.empty((nb, m), np.int32),
                      np.zeros(nb, np.int64), np.full(m, -1, np.int64), np.full(m, -1, np.int64),
                      float(r_low))
         maxout = 8 if self.inside is not None else 1
         ui = np.zeros(1, np.int64)
         draws = K.Draws(rng.random(8192), ui, self.nat)
         reg = self.region(req)
-        K._put_all(np.asarray(front, np.int64), nb - 1, fr)
+        K._put_all(np.asarray(front, np.int64), nb - 1, tuple(fr))
         if self.out.shape[0] != maxout:
             self.out = np.empty((maxout, 3))
         kind, target = (K.NO_GOAL, 0.0) if goal is None else \
@@ -246,10 +252,12 @@ class Engine:
         stage = K.Stage(np.zeros(11, np.int64), np.array([0.0, self.solid, covered, self.rmax]),
                         np.empty(int(max_deferred) + 1))
         ist, fst = stage.ist, stage.fst
+        rules_t, reg_t = tuple(rules), tuple(reg)
         while True:
             ist[K.N] = self.n
-            status = K._grow(stage, rules, fr, draws, draw_record(draw), self.spheres(), reg,
-                             self.tol, self.local, self.out)
+            status = K._grow_call(tuple(stage), rules_t, tuple(fr), tuple(draws),
+                                  (draw.buf, draw.kd), tuple(self.spheres()), reg_t,
+                                  self.tol_tuple, self.local_tuple, self.out)
             self.n = int(ist[K.N])
             self.solid = float(fst[K.SOLID])
             self.rmax = float(fst[K.RMAX])
@@ -286,7 +294,7 @@ class Engine:
         m = len(fr.cap)
         if self.n >= m:
             grow = max(m, self.n + 1 - m)
-            mem = np.zeros((fr.members.shape[0], m + grow), np.int32)
+            mem = np.empty((fr.members.shape[0], m + grow), np.int32)
             mem[:, :m] = fr.members
             fr = fr._replace(cap=np.concatenate([fr.cap, np.full(grow, np.inf)]),
                              where_b=np.concatenate([fr.where_b, np.full(grow, -1, np.int64)]),
@@ -306,7 +314,3 @@ class Engine:
             grown[:, :self.cells.shape[1]] = self.cells
             self.cells = grown
 
-
-def draw_record(draw) -> K.Radii:
-    """The block of radii of a :class:`~._stages.Draw` as the stage kernel takes it."""
-    return K.Radii(draw.buf, draw.kd)

@@ -21,8 +21,9 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from ._kernels import (CHECK, DONE, NEED_LOCAL, NEED_RADII, NEED_ROOM, Spheres, _attempt,
-                       _cell_of)
+from ._borrow import borrow
+from ._kernels import (CHECK, DONE, NEED_LOCAL, NEED_RADII, NEED_ROOM, Radii, Region, Spheres,
+                       Tolerances, _attempt, _cell_of, _local)
 
 # phases (EdgeState.ist[PHASE]): draw a radius, try it at the previous sphere, store the
 # candidate in out[0], wait for Python's inside test
@@ -157,3 +158,13 @@ def _edge(st, rules, radii, nat, sph, reg, tol, loc, out):
             continue
         # CHECKING: Python answers by setting the phase (COMMIT, or DRAW after a failure)
         return CHECK
+
+
+@numba.njit(cache=True)
+def _edge_call(st, rules, radii, nat, sph, reg, tol, loc, out):
+    """:func:`_edge` called from Python, records passed as tuples (see
+    ``_kernels._attempt_call``: numba types a plain tuple in C, a namedtuple in Python);
+    their arrays are borrowed (:mod:`._borrow`)."""
+    return _edge(EdgeState(*borrow(st)), EdgeRules(*rules), Radii(*borrow(radii)), borrow(nat),
+                 Spheres(*borrow(sph)), Region(*borrow(reg)), Tolerances(*tol), _local(borrow(loc)),
+                 borrow(out))

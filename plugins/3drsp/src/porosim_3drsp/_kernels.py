@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from ._borrow import borrow
 from ._triplets import _cut, _reduce, _too_far
 
 
@@ -74,19 +75,19 @@ class Tolerances(NamedTuple):
 class Work(NamedTuple):
     """Scratch arrays of one attempt, allocated once with the neighbour buffers (an
     allocation per attempt cost about a sixth of it): per local sphere the sort key
-    ``key`` (m,) (surface distance to the front sphere) and surface ``gap`` (m,), parent
-    lists ``order``, ``perm`` (m,), the sort's ``stack`` (100, 2); per constraint row
+    ``key`` (m,) (surface distance to the front sphere) and surface ``gap`` (m,), the
+    parent list ``order`` (m,); per constraint row
     (the front sphere, the parents, the required rows) the tables of ``_triplets``:
     ``rows`` (m + PARENT_EXTRA, 5), ``planes`` (m + PARENT_EXTRA, 4) and ``state``
     (m + PARENT_EXTRA,) (0 not reduced yet, 1 reduced, 2 no solution); tangency solutions
     ``sol`` (2, 3), a centre ``x`` (3,); per axis the cells an attempt visits (see
-    :func:`_axis_cells`): ``acell`` (3, m), ``ashift`` (3, m), ``agap`` (3, m)."""
+    :func:`_axis_cells`): ``acell`` (3, m), ``ashift`` (3, m), ``agap`` (3, m), and
+    whether a cell along a required plane's normal is near the plane, ``awin`` (m,) (see
+    :func:`_gather_near`)."""
 
     key: np.ndarray
     gap: np.ndarray
     order: np.ndarray
-    perm: np.ndarray
-    stack: np.ndarray
     rows: np.ndarray
     planes: np.ndarray
     state: np.ndarray
@@ -95,6 +96,7 @@ class Work(NamedTuple):
     acell: np.ndarray
     ashift: np.ndarray
     agap: np.ndarray
+    awin: np.ndarray
 
 
 class Local(NamedTuple):
@@ -118,16 +120,18 @@ def make_local(m: int) -> Local:
 
 
 def _work(m, nrows):
-    return Work(np.empty(m), np.empty(m), np.empty(m, np.int64), np.empty(m, np.int64),
-                np.empty((100, 2), np.int64), np.empty((nrows, 5)), np.empty((nrows, 4)),
+    return Work(np.empty(m), np.empty(m), np.empty(m, np.int64), np.empty((nrows, 5)),
+                np.empty((nrows, 4)),
                 np.empty(nrows, np.int8), np.empty((2, 3)), np.empty(3),
-                np.empty((3, m), np.int64), np.empty((3, m)), np.empty((3, m)))
+                np.empty((3, m), np.int64), np.empty((3, m)), np.empty((3, m)),
+                np.empty(m, np.bool_))
 
 
 class Front(NamedTuple):
     """The front bucketed by cap (see :func:`_bucket`): bucket ``edges`` (m), per sphere its
     ``cap`` (m) and place ``where_b, where_k`` in ``members`` (buckets, m) with ``counts``
-    (buckets,); radii below ``r_low`` (m) lower no cap."""
+    (buckets,); radii below ``r_low`` (m) lower no cap. Only ``members[b, :counts[b]]`` is
+    ever read, so ``members`` is allocated uninitialised."""
 
     edges: np.ndarray
     cap: np.ndarray
@@ -146,7 +150,7 @@ class Draws(NamedTuple):
     nat: np.ndarray
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _cell_of(x, lo, csize, gdim, per):
     c = 0
     for a in range(3):
@@ -282,14 +286,14 @@ def _row(kind, idx, r, loc, reg, margin, rows, k):
         rows[k, 4] = reg.cplanes[idx, 3]
 
 
-@numba.njit(cache=True)
-def _free(x, r, loc, nloc, reg, ovl):
-    """Whether a sphere (x, r) overlaps no local sphere and lies inside walls/obstacles.
+@numba.njit(cache=True, inline="always")
+def _free(x, r, lpos, lrad, nloc, walls, obst, ovl):
+    """Whether a sphere (x, r) overlaps none of the ``nloc`` local spheres (``lpos``,
+    ``lrad``) and lies inside the walls and outside the obstacles (tested first).
 
-    The local list is in cell order (gather order); walls and obstacles are tested first.
-    """
-    lpos, lrad = loc.lpos, loc.lrad
-    walls, obst = reg.walls, reg.obst
+    Inlined, with plain arrays rather than records: a call that passes records increments
+    and decrements the reference count of each of their arrays (atomic operations), which
+    took about half of a small pack's CPU time."""
     for w in range(walls.shape[0]):
         if walls[w, 0] * x[0] + walls[w, 1] * x[1] + walls[w, 2] * x[2] - walls[w, 3] - r < 0.0:
             return False
@@ -309,98 +313,17 @@ def _free(x, r, loc, nloc, reg, ovl):
     return True
 
 
-@numba.njit(cache=True)
-def _own_image(r, sph, ovl):
+@numba.njit(cache=True, inline="always")
+def _own_image(r, per, L, ovl):
     """Whether a sphere of radius r overlaps its own periodic image (its diameter exceeds a
-    period by more than ``ovl``): it fits nowhere in that region."""
+    period ``L`` on a periodic axis ``per`` by more than ``ovl``): it fits nowhere there."""
     for a in range(3):
-        if sph.per[a] and sph.L[a] < 2.0 * r - ovl:
+        if per[a] and L[a] < 2.0 * r - ovl:
             return True
     return False
 
 
 @numba.njit(cache=True, inline="always")
-def _lt(a, b):
-    """numba's comparison of floats in sorts (NaN last)."""
-    return a < b or (np.isnan(b) and not np.isnan(a))
-
-
-@numba.njit(cache=True)
-def _insertion(key, R, low, high):
-    """Insertion sort of R[low:high + 1] by key (numba's quicksort's, for short runs)."""
-    if high <= low:
-        return
-    for i in range(low + 1, high + 1):
-        k = R[i]
-        v = key[k]
-        j = i
-        while j > low and _lt(v, key[R[j - 1]]):
-            R[j] = R[j - 1]
-            j -= 1
-        R[j] = k
-
-
-@numba.njit(cache=True)
-def _partition(key, R, low, high):
-    """Partition R[low:high + 1] by key around the median of three (numba's quicksort's)."""
-    mid = (low + high) >> 1
-    if _lt(key[R[mid]], key[R[low]]):
-        R[low], R[mid] = R[mid], R[low]
-    if _lt(key[R[high]], key[R[mid]]):
-        R[high], R[mid] = R[mid], R[high]
-    if _lt(key[R[mid]], key[R[low]]):
-        R[low], R[mid] = R[mid], R[low]
-    pivot = key[R[mid]]
-    R[high], R[mid] = R[mid], R[high]
-    i = low
-    j = high - 1
-    while True:
-        while i < high and _lt(key[R[i]], pivot):
-            i += 1
-        while j >= low and _lt(pivot, key[R[j]]):
-            j -= 1
-        if i >= j:
-            break
-        R[i], R[j] = R[j], R[i]
-        i += 1
-        j -= 1
-    R[i], R[high] = R[high], R[i]
-    return i
-
-
-@numba.njit(cache=True)
-def _argsort(key, n, R, stack):
-    """``R[:n] = np.argsort(key[:n])`` as numba computes it (its quicksort: insertion sort
-    below 16 items, ties kept in the same order), without allocating (``stack`` (100, 2))."""
-    for t in range(n):
-        R[t] = t
-    if n < 2:
-        return
-    stack[0, 0] = 0
-    stack[0, 1] = n - 1
-    top = 1
-    while top > 0:
-        top -= 1
-        low = stack[top, 0]
-        high = stack[top, 1]
-        while high - low >= 15:
-            i = _partition(key, R, low, high)
-            if high - i > i - low:
-                if high > i:
-                    stack[top, 0] = i + 1
-                    stack[top, 1] = high
-                    top += 1
-                high = i - 1
-            else:
-                if i > low:
-                    stack[top, 0] = low
-                    stack[top, 1] = i - 1
-                    top += 1
-                low = i + 1
-        _insertion(key, R, low, high)
-
-
-@numba.njit(cache=True)
 def _axis_cells(x, reach, lo, L, cs, g, per, cell, shift, gap2):
     """The cells along one axis within ``reach`` of coordinate x: their index ``cell``
     (wrapped on a periodic axis), the image ``shift`` (m) and the squared distance
@@ -444,16 +367,25 @@ def _axis_cells(x, reach, lo, L, cs, g, per, cell, shift, gap2):
 
 
 @numba.njit(cache=True, inline="always")
-def _gather_near(xi, ri, r, skip, sph, loc, ovl):
+def _gather_near(xi, ri, r, skip, sph, loc, tol, plane):
     """The local spheres of an attempt: those (all periodic images) that can block a centre
     touching sphere ``skip`` (centre xi, radius ri) for a new sphere of radius r -- centre
-    within ``ri + 2 r + r_j + ovl`` of xi -- into ``loc`` in cell order (sphere ``skip``'s
-    zero-shift image left out), with ``work.key[m] = |x_j - xi| - r_j`` and
-    ``work.gap[m] = |x_j - xi| - ri - r_j``. Cells farther than ``ri + 2 r + rmax + ovl``
-    are skipped. Returns the count, or -1 when the buffers are too small."""
+    within ``ri + 2 r + r_j + ovl`` of xi -- or be its parents, into ``loc`` in cell order
+    (sphere ``skip``'s zero-shift image left out), with ``work.key[m] = |x_j - xi| - r_j``
+    and ``work.gap[m] = |x_j - xi| - ri - r_j``. Cells farther than ``ri + 2 r + rmax +
+    ovl`` are skipped.
+
+    ``plane`` (n0, n1, n2, h, on): when ``on`` > 0 every candidate centre lies within
+    ``atol`` of the plane ``n . x = h`` (a required wall's or centre plane's row), so a
+    sphere farther than ``r + r_j + 4 atol`` from it blocks none: it is gathered only if it
+    is a parent (surface gap at most ``delta`` and ``2 r + atol``), and on an axis-aligned
+    plane whole slabs of cells beyond that distance are skipped unless within a parent's
+    reach. The parents are those of the unrestricted gather, so the attempt is the same.
+    Returns the count, or -1 when the buffers are too small."""
     pos, rad, cells, ccount, lo, L, csize, gdim, per = sph[:9]
     lpos, lrad, lidx, wk = loc
-    key, gap, acell, ashift, agap = wk.key, wk.gap, wk.acell, wk.ashift, wk.agap
+    key, gap, acell, ashift, agap, awin = wk.key, wk.gap, wk.acell, wk.ashift, wk.agap, wk.awin
+    ovl, atol, delta = tol.ovl, tol.atol, tol.delta
     reach = ri + 2.0 * r + sph.rmax + ovl
     r2 = reach * reach
     n0 = _axis_cells(xi[0], reach, lo[0], L[0], csize[0], gdim[0], per[0], acell[0], ashift[0], agap[0])
@@ -461,6 +393,44 @@ def _gather_near(xi, ri, r, skip, sph, loc, ovl):
     n2 = _axis_cells(xi[2], reach, lo[2], L[2], csize[2], gdim[2], per[2], acell[2], ashift[2], agap[2])
     if n0 < 0 or n1 < 0 or n2 < 0:
         return -1
+    pn0, pn1, pn2, ph, on = plane
+    slab = on > 0.0
+    plim = min(delta, 2.0 * r + atol)          # a parent's surface gap at most
+    # the window axis: the plane's normal when it is an axis
+    wa = -1
+    if slab:
+        if abs(pn0) == 1.0:
+            wa = 0
+        elif abs(pn1) == 1.0:
+            wa = 1
+        elif abs(pn2) == 1.0:
+            wa = 2
+    nw = n0 if wa == 0 else (n1 if wa == 1 else n2)
+    for t in range(nw):
+        awin[t] = True
+    rp2 = 0.0
+    if wa >= 0:
+        sg = pn0 + pn1 + pn2                   # the normal's sign along the axis
+        w = r + sph.rmax + 4.0 * atol + ovl
+        wlo = sg * ph - w                      # blockers' coordinates along the axis
+        whi = sg * ph + w
+        x, lo_a, cs, g = xi[wa], lo[wa], csize[wa], gdim[wa]
+        b = int(np.floor((x - lo_a) / cs))
+        if not per[wa]:
+            b = min(max(b, 0), g - 1)
+        kk = int(np.ceil(reach / cs))
+        for t in range(nw):
+            c = b - kk + t
+            a = lo_a + c * cs
+            top = a + cs
+            if not per[wa]:                    # spheres clamped into the end cells
+                if c <= 0:
+                    a = -np.inf
+                if c >= g - 1:
+                    top = np.inf
+            awin[t] = a <= whi + 1e-6 * cs and top >= wlo - 1e-6 * cs
+        rp = ri + sph.rmax + plim + ovl
+        rp2 = rp * rp
     m = 0
     cap = lpos.shape[0]
     two_r = ri + 2.0 * r
@@ -478,7 +448,10 @@ def _gather_near(xi, ri, r, skip, sph, loc, ovl):
             s1 = ashift[1, t1]
             c01 = (c0 * g1 + acell[1, t1]) * g2
             for t2 in range(n2):
-                if e01 + agap[2, t2] > r2:
+                e = e01 + agap[2, t2]
+                if e > r2:
+                    continue
+                if wa >= 0 and e > rp2 and not awin[t0 if wa == 0 else (t1 if wa == 1 else t2)]:
                     continue
                 s2 = ashift[2, t2]
                 c = c01 + acell[2, t2]
@@ -493,61 +466,70 @@ def _gather_near(xi, ri, r, skip, sph, loc, ovl):
                     d1 = p1 - xi[1]
                     d2 = p2 - xi[2]
                     dd = d0 * d0 + d1 * d1 + d2 * d2
-                    lim = two_r + rad[j] + ovl
+                    rj = rad[j]
+                    lim = two_r + rj + ovl
                     if dd <= lim * lim:
+                        dist = np.sqrt(dd)
+                        gj = dist - ri - rj
+                        if slab and not (gj <= delta and gj <= 2.0 * r + atol):
+                            # not a parent: kept only if near enough the plane to block
+                            u = pn0 * p0 + pn1 * p1 + pn2 * p2 - ph
+                            if abs(u) > r + rj + 4.0 * atol + ovl:
+                                continue
                         if m >= cap:
                             return -1
                         lpos[m, 0] = p0
                         lpos[m, 1] = p1
                         lpos[m, 2] = p2
-                        lrad[m] = rad[j]
+                        lrad[m] = rj
                         lidx[m] = j
-                        dist = np.sqrt(dd)
-                        key[m] = dist - rad[j]
-                        gap[m] = dist - ri - rad[j]
+                        key[m] = dist - rj
+                        gap[m] = gj
                         m += 1
     return m
 
 
 @numba.njit(cache=True, inline="always")
+def _before(m, q, key, lidx, lpos):
+    """Whether local sphere m comes before local sphere q among the parents: the nearer
+    surface (smaller ``key``) first; on a tie -- every parent tangent to the front sphere
+    has key ``r_i`` up to round-off, so ties are common -- the older sphere (smaller index)
+    first, and for two periodic images of one sphere the smaller centre (x, then y, z)."""
+    if key[m] != key[q]:
+        return key[m] < key[q]
+    if lidx[m] != lidx[q]:
+        return lidx[m] < lidx[q]
+    for c in range(3):
+        if lpos[m, c] != lpos[q, c]:
+            return lpos[m, c] < lpos[q, c]
+    return False
+
+
+@numba.njit(cache=True, inline="always")
 def _parents(nloc, r, loc, wk, delta, atol):
     """The local spheres that are parents of the attempt (surface gap to the front sphere
-    at most ``delta`` and at most ``2 r + atol``) into ``wk.order``, nearest surface first:
-    the order of the former attempt, which sorted all local spheres by ``key`` with
-    numba's quicksort (:func:`_argsort`) and kept the parents in that order. Only the
-    parents are sorted here; should two parents' keys tie, the whole sort is done as
-    before, so the order is the same whatever the ties. Returns their number."""
+    at most ``delta`` and at most ``2 r + atol``) into ``wk.order``, in the order of
+    :func:`_before`, a total order on the spheres and their images, so the parents' order
+    does not depend on the order the gather found them in (the cell list's layout).
+    Returns their number."""
     key, gap, order = wk.key, wk.gap, wk.order
+    lidx, lpos = loc.lidx, loc.lpos
     cnt = 0
     lim = 2.0 * r + atol
     for m in range(nloc):
         g = gap[m]
         if g <= delta and g <= lim:
-            # insertion into the sorted prefix
-            kv = key[m]
+            # insertion into the sorted prefix (a handful of parents)
             j = cnt
-            while j > 0 and key[order[j - 1]] > kv:
+            while j > 0 and _before(m, order[j - 1], key, lidx, lpos):
                 order[j] = order[j - 1]
                 j -= 1
             order[j] = m
             cnt += 1
-    for s in range(1, cnt):
-        if not (key[order[s - 1]] < key[order[s]]):
-            # a tie (or NaN): the full sort, as the former attempt did
-            perm = wk.perm
-            _argsort(key, nloc, perm, wk.stack)
-            cnt = 0
-            for t in range(nloc):
-                m = perm[t]
-                g = gap[m]
-                if g <= delta and g <= lim:
-                    order[cnt] = m
-                    cnt += 1
-            break
     return cnt
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _attempt(i, r, start, sph, reg, tol, loc, out):
     """Try to place a sphere of radius r tangent to front sphere i and its parents.
 
@@ -564,11 +546,25 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
     walls, obst, cplanes, req, nreq = reg
     delta, margin, ovl, atol = tol
     wk = loc.work
-    if _own_image(r, sph, ovl):
+    if _own_image(r, sph.per, sph.L, ovl):
         return 0
     xi = sph.pos[i]
     ri = sph.rad[i]
-    nloc = _gather_near(xi, ri, r, i, sph, loc, ovl)
+    # the first required row, when it is a plane (a wall or a centre plane): every centre
+    # lies within atol of n . x = h
+    plane = (0.0, 0.0, 0.0, 0.0, 0.0)
+    if nreq >= 1 and (req[0, 0] == 1 or req[0, 0] == 3):
+        q = req[0, 1]
+        if req[0, 0] == 1:
+            plane = (walls[q, 0], walls[q, 1], walls[q, 2], walls[q, 3] + r + margin, 1.0)
+        else:
+            plane = (cplanes[q, 0], cplanes[q, 1], cplanes[q, 2], cplanes[q, 3], 1.0)
+        # a centre within atol of the plane and of |x - xi| = ri + r needs xi within
+        # ri + r + 2 atol of the plane: no triplet has a solution otherwise
+        u = plane[0] * xi[0] + plane[1] * xi[1] + plane[2] * xi[2] - plane[3]
+        if abs(u) > ri + r + 4.0 * atol:
+            return 0
+    nloc = _gather_near(xi, ri, r, i, sph, loc, tol, plane)
     if nloc < 0:
         return -1
     nsph = _parents(nloc, r, loc, wk, delta, atol)
@@ -620,6 +616,13 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
         return 0
     for k in range(1, npar + nreq + 1):
         state[k] = 0
+    if plane[4] > 0.0:
+        # a parent sphere farther than r + r_j + 2 atol from the plane touches no centre on
+        # it: its triplets have no solution (as _cut would find)
+        for k in range(1, nsph + 1):
+            u = plane[0] * rows[k, 1] + plane[1] * rows[k, 2] + plane[2] * rows[k, 3] - plane[3]
+            if abs(u) > rows[k, 4] + 4.0 * atol:
+                state[k] = 2
     sol, x = wk.sol, wk.x
     s0 = int(start * ntrip)
     if s0 >= ntrip:
@@ -667,7 +670,7 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
                     for c in range(3):
                         if cplanes[req[q, 1], c] == 1.0:
                             x[c] = cplanes[req[q, 1], 3]
-            if _free(x, r, loc, nloc, reg, ovl):
+            if _free(x, r, loc.lpos, loc.lrad, nloc, walls, obst, ovl):
                 for c in range(3):
                     v = x[c]
                     if per[c]:
@@ -685,12 +688,12 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
 def _is_free(x, r, sph, reg, tol, loc):
     """Whether a sphere (x, r) fits (no overlap, inside walls, outside obstacles); -1 if
     the buffers are too small."""
-    if _own_image(r, sph, tol.ovl):
+    if _own_image(r, sph.per, sph.L, tol.ovl):
         return 0
     nloc = _gather(x, r + sph.rmax + tol.ovl, -1, sph, loc)
     if nloc < 0:
         return -1
-    return 1 if _free(x, r, loc, nloc, reg, tol.ovl) else 0
+    return 1 if _free(x, r, loc.lpos, loc.lrad, nloc, reg.walls, reg.obst, tol.ovl) else 0
 
 
 #: a radius below r_low is tried at this many random front spheres at most
@@ -704,14 +707,14 @@ PARTIAL_TRIES = 64
 # them) lies in bucket b = searchsorted(edges, cap, "right"); the last bucket holds
 # never-failed spheres (cap = inf). A sphere whose cap drops below r_low leaves the front.
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _bucket(edges, c):
     if c == np.inf:
         return edges.shape[0]
     return np.searchsorted(edges, c, side="right")
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _put(i, b, front):
     members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     k = counts[b]
@@ -723,12 +726,14 @@ def _put(i, b, front):
 
 @numba.njit(cache=True)
 def _put_all(idx, b, front):
-    """:func:`_put` of every sphere of ``idx`` in order (a stage's first front)."""
+    """:func:`_put` of every sphere of ``idx`` in order (a stage's first front); called
+    from Python with ``front`` a plain tuple (see :func:`_attempt_call`)."""
+    fr = Front(*borrow(front))
     for i in idx:
-        _put(i, b, front)
+        _put(i, b, fr)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _remove(i, front):
     members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     b = where_b[i]
@@ -743,7 +748,7 @@ def _remove(i, front):
     where_k[i] = -1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _fail(i, r, front):
     """Radius r failed at sphere i: lower its cap (and drop it below r_low)."""
     if r < front.cap[i]:
@@ -765,7 +770,7 @@ def _place(r, front, draws, sph, reg, tol, loc, out):
     edges, cap, members, counts, r_low = front.edges, front.cap, front.members, front.counts, front.r_low
     us, ui, nat = draws
     nb = counts.shape[0]
-    if _own_image(r, sph, tol.ovl):
+    if _own_image(r, sph.per, sph.L, tol.ovl):
         # wider than a period: it would overlap its own image wherever it went
         return 0, -1, 0
     if r < r_low:
@@ -855,13 +860,25 @@ def _attempt_call(i, r, start, sph, reg, tol, loc, out):
     records took about twice that of 34 plain arguments); the records are rebuilt by
     name here, at no cost. (A fill stage calls no kernel per radius: :func:`_grow`.)
     """
-    return _attempt(i, r, start, Spheres(*sph), Region(*reg), Tolerances(*tol), _local(loc), out)
+    return _attempt(i, r, start, Spheres(*borrow(sph)), Region(*borrow(reg)), Tolerances(*tol),
+                    _local(borrow(loc)), borrow(out))
+
+
+@numba.njit(cache=True)
+def _grow_call(stage, rules, front, draws, radii, sph, reg, tol, loc, out):
+    """:func:`_grow` called from Python, records passed as tuples (see :func:`_attempt_call`;
+    measured: a stage's call with fresh records cost about 60 us of dispatch, with tuples
+    about 5); their arrays are borrowed (:mod:`._borrow`: no reference counting inside)."""
+    return _grow(Stage(*borrow(stage)), Rules(*rules), Front(*borrow(front)),
+                 Draws(*borrow(draws)), Radii(*borrow(radii)), Spheres(*borrow(sph)),
+                 Region(*borrow(reg)), Tolerances(*tol), _local(borrow(loc)), borrow(out))
 
 
 @numba.njit(cache=True)
 def _is_free_call(x, r, sph, reg, tol, loc):
     """:func:`_is_free` called from Python, records passed as tuples (see :func:`_attempt_call`)."""
-    return _is_free(x, r, Spheres(*sph), Region(*reg), Tolerances(*tol), _local(loc))
+    return _is_free(borrow(x), r, Spheres(*borrow(sph)), Region(*borrow(reg)), Tolerances(*tol),
+                    _local(borrow(loc)))
 
 
 # --- one fill stage in one call ------------------------------------------------------------
