@@ -441,6 +441,9 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
           pair_mean=False):
     """Run ``problem`` to steady state; return a dict with the lattice permeability.
 
+    ``start``: None (the forced rest state), (drho, j) (:meth:`FlowProblem.initialise`), or
+    ``"initialised"`` (the caller has initialised the problem).
+
     Raises :class:`Diverged` when the populations become non-finite, when k turns negative
     and larger than any earlier value, or when k is still growing at
     ``max_steps`` (see :func:`_divergence`).  ``progress`` shows a bar of the way to the
@@ -478,7 +481,12 @@ def solve(problem: FlowProblem, *, force=1e-6, drho=1e-4, sample=None, tolerance
         min_steps = 3 * check_every
     old_threads = numba.get_num_threads()
     numba.set_num_threads(max(1, min(p.threads, numba.config.NUMBA_NUM_THREADS)))
-    p.initialise(F) if start is None else p.initialise(F, start)
+    if start is None:
+        p.initialise(F)
+    elif not isinstance(start, str):
+        p.initialise(F, start)
+    elif start != "initialised":
+        raise ValueError(f"start={start!r}: give (drho, j), None or 'initialised'")
     steps_hist, k_hist, s_hist = [], [], []
     mass0 = p.monitor(F)[2]
     bar = _ConvergenceBar(tolerance, k_scale, k_unit, max_steps) if progress else None

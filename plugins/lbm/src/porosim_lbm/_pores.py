@@ -317,12 +317,10 @@ class PoreProblem(FlowProblem):
         return totals, (rho.reshape(self.shape), u.reshape((3,) + self.shape))
 
     def mean_fields(self, force=0.0, rho_in=1.0, rho_out=1.0):
-        """:meth:`FlowProblem.mean_fields` on the list: the two times averaged per fluid cell
-        before the one scatter to the grid (at 512^3 a second pair of grid-sized fields
-        would cost 4 GiB more)."""
+        """:meth:`FlowProblem.mean_fields` on the list, at the memory of :meth:`fields`: the
+        grid fields of now, then the step ahead per fluid cell added into them."""
+        rho, u = self.fields(force)
         n = self.n_cells
-        r, v = np.empty(n), np.empty((3, n))
-        _moments(self.f, n, self.lanes, self.stride, 0.0, 0.0, force, r, v)
         t = self.dtype.type
         rates = Rates(t(0.0), t(0.0), t(force), t(self.wp), t(self.wm), t(self.nl))
         sums = np.zeros(((n + _pore_codegen.CHUNK - 1) // _pore_codegen.CHUNK, 3))
@@ -332,16 +330,11 @@ class PoreProblem(FlowProblem):
                                                                self.list_links, rates, sums, ahead)
         ahead[0] += 1.0
         ahead[1:] /= ahead[0]
-        r += ahead[0]
-        r *= 0.5
-        v += ahead[1:]
-        v *= 0.5
-        del ahead
-        rho = np.ones(self.fluid.size)
-        u = np.zeros((3, self.fluid.size))
-        rho[self.cells] = r
-        u[:, self.cells] = v
-        return rho.reshape(self.shape), u.reshape((3,) + self.shape)
+        rho_flat, u_flat = rho.reshape(-1), u.reshape(3, -1)
+        rho_flat[self.cells] = 0.5 * (rho_flat[self.cells] + ahead[0])
+        for a in range(3):
+            u_flat[a, self.cells] = 0.5 * (u_flat[a, self.cells] + ahead[1 + a])
+        return rho, u
 
     def populations(self):
         """Post-collision deviations g[q, z, y, x] (zero in solids)."""

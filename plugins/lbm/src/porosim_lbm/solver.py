@@ -480,10 +480,14 @@ class LBMSolver(porosim.Solver):
                 flow = _AXES.index(self.axis)
                 walls = tuple(a for a in range(3) if a != flow
                               and (drive == "pressure" or not periodic[a]))
-                start = warmstart.start_state(coarse, solid.shape, dx, self, perm, order, nb,
-                                              g_lat, ~isolid, (centres, radii, periodic, walls))
+                # initialised here, so neither the start state nor the coarse fields stay
+                # alive during the run (at 512^3 they are 3 GiB)
+                problem.initialise(force if drive == "force" else 0.0, warmstart.start_state(
+                    coarse, solid.shape, dx, self, perm, order, nb, g_lat, ~isolid,
+                    (centres, radii, periodic, walls)))
                 warm = (self.resolution // 2, int(coarse.attrs["steps"]),
                         time.perf_counter() - t0)
+                start, coarse = "initialised", None
             try:
                 result = solve(problem, force=force, drho=drho, sample=sample,
                                tolerance=self.tolerance, criterion=self.criterion,
