@@ -58,6 +58,12 @@ def save(key, row):
     write_atomic(STORE, json.dumps(store, indent=1, sort_keys=True) + "\n")
 
 
+def peak_rss_gib():
+    """Peak resident memory of this process so far (GiB)."""
+    import resource
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2 ** 20
+
+
 def one(p, n, drive, tolerance, warm, tau=TAU, precision="float64", threads=1):
     opts = dict(kernel="pores") if drive == "force" else {}
     t, c = time.perf_counter(), time.process_time()
@@ -71,6 +77,7 @@ def one(p, n, drive, tolerance, warm, tau=TAU, precision="float64", threads=1):
             "coarse_steps": int(ds.attrs["warm_start_steps"]),
             "coarse_wall": float(ds.attrs["warm_start_wall_time"]),
             "wall": time.perf_counter() - t, "cpu": time.process_time() - c,
+            "peak_rss_gib": peak_rss_gib(),
             "history_k": [float(k) for k in ds["permeability_history"].values]}
 
 
@@ -87,8 +94,9 @@ def run(args):
     tols = [float(t) for t in args.tolerances.split(",")]
     for n in (int(g) for g in args.grids.split(",")):
         for drive in args.drives.split(","):
-            todo = ([] if args.no_reference else [(REFERENCE, False)]) + [
-                (t, w) for t in tols for w in (False, True)]
+            starts = {"both": (False, True), "cold": (False,), "warm": (True,)}[args.only]
+            todo = ([] if args.no_reference or args.only == "warm" else [(REFERENCE, False)]) + [
+                (t, w) for t in tols for w in starts]
             for tol, warm in todo:
                 key = f"{drive}/{n}/{tol:g}/{'warm' if warm else 'cold'}" + _variant(args)
                 if key in load() and not args.again:
@@ -118,10 +126,10 @@ def report(args):
           "hours), the cold runs at tau 0.6 and 1 approach k from opposite sides (below "
           "and above), so they bracket it.", "",
           "| drive | grid | tau | precision | threads | tolerance | start | coarse steps | "
-          "fine steps | wall (s) | CPU (s) | wall warm / cold | CPU warm / cold | k (m2) | "
-          "dk vs reference |",
+          "fine steps | wall (s) | CPU (s) | wall warm / cold | CPU warm / cold | peak (GiB) | "
+          "k (m2) | dk vs reference |",
           "| --- | ---: | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: | "
-          "---: | ---: | ---: |"]
+          "---: | ---: | ---: | ---: |"]
 
     def parts(key):
         drive, n, tol, mode, *variant = key.split("/")
@@ -138,12 +146,13 @@ def report(args):
         dk = ("—" if ref is None else
               f"{(r['permeability'] - ref['permeability']) / ref['permeability']:+.1e}")
         warm = mode == "warm" and cold
+        ratios = (f"{r['wall'] / cold['wall']:.2f} | {r['cpu'] / cold['cpu']:.2f}" if warm
+                  else " | ")
+        peak = f"{r['peak_rss_gib']:.1f}" if "peak_rss_gib" in r else ""
         md.append(f"| {drive} | {n}^3 | {r.get('tau', TAU):g} | {r.get('precision', 'float64')} "
                   f"| {r.get('threads', 1)} | {tol:g} | {mode} | {r['coarse_steps']} | "
-                  f"{r['steps']} | {r['wall']:.1f} | {r['cpu']:.1f} | "
-                  f"{r['wall'] / cold['wall'] if warm else 0:.2f} | "
-                  f"{r['cpu'] / cold['cpu'] if warm else 0:.2f} | "
-                  f"{r['permeability']:.6e} | {dk} |".replace("| 0.00 | 0.00 |", "|  |  |"))
+                  f"{r['steps']} | {r['wall']:.1f} | {r['cpu']:.1f} | {ratios} | {peak} | "
+                  f"{r['permeability']:.6e} | {dk} |")
     md.append("")
     write_atomic(OUT / "lbm_warmstart.md", "\n".join(md) + "\n")
     print("\n".join(md))
@@ -160,6 +169,9 @@ def main():
     r.add_argument("--precision", default="float64", choices=("float64", "float32"))
     r.add_argument("--threads", type=int, default=1)
     r.add_argument("--again", action="store_true", help="rerun points already stored")
+    r.add_argument("--only", choices=("both", "cold", "warm"), default="both",
+                   help="run only the cold or the warm starts (one process each: its peak "
+                        "memory is then the run's)")
     r.add_argument("--no-reference", action="store_true",
                    help="skip the cold reference run (another process runs it)")
     sub.add_parser("report")
