@@ -96,6 +96,20 @@ def _store_fix(indent: str, X: str, post_i: str, post_q: str) -> list[str]:
     )]
 
 
+def _gather(dt: str) -> list[str]:
+    """The odd step's gather of a chunk's populations into its buffer: the rest population
+    from the cell's own slot, population q from its neighbour-table entry q."""
+    L, LP, NP = LANES[dt], stride(dt), nbr_stride(dt)
+    lines = [f"        buf = np.empty({18 * LP + CHUNK}, dtype=np.{dt})",
+             f"        nb = (c0 // {L}) * {18 * NP} + c0 % {L}",
+             "        for lane in range(cnt):",
+             "            buf[lane] = f[base + lane]"]
+    for q in range(1, 19):
+        lines += ["        for lane in range(cnt):",
+                  f"            buf[{q * LP} + lane] = f[nbr[nb + {(q - 1) * NP} + lane]]"]
+    return lines
+
+
 def _store_fix_ahead(indent: str) -> list[str]:
     """The even step's store-side fix applied to the odd step's gathered buffer instead of
     the lattice: the state between two ``steps`` calls is left without it, so reading ahead
@@ -168,13 +182,7 @@ def source() -> str:
             lines += _store_fix(" " * 8, own, "lh[k]", "lo[k]") + [""]
             # odd: gather into the block buffer, collide there, scatter
             lines += head + [f"def pore_odd{suffix}(f, nbr, n, links, rates):"] + start
-            lines += [f"        buf = np.empty({18 * LP + S}, dtype=np.{dt})",
-                      f"        nb = (c0 // {L}) * {18 * NP} + c0 % {L}",
-                      "        for lane in range(cnt):",
-                      "            buf[lane] = f[base + lane]"]
-            for q in range(1, 19):
-                lines += ["        for lane in range(cnt):",
-                          f"            buf[{q * LP} + lane] = f[nbr[nb + {(q - 1) * NP} + lane]]"]
+            lines += _gather(dt)
             lines += _load_fix(" " * 8, buf)
             # a literal trip count for whole chunks: LLVM then proves that the slots of
             # one lane do not overlap another's, and vectorises
@@ -196,13 +204,7 @@ def source() -> str:
                 # sums (sum j_z, sum |u_z|, sum drho) and, when out has n columns, per cell
                 lines += head + [f"def pore_ahead{suffix}(f, nbr, n, links, rates, sums, out):"]
                 lines += start
-                lines += [f"        buf = np.empty({18 * LP + S}, dtype=np.{dt})",
-                          f"        nb = (c0 // {L}) * {18 * NP} + c0 % {L}",
-                          "        for lane in range(cnt):",
-                          "            buf[lane] = f[base + lane]"]
-                for q in range(1, 19):
-                    lines += ["        for lane in range(cnt):",
-                              f"            buf[{q * LP} + lane] = f[nbr[nb + {(q - 1) * NP} + lane]]"]
+                lines += _gather(dt)
                 lines += _store_fix_ahead(" " * 8)
                 lines += _load_fix(" " * 8, buf)
                 lines += ["        s0 = 0.0", "        s1 = 0.0", "        s2 = 0.0",
