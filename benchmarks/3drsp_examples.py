@@ -246,9 +246,9 @@ def breakdown(half, repeats=30):
     import porosim_3drsp.packer as P
     acc = collections.defaultdict(float)
     steps = [(K, "_grow_call", "fill stages: numba kernel (faces, volume)"),
-             (E, "_edge_call", "edge stage: numba kernel"),
+             (E, "_edges_call", "edge stage: numba kernel"),
              (D.Engine, "grow", "fill stages: kernel + Python around it"),
-             (S, "_fill_edge", "edge stage: kernel + Python around it"),
+             (S, "_fill_edges", "edge stage: kernel + Python around it"),
              (P, "fill_method1", "all stages (corners, edges, faces, volume)"),
              (P, "radius_ks", "KS statistic of the radii (scipy cdf)"),
              (S.Draw, "refill", "drawing radii (law.sample, blocks of 4096)"),

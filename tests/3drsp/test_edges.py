@@ -1,4 +1,4 @@
-"""The edge kernel (``_edges._edge``, one numba call per edge, resumed when it needs
+"""The edge kernel (``_edges._edges``, one numba call for all edges, resumed when it needs
 Python) against the per-radius Python loop it replaced (``twin_fill_edge``): the same
 spheres bit for bit, on walls, on periodic centre planes and with an exact inside test,
 whatever the sizes of the arrays it must regrow; and whole packs unchanged."""
@@ -42,6 +42,12 @@ def twin_fill_edge(eng, stage, start, axis, req, draw, max_failures, forward):
         placed += 1
         failures = 0
     return placed
+
+
+def twin_fill_edges(eng, stage, edges, draw, max_failures, forward=1.0):
+    """``_stages._fill_edges`` with the per-radius loop, edge after edge."""
+    return [twin_fill_edge(eng, stage, start, axis, req, draw, max_failures, forward)
+            for start, axis, req in edges]
 
 
 def engine(kind, law, capacity, lbuf):
@@ -88,8 +94,8 @@ def test_edge_kernel_equals_the_per_radius_loop(kind, law):
         eng, edges = engine(kind, law, capacity, lbuf)
         draw = Draw(law, np.random.default_rng(5), block=37)
         stage = []
-        placed = [(_stages._fill_edge if fill == "kernel" else twin_fill_edge)(
-            eng, stage, 0, a, req, draw, 10, +1.0) for a, req in edges]
+        fill_edges = _stages._fill_edges if fill == "kernel" else twin_fill_edges
+        placed = fill_edges(eng, stage, [(0, a, req) for a, req in edges], draw, 10, +1.0)
         runs.append((eng.positions, eng.radii, placed, stage, eng.attempts, draw.drawn, eng.solid,
                      eng.rmax, eng.rejected > 0))
     ref = runs[-1]
@@ -106,7 +112,7 @@ def test_whole_packs_unchanged(monkeypatch, method, bricks):
     packer = porosim.packer(f"3drsp-method{method}", body_goal=0.4, contact=0.1, bricks=bricks,
                             allow_partial=True)
     new = packer.pack(box, WEIBULL, seed=3)
-    monkeypatch.setattr(_stages, "_fill_edge", twin_fill_edge)
+    monkeypatch.setattr(_stages, "_fill_edges", twin_fill_edges)
     old = packer.pack(box, WEIBULL, seed=3)
     assert new.info["stages"]["edges"] > 10
     assert np.array_equal(new.positions, old.positions) and np.array_equal(new.radii, old.radii)

@@ -11,7 +11,7 @@ of the samples in ``NRT_incref``/``NRT_decref``).
 :func:`borrow` gives views of arrays (alone or anywhere in a tuple, nested tuples
 included) without a memory-info pointer, for which numba's reference counting does
 nothing (it tests the pointer for NULL). The kernels called from Python
-(``_kernels._grow_call``, ``_attempt_call``, ``_is_free_call``, ``_edges._edge_call``)
+(``_kernels._grow_call``, ``_attempt_call``, ``_is_free_call``, ``_edges._edges_call``)
 borrow their records' arrays once per call. That is safe because the caller holds every
 array for the whole call and no kernel keeps one beyond it; an array a kernel allocates
 (e.g. a larger constraint table) is counted as usual.

@@ -175,28 +175,37 @@ class Engine:
             return bool(self.inside(x[None, :], np.array([r]))[0])
         return True
 
-    # --- one edge ---------------------------------------------------------------------
-    def edge(self, start, axis, req, draw, max_failures, forward=1.0) -> int:
-        """Fill one edge from sphere ``start`` along ``axis`` (direction ``forward``): each
-        sphere tangent to the previous one and the two required rows ``req``, until
-        ``max_failures`` radii in a row fit nowhere. One call of ``_edges._edge``, resumed
-        whenever it needs Python. Returns the number of spheres placed."""
-        st = E.EdgeState(np.array([start, 0, 0, E.DRAW, 0, self.n], np.int64),
+    # --- the edges ------------------------------------------------------------------
+    def edges(self, edges, draw, max_failures, forward=1.0):
+        """Fill edges one after the other: edge (start, axis, req) from sphere ``start``
+        along ``axis`` (direction ``forward``), each sphere tangent to the previous one and
+        the two required rows ``req``, until ``max_failures`` radii in a row fit nowhere.
+        One call of ``_edges._edges`` for all of them, resumed whenever it needs Python.
+        Returns the number of spheres placed on each edge."""
+        k = len(edges)
+        reqs = np.zeros((k, 2, 2), np.int64)
+        for e, (_, _, req) in enumerate(edges):
+            reqs[e] = req
+        lst = E.EdgeList(np.array([e[0] for e in edges], np.int64),
+                         np.array([e[1] for e in edges], np.int64), reqs,
+                         np.zeros(k, np.int64), np.zeros(2, np.int64))
+        st = E.EdgeState(np.array([0, 0, 0, E.DRAW, 0, self.n], np.int64),
                          np.array([0.0, self.solid, self.rmax]))
-        rules = E.EdgeRules(int(axis), float(forward), int(max_failures), self.inside is not None, 3.0)
-        reg = self.region(req)
+        rules = E.EdgeRules(0, float(forward), int(max_failures), self.inside is not None, 3.0)
+        reg = self.region()
         if self.out.shape[0] != 2:
             self.out = np.empty((2, 3))
         ist, fst = st.ist, st.fst
+        lst_t, st_t, rules_t, reg_t = tuple(lst), tuple(st), tuple(rules), tuple(reg)
         while True:
-            status = E._edge_call(tuple(st), tuple(rules), (draw.buf, draw.kd), self.nat,
-                                  tuple(self.spheres()), tuple(reg), self.tol_tuple,
-                                  self.local_tuple, self.out)
+            status = E._edges_call(lst_t, st_t, rules_t, (draw.buf, draw.kd), self.nat,
+                                   tuple(self.spheres()), reg_t, self.tol_tuple,
+                                   self.local_tuple, self.out)
             self.n = int(ist[E.N])
             self.solid = float(fst[E.SOLID])
             self.rmax = float(fst[E.RMAX])
             if status == K.DONE:
-                return int(ist[E.PLACED])
+                return [int(v) for v in lst.placed]
             if status == K.NEED_RADII:
                 draw.refill()
             elif status == K.NEED_LOCAL:

@@ -10,7 +10,8 @@ as one call per edge, resumed when it needs Python, like the stage kernel
 test; Python answers by setting the phase). The radii, the attempts and the arithmetic are
 those of the loop it replaced, so the spheres are the same bit for bit (tested in
 ``tests/3drsp/test_edges.py``). On a small brick the per-radius Python calls were about a
-quarter of the pack's CPU time.
+quarter of the pack's CPU time. :func:`_edges` fills a list of edges in one call (a brick's
+twelve: one call each cost about 15 us of Python and dispatch).
 """
 
 from __future__ import annotations
@@ -160,11 +161,57 @@ def _edge(st, rules, radii, nat, sph, reg, tol, loc, out):
         return CHECK
 
 
+# --- several edges in one call ---------------------------------------------------------------
+# EdgeList.ist fields: the edge being filled, whether it has started
+EDGE_AT, STARTED = range(2)
+
+
+class EdgeList(NamedTuple):
+    """Edges filled one after the other in one call (:func:`_edges`): edge k starts from
+    sphere ``starts[k]`` along axis ``axes[k]`` with the required rows ``reqs[k]`` (2, 2)
+    (kind, index); ``placed[k]`` gets the spheres it placed. ``ist`` (2,) is the resumable
+    position, fields named above."""
+
+    starts: np.ndarray
+    axes: np.ndarray
+    reqs: np.ndarray
+    placed: np.ndarray
+    ist: np.ndarray
+
+
 @numba.njit(cache=True)
-def _edge_call(st, rules, radii, nat, sph, reg, tol, loc, out):
-    """:func:`_edge` called from Python, records passed as tuples (see
+def _edges(lst, st, rules, radii, nat, sph, reg, tol, loc, out):
+    """Run (or resume) the edges of ``lst`` in order, each as :func:`_edge` with ``rules``
+    but for the axis (the state ``st`` reset at each edge's start, its sphere count and
+    volume carried on), until all are done or one needs Python; returns the status. The
+    same spheres as one :func:`_edge` call per edge."""
+    ist, li = st.ist, lst.ist
+    while li[EDGE_AT] < lst.starts.shape[0]:
+        k = li[EDGE_AT]
+        if li[STARTED] == 0:
+            ist[PREV] = lst.starts[k]
+            ist[FAILURES] = 0
+            ist[PLACED] = 0
+            ist[PHASE] = DRAW
+            ist[NOUT] = 0
+            li[STARTED] = 1
+        edge_rules = EdgeRules(lst.axes[k], rules.forward, rules.max_failures, rules.check,
+                               rules.three)
+        edge_reg = Region(reg.walls, reg.obst, reg.cplanes, lst.reqs[k], 2)
+        status = _edge(st, edge_rules, radii, nat, sph, edge_reg, tol, loc, out)
+        if status != DONE:
+            return status
+        lst.placed[k] = ist[PLACED]
+        li[EDGE_AT] = k + 1
+        li[STARTED] = 0
+    return DONE
+
+
+@numba.njit(cache=True)
+def _edges_call(lst, st, rules, radii, nat, sph, reg, tol, loc, out):
+    """:func:`_edges` called from Python, records passed as plain tuples (see
     ``_kernels._attempt_call``: numba types a plain tuple in C, a namedtuple in Python);
     their arrays are borrowed (:mod:`._borrow`)."""
-    return _edge(EdgeState(*borrow(st)), EdgeRules(*rules), Radii(*borrow(radii)), borrow(nat),
-                 Spheres(*borrow(sph)), Region(*borrow(reg)), Tolerances(*tol), _local(borrow(loc)),
-                 borrow(out))
+    return _edges(EdgeList(*borrow(lst)), EdgeState(*borrow(st)), EdgeRules(*rules),
+                  Radii(*borrow(radii)), borrow(nat), Spheres(*borrow(sph)), Region(*borrow(reg)),
+                  Tolerances(*tol), _local(borrow(loc)), borrow(out))

@@ -14,6 +14,7 @@ import weakref
 
 import numpy as np
 
+from porosim import RadiusDistribution
 from porosim.errors import ParameterError
 
 from ._driver import Engine
@@ -54,19 +55,48 @@ class Draw:
     """Radii from the law, drawn in blocks (the Generator is called once per block).
 
     ``kd`` holds the next radius of ``buf`` to use and the number drawn; the stage kernel
-    (``_kernels._grow``) reads and advances them too, and asks for :meth:`refill`."""
+    (``_kernels._grow``) reads and advances them too, and asks for :meth:`refill`.
 
-    def __init__(self, law, rng, block=4096):
+    For a law that draws by inverse transform (:meth:`RadiusDistribution.sample`, the
+    usual case) a block's ``block`` uniforms are drawn at once, as ``law.sample`` would,
+    but the first ``first`` of them are turned into radii before the rest (scipy's
+    ``ppf`` of a whole block of 4096 costs 130 us, of 1024 90 us, and a small brick draws
+    500-1000 radii), so the radii and the Generator's stream are those of whole blocks
+    (but for a radius of exactly 0, drawn again when met, with probability 2**-53 per
+    radius).
+    """
+
+    def __init__(self, law, rng, block=4096, first=1024):
         self.law, self.rng, self.block = law, rng, block
+        self.chunk = max(1, min(int(first), block))
         self.buf = np.empty(0)
         self.kd = np.zeros(2, np.int64)
+        self._by_ppf = type(law).sample is RadiusDistribution.sample
+        self._u = np.empty(0)        # the block's uniforms not yet turned into radii
 
     @property
     def drawn(self) -> int:
         return int(self.kd[1])
 
+    @property
+    def draws_from_rng(self) -> bool:
+        """Whether the next :meth:`refill` draws from the Generator."""
+        return not self._by_ppf or len(self._u) == 0
+
     def refill(self):
-        self.buf = np.asarray(self.law.sample(self.block, self.rng), float)
+        if not self._by_ppf:
+            self.buf = np.asarray(self.law.sample(self.block, self.rng), float)
+        else:
+            if len(self._u) == 0:
+                self._u = self.rng.random(self.block)
+            q, self._u = self._u[:self.chunk], self._u[self.chunk:]
+            self.chunk = self.block
+            r = np.asarray(self.law.ppf(q), float)
+            bad = ~(r > 0)
+            while bad.any():        # as RadiusDistribution.sample
+                r[bad] = self.law.ppf(self.rng.random(int(bad.sum())))
+                bad = ~(r > 0)
+            self.buf = r
         self.kd[0] = 0
 
     def __call__(self) -> float:
@@ -93,11 +123,12 @@ def _box_walls(lo, hi, periodic):
     return np.array(walls, float).reshape(-1, 4), names
 
 
-def _fill_edge(eng, stage, start, axis, req, draw, max_failures, forward):
-    """Spheres along one edge: each touches the previous one and both required rows
-    (one kernel call per edge: :meth:`Engine.edge`)."""
-    placed = eng.edge(start, axis, req, draw, max_failures, forward)
-    stage.extend([EDGE] * placed)
+def _fill_edges(eng, stage, edges, draw, max_failures, forward=1.0):
+    """Spheres along edges (start, axis, req), one edge after the other: each touches the
+    previous one and both required rows (one kernel call for all: :meth:`Engine.edges`).
+    Returns the number placed on each edge."""
+    placed = eng.edges(edges, draw, max_failures, forward)
+    stage.extend([EDGE] * sum(placed))
     return placed
 
 
@@ -138,15 +169,9 @@ def fill_method1(lo, hi, law, rng, *, face_goal, body_goal, contact, parent, obs
         _seed_cluster(eng, rbar, rng, stage, inside, domain)
     report["stages"]["corners"] = len(stage)
     # edges: from each corner sphere along the three edges leaving it in +direction
-    nedge = 0
-    for bits, j in corner_id.items():
-        for a in range(3):
-            if bits[a] == 1:
-                continue
-            others = [b for b in range(3) if b != a]
-            req = [(1, 2 * b + bits[b]) for b in others]
-            nedge += _fill_edge(eng, stage, j, a, req, draw, max_failures, +1.0)
-    report["stages"]["edges"] = nedge
+    edges = [(j, a, [(1, 2 * b + bits[b]) for b in range(3) if b != a])
+             for bits, j in corner_id.items() for a in range(3) if bits[a] == 0]
+    report["stages"]["edges"] = sum(_fill_edges(eng, stage, edges, draw, max_failures))
     # faces: each wall, then each excluded ball
     coverage = {}
     surfaces = [(1, w, wall_names[w]) for w in range(len(walls))]
@@ -291,11 +316,8 @@ def fill_method2(lengths, law, rng, *, face_goal, body_goal, contact, parent,
     report = {"stages": {}}
     corner = eng.add(np.zeros(3), rbar)
     # one edge per direction; its periodic images are the three parallel edges
-    nedge = 0
-    for a in range(3):
-        req = [(3, b) for b in range(3) if b != a]
-        nedge += _fill_edge(eng, stage, corner, a, req, draw, max_failures, +1.0)
-    report["stages"]["edges"] = nedge
+    edges = [(corner, a, [(3, b) for b in range(3) if b != a]) for a in range(3)]
+    report["stages"]["edges"] = sum(_fill_edges(eng, stage, edges, draw, max_failures))
     # three faces (xy, yz, xz); their images are the opposite faces
     coverage = {}
     for a, name in ((2, "z"), (0, "x"), (1, "y")):
