@@ -36,6 +36,78 @@ ATOL = 1e-11      # tangency residual tolerance, in units of the mean radius
 CELL = 4.0
 
 
+#: uniforms a fill stage takes from the Generator at its start, and again whenever they run
+#: out (the Generator's stream is consumed in these blocks, so a seed gives one packing)
+STAGE_BLOCK = 8192
+#: ... drawn this many at a time, or as many as the next search may use (a small brick's
+#: stage uses a few hundred; drawing a whole block cost about 20 us a stage)
+UNIFORM_CHUNK = 1024
+#: bit generators whose ``advance(n)`` skips exactly what ``Generator.random(n)`` draws
+_ADVANCES_BY_DOUBLES = (np.random.PCG64, np.random.PCG64DXSM)
+
+
+def skip_doubles(rng, n):
+    """Move ``rng`` on as if ``rng.random(n)`` had been drawn and thrown away; the
+    buffered half of a 32-bit draw, which ``advance`` clears, is kept, so later
+    ``integers`` and ``permutation`` draws are those after a real ``random(n)``. Only for
+    the bit generators of ``_ADVANCES_BY_DOUBLES``."""
+    if n <= 0:
+        return
+    bg = rng.bit_generator
+    before = bg.state
+    bg.advance(int(n))
+    if before["has_uint32"]:
+        after = bg.state
+        after["has_uint32"], after["uinteger"] = before["has_uint32"], before["uinteger"]
+        bg.state = after
+
+
+class Uniforms:
+    """The uniforms of one fill stage as the stage kernel reads them (``Draws``): blocks of
+    ``STAGE_BLOCK`` from ``rng.random``, the first at the stage's start, each block drawn
+    in parts as the kernel asks (``MORE_UNIFORMS``).
+
+    The Generator's stream is consumed exactly as by drawing each block whole: the rest of
+    the block is drawn before anything else draws from the Generator (:meth:`draw_rest`,
+    e.g. before a new block of radii) and skipped at the stage's end (:meth:`close`) with
+    the bit generator's ``advance``. A bit generator without an exact ``advance`` gets
+    whole blocks."""
+
+    def __init__(self, rng, nat):
+        self.rng = rng
+        self.chunk = (UNIFORM_CHUNK if type(rng.bit_generator) in _ADVANCES_BY_DOUBLES
+                      else STAGE_BLOCK)
+        self.ui = np.zeros(3, np.int64)       # next to use, drawn so far, needed next
+        self.draws = K.Draws(np.empty(STAGE_BLOCK), self.ui, nat)
+        self._draw_to(self.chunk)
+
+    def _draw_to(self, end):
+        start = int(self.ui[1])
+        end = min(max(int(end), start), STAGE_BLOCK)
+        if end > start:
+            self.rng.random(out=self.draws.us[start:end])
+            self.ui[1] = end
+
+    def more(self):
+        """Draw what the kernel's next search needs (``MORE_UNIFORMS``), a chunk at least."""
+        self._draw_to(max(self.ui[2], self.ui[1] + self.chunk))
+
+    def next_block(self):
+        """A new block, the kernel having used up this one (``NEED_UNIFORMS``)."""
+        self.ui[:] = 0
+        self._draw_to(self.chunk)
+
+    def draw_rest(self):
+        """Draw the rest of the block now: called before anything else draws from the
+        Generator."""
+        self._draw_to(STAGE_BLOCK)
+
+    def close(self):
+        """The stage is over: skip what is left of the block."""
+        skip_doubles(self.rng, STAGE_BLOCK - int(self.ui[1]))
+        self.ui[1] = STAGE_BLOCK
+
+
 class Engine:
     """Spheres in a region bounded by walls (planes), excluded balls and periodic axes.
 
@@ -248,8 +320,7 @@ class Engine:
                      np.zeros(nb, np.int64), np.full(m, -1, np.int64), np.full(m, -1, np.int64),
                      float(r_low))
         maxout = 8 if self.inside is not None else 1
-        ui = np.zeros(1, np.int64)
-        draws = K.Draws(rng.random(8192), ui, self.nat)
+        uniforms = Uniforms(rng, self.nat)
         reg = self.region(req)
         K._put_all(np.asarray(front, np.int64), nb - 1, tuple(fr))
         if self.out.shape[0] != maxout:
@@ -264,7 +335,7 @@ class Engine:
         rules_t, reg_t = tuple(rules), tuple(reg)
         while True:
             ist[K.N] = self.n
-            status = K._grow_call(tuple(stage), rules_t, tuple(fr), tuple(draws),
+            status = K._grow_call(tuple(stage), rules_t, tuple(fr), tuple(uniforms.draws),
                                   (draw.buf, draw.kd), tuple(self.spheres()), reg_t,
                                   self.tol_tuple, self.local_tuple, self.out)
             self.n = int(ist[K.N])
@@ -272,11 +343,14 @@ class Engine:
             self.rmax = float(fst[K.RMAX])
             if status == K.DONE:
                 break
-            if status == K.NEED_RADII:
+            if status == K.MORE_UNIFORMS:
+                uniforms.more()
+            elif status == K.NEED_RADII:
+                if draw.draws_from_rng:
+                    uniforms.draw_rest()
                 draw.refill()
             elif status == K.NEED_UNIFORMS:
-                ui[0] = 0
-                draws = K.Draws(rng.random(8192), ui, self.nat)
+                uniforms.next_block()
             elif status == K.NEED_LOCAL:
                 self._lbuf *= 2
                 self._alloc_local()
@@ -292,6 +366,7 @@ class Engine:
                 else:
                     self.out[0] = cands[0]
                     ist[K.PHASE] = K.COMMIT
+        uniforms.close()
         return {"placed": int(ist[K.PLACED]), "discarded": int(ist[K.DISCARDED]),
                 "deferred": int(ist[K.NDEF]), "stop": K.REASONS[ist[K.REASON]],
                 "covered": float(fst[K.COVERED])}

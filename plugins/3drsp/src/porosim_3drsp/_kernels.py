@@ -143,7 +143,9 @@ class Front(NamedTuple):
 
 
 class Draws(NamedTuple):
-    """Uniforms ``us`` with the next one to use ``ui`` (1,), and the attempt counter ``nat`` (1,)."""
+    """Uniforms ``us`` with the next one to use ``ui[0]``, and the attempt counter ``nat``
+    (1,). A fill stage's ``ui`` (3,) also holds how many of ``us`` are drawn yet,
+    ``ui[1]``, and how many its next search needs, ``ui[2]`` (see ``MORE_UNIFORMS``)."""
 
     us: np.ndarray
     ui: np.ndarray
@@ -903,7 +905,11 @@ def _is_free_call(x, r, sph, reg, tol, loc):
 # per-radius loop, so positions are bit for bit those of that loop.
 
 # returned statuses
-DONE, NEED_RADII, NEED_UNIFORMS, NEED_LOCAL, NEED_ROOM, CHECK = 0, 1, 2, 3, 4, 5
+DONE, NEED_RADII, NEED_UNIFORMS, NEED_LOCAL, NEED_ROOM, CHECK, MORE_UNIFORMS = range(7)
+# (``MORE_UNIFORMS``: the block ``Draws.us`` is drawn only up to ``ui[1]``, fewer than the
+# next search may use, ``ui[2]``: a search uses at most two uniforms per front sphere and
+# per pick of its own bucket, so Python draws more of the same block before it starts,
+# and no search is cut short but at the block's end, as when the block is drawn whole.)
 # phases (Stage.ist[PHASE]): at the loop's top, retrying deferred radius q, placing a
 # new radius, waiting for the inside test, storing the candidate in out[0], drawing a radius
 TOP, DEFER, NEW, CHECKING, COMMIT, DRAW = 0, 1, 2, 3, 4, 5
@@ -1082,6 +1088,16 @@ def _grow(stage, rules, front, draws, radii, sph, reg, tol, loc, out):
             continue
         if ph == DEFER or ph == NEW:
             r = deferred[ist[Q]] if ph == DEFER else fst[R]
+            ui = draws.ui
+            if ui.shape[0] > 1 and ui[1] < draws.us.shape[0]:
+                total = 0
+                for b in range(front.counts.shape[0]):
+                    total += front.counts[b]
+                need = ui[0] + 2 * (total + PARTIAL_TRIES + TINY_TRIES)
+                if need > ui[1]:
+                    ui[2] = need
+                    ist[PHASE] = ph
+                    return MORE_UNIFORMS
             status, i, k = _place(r, front, draws, sph, reg, tol, loc, out)
             if status == -2:
                 return NEED_UNIFORMS
