@@ -39,9 +39,10 @@ CELL = 4.0
 #: uniforms a fill stage takes from the Generator at its start, and again whenever they run
 #: out (the Generator's stream is consumed in these blocks, so a seed gives one packing)
 STAGE_BLOCK = 8192
-#: ... drawn this many at a time, or as many as the next search may use (a small brick's
-#: stage uses a few hundred; drawing a whole block cost about 20 us a stage)
-UNIFORM_CHUNK = 1024
+#: ... of which this many are drawn first, then twice as many as drawn, or as many as the
+#: next search may use (a small brick's stage uses a few hundred; drawing a whole block
+#: cost about 20 us a stage)
+UNIFORM_CHUNK = 2048
 #: bit generators whose ``advance(n)`` skips exactly what ``Generator.random(n)`` draws
 _ADVANCES_BY_DOUBLES = (np.random.PCG64, np.random.PCG64DXSM)
 
@@ -89,8 +90,9 @@ class Uniforms:
             self.ui[1] = end
 
     def more(self):
-        """Draw what the kernel's next search needs (``MORE_UNIFORMS``), a chunk at least."""
-        self._draw_to(max(self.ui[2], self.ui[1] + self.chunk))
+        """Draw what the kernel's next search needs (``MORE_UNIFORMS``), and at least as
+        many again as are drawn (so a block takes a few calls)."""
+        self._draw_to(max(self.ui[2], 2 * self.ui[1]))
 
     def next_block(self):
         """A new block, the kernel having used up this one (``NEED_UNIFORMS``)."""

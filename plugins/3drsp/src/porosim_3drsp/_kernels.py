@@ -760,6 +760,20 @@ def _fail(i, r, front):
             _put(i, _bucket(front.edges, r), front)
 
 
+@numba.njit(cache=True, inline="always")
+def _search_uniforms(r, front):
+    """The most uniforms :func:`_place` can use for radius r: two per pick, a pick per
+    front sphere whose cap is above r's bucket (each fails at most once: its cap drops to
+    r) and ``PARTIAL_TRIES`` in r's own bucket, or ``TINY_TRIES`` below ``r_low``."""
+    counts = front.counts
+    if r < front.r_low:
+        return 2 * TINY_TRIES
+    above = 0
+    for b in range(_bucket(front.edges, r) + 1, counts.shape[0]):
+        above += counts[b]
+    return 2 * (above + PARTIAL_TRIES)
+
+
 @numba.njit(cache=True)
 def _place(r, front, draws, sph, reg, tol, loc, out):
     """Find a front sphere where radius r fits: random ones whose cap surely exceeds r
@@ -907,9 +921,9 @@ def _is_free_call(x, r, sph, reg, tol, loc):
 # returned statuses
 DONE, NEED_RADII, NEED_UNIFORMS, NEED_LOCAL, NEED_ROOM, CHECK, MORE_UNIFORMS = range(7)
 # (``MORE_UNIFORMS``: the block ``Draws.us`` is drawn only up to ``ui[1]``, fewer than the
-# next search may use, ``ui[2]``: a search uses at most two uniforms per front sphere and
-# per pick of its own bucket, so Python draws more of the same block before it starts,
-# and no search is cut short but at the block's end, as when the block is drawn whole.)
+# next search may use, ``ui[2]`` (:func:`_search_uniforms`), so Python draws more of the
+# same block before it starts, and no search is cut short but at the block's end, as when
+# the block is drawn whole.)
 # phases (Stage.ist[PHASE]): at the loop's top, retrying deferred radius q, placing a
 # new radius, waiting for the inside test, storing the candidate in out[0], drawing a radius
 TOP, DEFER, NEW, CHECKING, COMMIT, DRAW = 0, 1, 2, 3, 4, 5
@@ -1090,10 +1104,7 @@ def _grow(stage, rules, front, draws, radii, sph, reg, tol, loc, out):
             r = deferred[ist[Q]] if ph == DEFER else fst[R]
             ui = draws.ui
             if ui.shape[0] > 1 and ui[1] < draws.us.shape[0]:
-                total = 0
-                for b in range(front.counts.shape[0]):
-                    total += front.counts[b]
-                need = ui[0] + 2 * (total + PARTIAL_TRIES + TINY_TRIES)
+                need = ui[0] + _search_uniforms(r, front)
                 if need > ui[1]:
                     ui[2] = need
                     ist[PHASE] = ph
