@@ -187,14 +187,26 @@ def scow_binary():
 SCOW_DIED = 0.3
 
 
+#: runs of spherical-cow per cube (by half side in mean radii; its pack takes 0.01 s at
+#: 7.5 and 26 s at 45) and seeds of ours: small cubes vary most from run to run
+PEER_RUNS = {7.5: 9, 15: 7, 22.5: 5, 32: 3, 45: 3}
+
+
+def _median_rate(runs):
+    """Median, lowest and highest of N / CPU s over ``runs`` [(N, CPU s), ...]."""
+    rates = sorted(n / c for n, c in runs if c > 0)
+    return float(np.median(rates)), rates[0], rates[-1]
+
+
 def section_peer(quick):
     """spherical-cow and 3drsp-method1 on the same cube with the same Weibull law.
 
     spherical-cow fills to saturation (its fill is what it reaches); it uses its own
-    thread_rng and its front sometimes dies early, so each size runs three times (six when
-    all three stayed below a fill of ``SCOW_DIED``) and the run with the most spheres is shown.
-    3drsp-method1 then runs to the same fill (``body_goal`` = spherical-cow's fill), which
-    gives about the same N, and also to saturation (``body_goal=1``)."""
+    thread_rng and its front sometimes dies early, so each size runs ``PEER_RUNS`` times
+    (three more when all stayed below a fill of ``SCOW_DIED``); the runs that did not die
+    give its median rate and fill. 3drsp-method1 then runs to that fill (``body_goal``),
+    which gives about the same N, with as many seeds (each the median of three calls),
+    and also to saturation (``body_goal=1``)."""
     exe = scow_binary()
     halves = (6, 10) if quick else (7.5, 15, 22.5, 32, 45)
     lam = float(15.7e-6 / WEIBULL.mean)   # Weibull scale in mean radii
@@ -204,27 +216,39 @@ def section_peer(quick):
         L = 2 * h * WEIBULL.mean
         box = porosim.domain("box", lengths=(L,) * 3)
         goal = 0.55
+        nruns = 2 if quick else PEER_RUNS.get(h, 3)
         if exe is not None:
             runs = []
-            while len(runs) < 3 or (len(runs) < 6 and max(r[2] for r in runs) < SCOW_DIED):
+            while len(runs) < nruns or (len(runs) < nruns + 3 and max(r[2] for r in runs) < SCOW_DIED):
                 out = subprocess.run([str(exe), str(h), str(lam), "3.55"], capture_output=True,
                                      text=True, timeout=900)
                 n, t, fill, c = out.stdout.split()
                 runs.append((int(n), float(t), float(fill), float(c)))
-            runs.sort()
-            n, t, fill, c = runs[-1]
-            row.update(scow_n=n, scow_time=t, scow_fill=fill, scow_cpu=c, scow_runs=[r[0] for r in runs])
-            goal = min(max(fill, 0.05), 0.58)
+            alive = [r for r in runs if r[2] >= SCOW_DIED] or runs
+            n, t, fill, c = max(runs)
+            med, low, high = _median_rate([(r[0], r[3]) for r in alive])
+            row.update(scow_n=n, scow_time=t, scow_fill=fill, scow_cpu=c,
+                       scow_runs=[r[0] for r in runs], scow_alive=len(alive),
+                       scow_rate=med, scow_rate_low=low, scow_rate_high=high,
+                       scow_fill_median=float(np.median([r[2] for r in alive])))
+            goal = min(max(row["scow_fill_median"], 0.05), 0.58)
         pk = porosim.packer("3drsp-method1", face_goal=0.8, body_goal=goal, contact=0.1,
                             allow_partial=True)
-        cpus = []
-        for _ in range(3):      # the same pack (seed 0) three times: the median CPU time
-            c0 = time.process_time()
-            p = pk.pack(box, WEIBULL, seed=0)
-            cpus.append(time.process_time() - c0)
-        cpu = float(np.median(cpus))
-        row.update(n=len(p), time=p.info["wall_time"], cpu=cpu, fill=p.info["unit_brick_fraction"],
-                   goal=goal)
+        ours = []
+        for seed in range(nruns):
+            cpus = []
+            for _ in range(3):      # the same pack three times: the median CPU time
+                c0 = time.process_time()
+                p = pk.pack(box, WEIBULL, seed=seed)
+                cpus.append(time.process_time() - c0)
+            ours.append((len(p), float(np.median(cpus)), p.info["unit_brick_fraction"]))
+            if seed == 0:
+                row.update(n=len(p), time=p.info["wall_time"], cpu=float(np.median(cpus)),
+                           fill=p.info["unit_brick_fraction"])
+        med, low, high = _median_rate([(n, c) for n, c, _ in ours])
+        row.update(goal=goal, seeds=len(ours), rate=med, rate_low=low, rate_high=high,
+                   n_median=float(np.median([o[0] for o in ours])),
+                   cpu_median=float(np.median([o[1] for o in ours])))
         s = porosim.packer("3drsp-method1", face_goal=1.0, body_goal=1.0, contact=0.1,
                            allow_partial=True).pack(box, WEIBULL, seed=0)
         row.update(sat_n=len(s), sat_time=s.info["wall_time"], sat_fill=s.info["unit_brick_fraction"])
@@ -503,41 +527,52 @@ def write_page(res, quick, cmd):
         lines += ["## Side by side with spherical-cow 0.1.4", "",
                   "spherical-cow (Rust, crates.io; advancing front, tangent to three, volume only) fills a "
                   "cube to saturation with the same Weibull law (in mean radii). It seeds its own random "
-                  "generator and its front sometimes dies early (a low count and fill), so each size ran three "
-                  f"times (six when all three stopped below a fill of {SCOW_DIED}): the run with the most "
-                  "spheres is shown, the counts of all runs in brackets. "
-                  "`3drsp-method1` (seed 0, ε 0.1, `face_goal=0.8`) then fills the same cube to the same "
-                  "fill (`body_goal` = spherical-cow's fill), hence about the same N, and also to "
-                  "saturation (`face_goal=1, body_goal=1`). Built with cargo (release) in a temporary directory; "
-                  "benchmark only, never a porosim dependency."]
+                  "generator, so each cube ran several times (the runs column: 9 at the smallest cube, "
+                  f"3 at the largest); its front sometimes dies early (a fill below {SCOW_DIED}: such runs "
+                  "are left out of its median, and three more are made when all died). "
+                  "`3drsp-method1` (ε 0.1, `face_goal=0.8`) then fills the same cube to spherical-cow's "
+                  "median fill (`body_goal`), hence about the same N, with as many seeds (0, 1, ...), "
+                  "and also to saturation (`face_goal=1, body_goal=1`, seed 0). Built with cargo (release) "
+                  "in a temporary directory; benchmark only, never a porosim dependency."]
         if not have:
             lines += ["", "cargo or the crate was not available on this run: only our side is shown."]
         lines += ["", "Rates are spheres per second of CPU time, both one thread: spherical-cow's "
                   "from the process CPU clock read around `pack_spheres` in the Rust binary (no process "
                   "start), ours from `time.process_time` around `pack()` (everything: set-up, the stages, "
-                  "tiling, face lists, checks, the Packing; the median of three calls). Rate ratio = our "
-                  "rate / spherical-cow's (target: ≥ 2 at every size). spherical-cow's wall time (its "
-                  "own `Instant` timer) is given too: on a machine shared with other jobs it includes "
-                  "waiting for a core, so a rate from it would understate spherical-cow.", "",
-                  "The column \"ratio, fixed cost apart\" divides our N by our CPU time less the "
-                  "fixed cost per call (below: set-up, Python, the checks and the Packing, measured on "
-                  "a cube that holds 9 spheres), i.e. the rate of the placement work alone; "
+                  "tiling, face lists, checks, the Packing; per seed the median of three calls). Each "
+                  "side's rate is the median over its runs, its lowest and highest in brackets. Rate "
+                  "ratio = our median rate / spherical-cow's (target: ≥ 2 at every size); \"worst "
+                  "pairing\" = our lowest rate / spherical-cow's highest. spherical-cow's wall time (its "
+                  "own `Instant` timer, of its run with the most spheres) is given too: on a machine "
+                  "shared with other jobs it includes waiting for a core, so a rate from it would "
+                  "understate spherical-cow.", "",
+                  "The column \"ratio, fixed cost apart\" divides our median N by our median CPU time "
+                  "less the fixed cost per call (below: set-up, Python, the checks and the Packing, "
+                  "measured on a cube that holds 9 spheres), i.e. the rate of the placement work alone; "
                   "spherical-cow's time has no such part to take off (its timer starts at "
                   "`pack_spheres`).", "",
-                  "| cube side (r̄) | spherical-cow N (runs) | fill | wall (s) | CPU (s) | rate (1/s, CPU) | method1 N, same fill | CPU (s) | rate (1/s, CPU) | rate ratio (CPU) | ratio, fixed cost apart | method1 to saturation: N | fill | time (s) |",
+                  "| cube side (r̄) | spherical-cow N (runs) | median fill | wall (s), most N | rate (1/s, CPU) | method1 N, same fill (seeds) | CPU (s), median | rate (1/s, CPU) | rate ratio (CPU) | worst pairing | ratio, fixed cost apart | method1 to saturation: N | fill | time (s) |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
-            ours = r["n"] / r["cpu"] if r["cpu"] > 0 else float("nan")
-            work = r["cpu"] - fixed["cpu"]
-            ours_work = r["n"] / work if work > 0 else float("nan")
+            if "rate" not in r:       # a row from before the seeds: one run each
+                r = dict(r, rate=r["n"] / r["cpu"], rate_low=r["n"] / r["cpu"], rate_high=r["n"] / r["cpu"],
+                         n_median=r["n"], cpu_median=r["cpu"], seeds=1)
+            work = r["cpu_median"] - fixed["cpu"]
+            ours_work = r["n_median"] / work if work > 0 else float("nan")
+            nseeds = f"{r['n_median']:.0f} ({r['seeds']})"
+            ours = f"{r['rate']:,.0f} ({r['rate_low']:,.0f}-{r['rate_high']:,.0f})"
             if "scow_n" in r:
-                theirs = r["scow_n"] / r["scow_cpu"]
-                sc = (f"{r['scow_n']} ({', '.join(map(str, r['scow_runs']))}) | {r['scow_fill']:.3f} | "
-                      f"{r['scow_time']:.3f} | {r['scow_cpu']:.3f} | {theirs:,.0f}")
-                speed = f"{ours / theirs:.2f}× | {ours_work / theirs:.2f}×"
+                theirs = r.get("scow_rate", r["scow_n"] / r["scow_cpu"])
+                t_low = r.get("scow_rate_low", theirs)
+                t_high = r.get("scow_rate_high", theirs)
+                sc = (f"{r['scow_n']} ({', '.join(map(str, r['scow_runs']))}) | "
+                      f"{r.get('scow_fill_median', r['scow_fill']):.3f} | {r['scow_time']:.3f} | "
+                      f"{theirs:,.0f} ({t_low:,.0f}-{t_high:,.0f})")
+                speed = (f"**{r['rate'] / theirs:.2f}×** | {r['rate_low'] / t_high:.2f}× | "
+                         f"{ours_work / theirs:.2f}×")
             else:
-                sc, speed = "– | – | – | – | –", "– | –"
-            lines.append(f"| {r['side']:g} | {sc} | {r['n']} | {r['cpu']:.3f} | {ours:,.0f} | {speed} | "
+                sc, speed = "– | – | – | –", "– | – | –"
+            lines.append(f"| {r['side']:g} | {sc} | {nseeds} | {r['cpu_median']:.4f} | {ours} | {speed} | "
                          f"{r['sat_n']} | {r['sat_fill']:.3f} | {r['sat_time']:.2f} |")
         bd = peer.get("breakdown")
         if bd:

@@ -21,6 +21,8 @@ def brick_indices(bricks):
 def reflect(positions, lengths, bricks):
     """Mirror tiling of a unit brick [0, lengths]: (positions, brick index per sphere)."""
     lengths = np.asarray(lengths, float)
+    if tuple(bricks) == (1, 1, 1):          # the unit brick alone: brick 0 is a shift by 0
+        return positions + 0.0, np.zeros((len(positions), 3), np.int64)
     idx = brick_indices(bricks)
     out = np.empty((len(idx), len(positions), 3))
     for b, ijk in enumerate(idx):
