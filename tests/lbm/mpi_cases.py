@@ -8,6 +8,7 @@ exit instead of solving (the others must fail with a timeout, not hang).
 
 import os
 import sys
+import tempfile
 import time
 import warnings
 
@@ -105,6 +106,7 @@ def main(argv):
 
 
 PIECES = {"force-cli": "pieces", "pressure-halfway-x": "gather"}
+KEPT = None
 
 
 def pieces(out, rank):
@@ -129,6 +131,13 @@ def pieces(out, rank):
                     "bounds": [int(b) for b in ds.attrs["mpi_piece_bounds"]]}
             (out / f"{name}.json").write_text(json.dumps(held))
             ds.to_netcdf(out / f"{name}.nc")
+    default_folder(out, rank)
+    global KEPT  # a result alive until the interpreter exits: its folder goes at exit
+    KEPT = solve("force-cli", fields="pieces")
+    if rank == 0:
+        (out / "default-kept.json").write_text(json.dumps(
+            {"folder": KEPT.attrs["fields_folder"],
+             "exists": Path(KEPT.attrs["fields_folder"]).is_dir()}))
     blocker = out / "blocker"
     if rank == 0:
         blocker.write_text("a file, not a folder")
@@ -145,6 +154,39 @@ def pieces(out, rank):
         write_pvti(ds, out / "full" / "flow.pvti")
     except WriteError as exc:
         print(f"rank {rank} failed: {exc}", flush=True)
+    try:  # the default folder of a run whose pieces rank 1 cannot write: removed at once
+        solve("force-cli", fields="pieces", max_steps=1)
+    except WriteError as exc:
+        print(f"rank {rank} failed pieces: {exc}", flush=True)
+    MPI.COMM_WORLD.Barrier()
+    if rank == 0:
+        left = sorted(p.name for p in Path(tempfile.gettempdir()).glob("porosim-lbm-fields-*")
+                      if str(p) != KEPT.attrs["fields_folder"])
+        (out / "default-failed.json").write_text(json.dumps(left))
+
+
+def default_folder(out, rank):
+    """fields_folder=None: the pieces in a temporary folder, held while anything of the
+    result reads it; rank 0 saves what it saw (``default-folder.json``)."""
+    import gc
+    import json
+    from pathlib import Path
+    from mpi4py import MPI
+    lazy = solve("force-cli", fields="pieces")
+    folder = Path(lazy.attrs["fields_folder"])
+    seen = {"folder": str(folder), "with_result": sorted(p.name for p in folder.iterdir())}
+    part = lazy["velocity"].isel(z=slice(4, 12))  # lazy, across both ranks' pieces
+    del lazy
+    gc.collect()
+    MPI.COMM_WORLD.Barrier()
+    seen["after_result"] = folder.is_dir()
+    seen["part_sum"] = float(part.sum())  # still read from the pieces
+    del part
+    gc.collect()
+    MPI.COMM_WORLD.Barrier()  # both ranks let go: the folder is gone
+    seen["after_part"] = folder.exists()
+    if rank == 0:
+        (Path(out) / "default-folder.json").write_text(json.dumps(seen))
 
 
 if __name__ == "__main__":

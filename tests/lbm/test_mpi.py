@@ -31,8 +31,8 @@ needs_mpi = pytest.mark.skipif(
     reason="MPI extra not installed (pip install 'porosim-lbm[mpi]')")
 
 
-def mpirun(ranks, *args, timeout=900):
-    env = {**os.environ, "PYTHONPATH": str(HERE.parent.parent)}
+def mpirun(ranks, *args, timeout=900, env=None):
+    env = {**os.environ, **(env or {}), "PYTHONPATH": str(HERE.parent.parent)}
     env.pop("PMI_SIZE", None)
     return subprocess.run([str(MPIEXEC), "-n", str(ranks), sys.executable, "-m",
                            "tests.lbm.mpi_cases", *map(str, args)],
@@ -149,9 +149,10 @@ def test_dead_rank_ends_the_job(tmp_path):
 @pytest.fixture(scope="module")
 def pieces_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("pieces")
-    run = mpirun(2, out, "fault=pieces")
+    tmpdir = tmp_path_factory.mktemp("tmpdir")  # the job's TMPDIR: the default fields folder
+    run = mpirun(2, out, "fault=pieces", env={"TMPDIR": str(tmpdir)})
     assert run.returncode == 0, run.stderr[-4000:]
-    return out, run.stdout
+    return out, run.stdout, tmpdir
 
 
 @needs_mpi
@@ -159,7 +160,7 @@ def pieces_run(tmp_path_factory):
 def test_parallel_vtk_reads_back_as_the_one_process_image(pieces_run, name, tmp_path):
     pv = pytest.importorskip("pyvista")
     from porosim_lbm.vtk import write_vti
-    out, _ = pieces_run
+    out, *_ = pieces_run
     one = mpi_cases.solve(name, mpi="off", streaming="two")
     a = pv.read(write_vti(one, tmp_path / "one.vti"))
     b = pv.read(out / f"{name}.pvti")
@@ -182,7 +183,7 @@ def test_parallel_vtk_reads_back_as_the_one_process_image(pieces_run, name, tmp_
 @needs_mpi
 def test_fields_left_in_pieces_are_lazy_and_equal(pieces_run):
     import json
-    out, _ = pieces_run
+    out, *_ = pieces_run
     par = _compare("force-cli", out)  # the Dataset rank 0 returned, saved: bitwise
     assert par.attrs["mpi_fields"] == "pieces"
     held = json.loads((out / "force-cli.json").read_text())
@@ -198,15 +199,38 @@ def test_fields_left_in_pieces_are_lazy_and_equal(pieces_run):
 
 @needs_mpi
 def test_unwritable_pieces_fail_on_every_rank(pieces_run):
-    out, stdout = pieces_run
+    out, stdout, _ = pieces_run
     for r in (0, 1):  # a fields folder under a file: refused before the run, on both ranks
         assert (f"rank {r} refused: lbm: fields_folder='{out / 'blocker' / 'fields'}'" in stdout)
         # rank 1 cannot write its piece: both ranks raise, naming the path and rank 1's error
         assert (f"rank {r} failed: writing the parallel VTK image '{out / 'full' / 'flow.pvti'}' "
                 "failed (rank 1: OSError: [Errno 27] File too large)") in stdout
-    # nothing half-written: no index, no piece, no temporary
-    assert [p.name for p in (out / "full").iterdir()] == ["flow"]
-    assert list((out / "full" / "flow").iterdir()) == []
+    # nothing half-written: no index, no pieces folder, no temporary
+    assert list((out / "full").iterdir()) == []
+
+
+@needs_mpi
+def test_default_fields_folder_lives_as_long_as_the_result(pieces_run):
+    import json
+    out, stdout, tmpdir = pieces_run
+    seen = json.loads((out / "default-folder.json").read_text())
+    folder = Path(seen["folder"])
+    assert folder.parent == tmpdir and folder.name.startswith("porosim-lbm-fields-")
+    # each rank holds it while its result exists; a lazy part of the result keeps it
+    assert seen["with_result"] == [".held.0", ".held.1", "fields_0.nc", "fields_1.nc"]
+    assert seen["after_result"] is True
+    one = mpi_cases.solve("force-cli", mpi="off", streaming="two")
+    assert seen["part_sum"] == pytest.approx(float(one["velocity"].isel(z=slice(4, 12)).sum()),
+                                             rel=1e-12)
+    assert seen["after_part"] is False  # gone once neither rank reads it
+    # a run whose pieces rank 1 could not write removed its folder before it raised
+    for r in (0, 1):
+        assert f"rank {r} failed pieces: lbm: writing the result's pieces in '{tmpdir}" in stdout
+    assert json.loads((out / "default-failed.json").read_text()) == []
+    # a result kept to the end: its folder was removed at the interpreter's exit
+    kept = json.loads((out / "default-kept.json").read_text())
+    assert kept["exists"] is True and Path(kept["folder"]).parent == tmpdir
+    assert list(tmpdir.glob("porosim-lbm-fields-*")) == []
 
 
 # -- pieces, in one process ------------------------------------------------------------

@@ -22,6 +22,7 @@ added in another order; the tests ask for 1e-12).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -217,6 +218,14 @@ def same_packing(comm, packing, timeout):
 
 def run(solver, packing, progress, comm):
     """:meth:`LBMSolver._run` on the ranks of ``comm``; every rank returns the Dataset."""
+    with contextlib.ExitStack() as undo:  # what a failed run undoes (the temporary folder)
+        ds = _run(solver, packing, progress, comm, undo)
+        undo.pop_all()
+    return ds
+
+
+def _run(solver, packing, progress, comm, undo):
+    """The run; ``undo`` (:class:`contextlib.ExitStack`): what to undo if it fails."""
     rank, size = comm.Get_rank(), comm.Get_size()
     T = solver.mpi_timeout
     same_packing(comm, packing, T)
@@ -295,9 +304,9 @@ def run(solver, packing, progress, comm):
     force = min(u_pore * eps * nu / max(k_est, 1e-12), 1e-3)
     result = None
     icentres = centres[:, order] + np.array([0.0, 0.0, nb])
-    folder = None
+    folder, hold = None, None
     if _results.mode(solver, n_sample) == "pieces":  # checked before the run
-        folder = _results.prepare_folder(comm, solver.fields_folder, T)
+        folder, hold = _results.prepare_folder(comm, solver.fields_folder, T, undo)
     if connected:
         if rank == 0:
             solver._warn_accuracy(packing, dx, radii)
@@ -343,7 +352,7 @@ def run(solver, packing, progress, comm):
            "nb": nb, "n_sample": n_axis, "plane_cells": plane_cells, "connected": connected}
     z_first = max(z0, nb) - nb
     ds = _results.dataset(comm, solver, geo, (rho[a:b], u[:, a:b], solid[a:b], z_first), result,
-                          T, folder)
+                          T, folder, hold)
     timings = _comm.allgather(comm, timing, T, "the timings")
     cuts = np.clip(np.asarray(bounds) - nb, 0, n_axis)
     ds.attrs.update({

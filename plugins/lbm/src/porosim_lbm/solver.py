@@ -194,9 +194,10 @@ class LBMSolver(porosim.Solver):
         the whole fields.  ``auto``: ``pieces`` when the fields would exceed ``GATHER_UP_TO`` bytes
         (1 GiB, about 320^3 cells), else ``gather``.  One process: always in memory.
     fields_folder : str or None
-        Folder for the pieces (created; its parent must exist).  None: a new temporary folder
-        (``$TMPDIR``), made by rank 0.  Every rank must see it: on a cluster give a folder on
-        the shared file system.  The pieces stay there (the Dataset reads them).
+        Folder for the pieces (created; its parent must exist).  Every rank must see it: on
+        a cluster give a folder on the shared file system.  The pieces stay there (the
+        Dataset reads them).  None: a new temporary folder (``$TMPDIR``), made by rank 0
+        and removed when no rank's result reads it any more (:mod:`porosim_lbm._scratch`).
     warm_start : bool or "auto"
         ``True``: start from the converged solution at half the resolution, interpolated
         (:mod:`porosim_lbm.warmstart`); one process only.  ``"auto"`` (default): on from

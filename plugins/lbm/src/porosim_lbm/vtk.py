@@ -14,16 +14,19 @@ the voxel grid with its origin and spacing in metres.
   rank 0 writes the index.  Any other result is written by the calling process, one slab
   in memory at a time.
 
-Every file is complete or absent: pieces are written to temporaries beside their names and
-renamed only when every piece is complete; the index is written last
-(:func:`porosim.io.atomic_write`).  A failure on any rank raises
-:class:`porosim.errors.WriteError` on every rank, naming the path, and leaves any older
-set of files as it was.
+All or nothing: the pieces are written into a new hidden folder beside the pieces' folder
+and, only when every piece is complete, renamed to it by one process (rank 0), which then
+writes the index atomically (:func:`porosim.io.atomic_write`).  A failure on any rank
+raises :class:`porosim.errors.WriteError` on every rank, naming the path, removes the new
+folder and leaves any older set of files as it was.  A process killed while writing
+leaves its hidden ``.NAME.pieces-*`` folder.
 """
 
 from __future__ import annotations
 
 import os
+import secrets
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -146,13 +149,59 @@ def _raise_any(errors, path, left="no piece and no index were changed"):
         raise WriteError(f"writing the parallel VTK image {str(path)!r} failed ({where}); {left}")
 
 
+def _share(comm, obj, timeout, what):
+    """Rank 0's ``obj`` on every rank (``obj`` itself outside MPI)."""
+    return obj if comm is None else _comm.bcast(comm, obj, timeout, what)
+
+
+def _staging(path, folder):
+    """A new hidden folder beside ``folder`` for the pieces (``.NAME.pieces-*``)."""
+    if not path.parent.is_dir():
+        raise FileNotFoundError(f"folder {str(path.parent)!r} does not exist")
+    if folder.exists() and not folder.is_dir():
+        raise FileExistsError(f"{str(folder)!r}, the pieces' folder, is a file")
+    staging = path.parent / f".{folder.name}.pieces-{os.getpid()}-{secrets.token_hex(4)}"
+    staging.mkdir()  # the umask's permissions, as the folder it becomes (not mkdtemp's 0700)
+    return staging
+
+
+def _swap_in(staging, folder, path, index):
+    """Rename ``staging`` to ``folder`` (any older one is moved aside, then removed) and
+    write the index ``path`` (bytes ``index``) atomically; on failure, undo the renames
+    (the older pieces and index as they were, ``staging`` back) and raise."""
+    old = staging.with_name(staging.name + "-old") if folder.exists() else None
+    done = []
+    try:
+        if old is not None:
+            os.replace(folder, old)
+            done.append((old, folder))
+        os.replace(staging, folder)
+        done.append((folder, staging))
+        atomic_write(path, lambda tmp: tmp.write_bytes(index))
+    except Exception as exc:
+        try:
+            for src, dst in reversed(done):
+                os.replace(src, dst)
+        except OSError as undo:
+            raise OSError(f"{exc}; undoing the renames failed too ({undo}): the older pieces "
+                          f"are in {str(old)!r}") from exc
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
 def write_pvti(ds, path, *, pieces=None, timeout=300.0) -> Path:
     """Write ``ds`` (a Dataset from the lbm solver) as ``path`` (.pvti) and its pieces
     ``<stem>/<stem>_<i>.vti``; return ``path``.
 
     The pieces are the MPI ranks' slabs for a result of an MPI run (written by the ranks:
     every rank must call this, with the same ``path``), else ``pieces`` slabs along z written
-    here.  ``timeout``: seconds a rank waits for the others."""
+    here.  ``timeout``: seconds a rank waits for the others.
+
+    All or nothing: the pieces go to a new hidden folder beside ``<stem>/`` (made by rank
+    0); once every rank's are complete, rank 0 renames it to ``<stem>/`` (an older one moved
+    aside and removed) and writes the index atomically.  A failure anywhere removes the new
+    folder and leaves any older pieces and index as they were."""
     path = Path(path)
     comm = _distributed(ds)
     rank = comm.Get_rank() if comm is not None else None
@@ -168,43 +217,35 @@ def write_pvti(ds, path, *, pieces=None, timeout=300.0) -> Path:
         lo[ai], hi[ai] = bounds[i], bounds[i + 1]
         return _extent(lo, hi)
 
-    staged, error = [], None
-    try:
-        if not path.parent.is_dir():
-            raise FileNotFoundError(f"folder {str(path.parent)!r} does not exist")
-        folder.mkdir(exist_ok=True)
-        for i in mine:
-            part = ds.isel({axis: slice(bounds[i], bounds[i + 1])})
-            target = folder / f"{path.stem}_{i}.vti"
-            tmp = folder / f".{target.name}.{os.getpid()}.tmp"
-            staged.append((tmp, target))
-            _write_file(tmp, part, origin, dx, extent(i))
-    except Exception as exc:  # OSError, a full disk, a failed read of a lazy slab ...
-        error = f"{type(exc).__name__}: {exc}"
-    errors = _agree(comm, error, timeout, "the VTK pieces")
+    staging, error = None, None
+    if rank in (None, 0):
+        try:
+            staging = _staging(path, folder)
+        except OSError as exc:
+            error = f"{type(exc).__name__}: {exc}"
+    staging, failed = _share(comm, (staging, error), timeout, "the VTK pieces' folder")
+    if failed is None:
+        try:
+            if not staging.is_dir():
+                raise FileNotFoundError(f"folder {str(staging)!r} is not visible from this "
+                                        "rank's host; write to a file system every rank sees")
+            for i in mine:
+                part = ds.isel({axis: slice(bounds[i], bounds[i + 1])})
+                _write_file(staging / f"{path.stem}_{i}.vti", part, origin, dx, extent(i))
+        except Exception as exc:  # OSError, a full disk, a failed read of a lazy slab ...
+            error = f"{type(exc).__name__}: {exc}"
+    errors = _agree(comm, error, timeout, "the VTK pieces")  # every rank's files are closed
     if any(errors):
-        for tmp, _ in staged:
-            tmp.unlink(missing_ok=True)
+        if staging is not None and rank in (None, 0):
+            shutil.rmtree(staging, ignore_errors=True)
         _raise_any(errors, path)
-    error = None
-    try:
-        for tmp, target in staged:
-            os.replace(tmp, target)
-    except OSError as exc:
-        error = f"{type(exc).__name__}: {exc}"
-    errors = _agree(comm, error, timeout, "the VTK pieces' renames")
-    if any(errors):
-        for tmp, _ in staged:
-            tmp.unlink(missing_ok=True)
-        _raise_any(errors, path, "the index was not changed")
     error = None
     if rank in (None, 0):
         index = [(extent(i), f"{path.stem}/{path.stem}_{i}.vti") for i in filled]
-        data = _index(origin, dx, n, index)
         try:
-            atomic_write(path, lambda tmp: tmp.write_bytes(data))
+            _swap_in(staging, folder, path, _index(origin, dx, n, index))
         except Exception as exc:
             error = f"{type(exc).__name__}: {exc}"
-    _raise_any(_agree(comm, error, timeout, "the VTK index"), path,
-               "the pieces are new, the index was not changed")
+            shutil.rmtree(staging, ignore_errors=True)
+    _raise_any(_agree(comm, error, timeout, "the VTK index"), path)
     return path
