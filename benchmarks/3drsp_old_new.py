@@ -10,7 +10,12 @@ example and the ratio new / old, and whether the two packings are the same bit f
 
     .venv/bin/python benchmarks/3drsp_old_new.py --other ../old/.venv/bin/python \\
         --other-label a63c136 [--repeats 5] [--method 2] [--cases paper|peer|all]
+    .venv/bin/python benchmarks/3drsp_old_new.py --other-commit a63c136
 
+``--other`` runs another checkout's interpreter (its core and plugins);
+``--other-commit`` exports that commit's ``plugins/3drsp/src`` into a temporary folder
+first on the other worker's ``PYTHONPATH`` (its plugin, this checkout's core), and
+``--other-src`` names such a folder (see ``_old_new.py``).
 ``--cases peer`` times the cubes of the spherical-cow table instead (see ``PEER_CUBES``).
 
 Writes ``docs/benchmarks/3drsp_old_new.md``.
@@ -21,16 +26,14 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
-import platform
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
 HERE = Path(__file__).resolve()
+sys.path.insert(0, str(HERE.parent))
+import _old_new  # noqa: E402
 
 #: (label, method, law, brick side factors x std_length, std_length / r̄, bricks, eps) of
 #: benchmarks/3drsp_examples.py (face and body goals: Method 1 0.8 / 0.55, Method 2 1 / 0.9)
@@ -67,6 +70,7 @@ def worker():
     import scipy.stats
 
     import porosim
+    import porosim_3drsp
     warnings.simplefilter("ignore")
     laws = {"weibull": porosim.distribution(scipy.stats.weibull_min(3.55, scale=15.7e-6)),
             "gamma": porosim.distribution(scipy.stats.gamma(2.0, scale=7e-6))}
@@ -91,78 +95,57 @@ def worker():
         if k < 0:     # warm-up: every case asked for once
             for j in map(int, line.split()[1:]):
                 pack(j)
-            print(json.dumps({"porosim": porosim.__file__}), flush=True)
+            print(json.dumps({"3drsp": porosim_3drsp.__file__}), flush=True)
             continue
         print(json.dumps(pack(k)), flush=True)
 
 
-class Worker:
-    def __init__(self, python):
-        env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1")
-        self.proc = subprocess.Popen([python, str(HERE), "--worker"], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, text=True, env=env)
-
-    def ask(self, k):
-        self.proc.stdin.write(f"{k}\n")
-        self.proc.stdin.flush()
-        line = self.proc.stdout.readline()
-        if not line:
-            raise RuntimeError(f"worker {self.proc.args[0]} died")
-        return json.loads(line)
-
-    def close(self):
-        self.proc.stdin.close()
-        self.proc.wait()
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--other", required=True, help="python of the other checkout's venv")
-    ap.add_argument("--other-label", default="other", help="its name in the table (a commit)")
+    _old_new.add_arguments(ap, "plugins/3drsp/src", "3drsp_old_new.md")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--method", type=int, default=None, help="only this method's cases")
     ap.add_argument("--cases", choices=("paper", "peer", "all"), default="paper",
                     help="the paper's examples, the cubes of the spherical-cow table, or both")
-    ap.add_argument("--out", type=Path, default=None,
-                    help="default docs/benchmarks/3drsp_old_new.md (3drsp_old_new_peer.md for --cases peer)")
     args = ap.parse_args(argv)
+    if not (args.other_src or args.other_commit) and args.other == sys.executable:
+        ap.error("give the other side: --other, --other-commit or --other-src")
     peer = {k for k, c in enumerate(CASES) if c in PEER_CUBES}
     wanted = {"paper": set(range(len(CASES))) - peer, "peer": peer, "all": set(range(len(CASES)))}[args.cases]
     cases = [k for k, c in enumerate(CASES) if args.method in (None, c[1]) and k in wanted]
-    if args.out is None:
-        args.out = ROOT / "docs" / "benchmarks" / ("3drsp_old_new_peer.md" if args.cases == "peer"
-                                                    else "3drsp_old_new.md")
-    old, new = Worker(args.other), Worker(sys.executable)
-    for w in (old, new):
-        print("worker", w.proc.args[0], "uses", w.ask(" ".join(map(str, [-1] + cases)))["porosim"],
-              flush=True)
-    res = {k: {"old": [], "new": []} for k in cases}
-    for rep in range(args.repeats):
-        for k in cases:
-            first, second = ((old, "old"), (new, "new")) if rep % 2 == 0 else ((new, "new"), (old, "old"))
-            for w, tag in (first, second):
-                res[k][tag].append(w.ask(k))
-        print(f"repeat {rep + 1}/{args.repeats} done", flush=True)
-    old.close()
-    new.close()
-    new_label = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                               text=True).stdout.strip() or "this checkout"
-    lines = ["# 3DRSP: CPU time against an older commit", "",
-             f"Generated by `benchmarks/3drsp_old_new.py --other-label {args.other_label}` on "
-             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} ({platform.machine()}, "
-             f"{os.cpu_count()} logical cores shared with other jobs, Python {platform.python_version()}). "
-             "Do not edit by hand: re-run the script.", "",
-             (f"The paper's examples (seed 0, `parent=0.5`, Method 1 goals 0.8 / 0.55, Method 2 1 / 0.9) "
-              if args.cases != "peer" else
-              "The cubes of the spherical-cow table (seed 0, `contact=0.1`, face goal 0.8, body goal "
-              "spherical-cow's fill; 2.2 r̄: the fixed-cost pack, 9 spheres) ")
-             + f"packed by commit {args.other_label} and by {new_label} (this checkout), each in its own "
-             "warmed-up worker process, interleaved (old, new, new, old, ...), "
-             f"{args.repeats} times each; median CPU time of the pack (`time.process_time`, one thread). "
-             "\"same packing\": positions and radii identical bit for bit in both.", "",
-             f"| example | method | N (unit brick) | total | CPU {args.other_label} (s) | CPU {new_label} (s) "
-             "| new / old | same packing |",
-             "|---|---|---|---|---|---|---|---|"]
+    if args.cases == "peer" and args.out.name == "3drsp_old_new.md":
+        args.out = args.out.with_name("3drsp_old_new_peer.md")
+    with _old_new.other_side(args) as other_path:
+        workers = {"old": _old_new.Worker(HERE, args.other, other_path),
+                   "new": _old_new.Worker(HERE)}
+        plugin = {tag: w.ask(" ".join(map(str, [-1] + cases)))["3drsp"]
+                  for tag, w in workers.items()}
+        print("workers use", plugin, flush=True)
+        if plugin["old"] == plugin["new"]:
+            raise SystemExit(f"both workers import the same 3drsp plugin ({plugin['new']}): "
+                             "check --other, --other-src or --other-commit")
+        res = {k: {"old": [], "new": []} for k in cases}
+        for rep in range(args.repeats):
+            for k in cases:
+                for tag in _old_new.turns(rep):
+                    res[k][tag].append(workers[tag].ask(k))
+            print(f"repeat {rep + 1}/{args.repeats} done", flush=True)
+        for w in workers.values():
+            w.close()
+    new_label = _old_new.this_label()
+    lines = _old_new.header("3DRSP: CPU time against an older commit", "3drsp_old_new.py",
+                            args.other_label)
+    lines += [(f"The paper's examples (seed 0, `parent=0.5`, Method 1 goals 0.8 / 0.55, Method 2 1 / 0.9) "
+               if args.cases != "peer" else
+               "The cubes of the spherical-cow table (seed 0, `contact=0.1`, face goal 0.8, body goal "
+               "spherical-cow's fill; 2.2 r̄: the fixed-cost pack, 9 spheres) ")
+              + f"packed by commit {args.other_label} and by {new_label} (this checkout), each in its own "
+              "warmed-up worker process, interleaved (old, new, new, old, ...), "
+              f"{args.repeats} times each; median CPU time of the pack (`time.process_time`, one thread). "
+              "\"same packing\": positions and radii identical bit for bit in both.", "",
+              f"| example | method | N (unit brick) | total | CPU {args.other_label} (s) | CPU {new_label} (s) "
+              "| new / old | same packing |",
+              "|---|---|---|---|---|---|---|---|"]
     ratios = []
     for k in cases:
         label, method = CASES[k][:2]
@@ -181,16 +164,8 @@ def main(argv=None):
                   "every pack with faces or a volume; b87a098 made a Method 2 radius wider than a "
                   "period fit nowhere before any attempt); its times compare packs of about the same "
                   "size and the same statistics, not the same pack.", ""]
-    text = "\n".join(lines)
-    print(text)
-    tmp = args.out.with_suffix(".md.tmp")
-    tmp.write_text(text)
-    tmp.replace(args.out)
-    print("wrote", args.out)
+    _old_new.write_page(args.out, "\n".join(lines))
 
 
 if __name__ == "__main__":
-    if "--worker" in sys.argv:
-        worker()
-    else:
-        sys.exit(main())
+    _old_new.run(worker, main)
