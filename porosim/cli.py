@@ -54,7 +54,7 @@ def _run_case(label: str, config: dict, out: Path, progress: bool, tag: str) -> 
     from .io import write_result
     from .scene import Scene
     start = time.perf_counter()
-    packing, effects, options, _ = scene_parts(config, progress=progress)
+    packing, effects, options, writers = scene_parts(config, progress=progress)
     scene = Scene(packing, effects=effects, **options)
     packing_file = out / f"packing{tag}.nc"
     scene.packing.write(packing_file)
@@ -76,9 +76,41 @@ def _run_case(label: str, config: dict, out: Path, progress: bool, tag: str) -> 
             row["kozeny_carman"] = _kozeny_carman(scene.packing)
             row["_units"]["kozeny_carman"] = "m2"
         row["_result"] = ds
+    if _launcher_rank() == 0:
+        _write_formats(writers, scene.packing, row.get("_result"), out, tag)
     row["_packing"] = scene.packing
     row["wall_time"] = time.perf_counter() - start
     return row
+
+
+def _with_results(packing, ds):
+    """``packing`` with the result's per-sphere variables (dimension ``sphere`` only, e.g.
+    thermal's peak temperature) as arrays, for the ``.vtp`` a ParaView user colours by."""
+    if ds is None or "sphere" not in ds.dims or ds.sizes["sphere"] != len(packing):
+        return packing
+    from .packing import Packing
+    arrays = dict(packing.arrays)
+    for name, var in ds.data_vars.items():
+        if var.dims == ("sphere",) and var.dtype.kind in "fiub" and not name.startswith("sphere_"):
+            arrays[name if name not in arrays else f"result_{name}"] = var.values
+    return Packing(packing.positions, packing.radii, packing.domain, info=packing.info,
+                   arrays=arrays)
+
+
+def _write_formats(writers: dict, packing, ds, out: Path, tag: str) -> None:
+    """The scene's ``[output] formats``: ``vtp`` the packing (with per-sphere results) for
+    ParaView, any other the solver's writer of its result (``Solver.writers``)."""
+    from .registry import _import_string
+    for fmt, writer in writers.items():
+        if writer is None:                           # the core's own: the packing
+            path = out / f"packing{tag}.{fmt}"
+            _with_results(packing, ds).write(path)
+        else:
+            if ds is None:
+                continue
+            path = out / f"result{tag}.{fmt}"
+            (_import_string(writer) if isinstance(writer, str) else writer)(ds, path)
+        print(f"wrote {path}")
 
 
 def _kozeny_carman(p) -> float:

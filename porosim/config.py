@@ -21,6 +21,8 @@ Layout::
     resolution = 48
     [output]
     folder = "porosim-output"
+    formats = ["vtp", "vti"]  # besides netCDF: the packing for ParaView (with per-sphere
+                              # results), and whatever the scene's solvers write (Solver.writers)
 
 Quantities may be written as strings with a unit of :mod:`porosim.units`: ``"20 um"``.
 """
@@ -238,8 +240,14 @@ def _check_dimensions(config: dict[str, Any], runners: dict[str, Any]) -> None:
 def check_case(config: dict[str, Any]):
     """Check a whole parsed scene before any work - the ``[packing]`` table (packer name and
     keywords, domain, radius law, seed), the effects, every solver table's options (values,
-    and their fit to the effects and the domain) - and return ``(recipe, effects, solver
-    options)``. Raises :class:`~porosim.errors.SceneError` or ``ParameterError``."""
+    and their fit to the effects and the domain), the ``[output]`` table - and return
+    ``(recipe, effects, solver options)``. Raises :class:`~porosim.errors.SceneError` or
+    ``ParameterError``."""
+    return _checked(config)[:3]
+
+
+def _checked(config: dict[str, Any]):
+    """:func:`check_case`'s parts and the ``[output]`` writers (:func:`output_writers`)."""
     from .preflight import prepare
     base = Path(config.get("_base", "."))
     if "packing" not in config:
@@ -248,12 +256,48 @@ def check_case(config: dict[str, Any]):
     scene = config.get("scene", {})
     effects = scene.get("effects", []) if isinstance(scene, dict) else scene
     recipe = packing_recipe(config["packing"], base)
-    _check_dimensions(config, prepare(effects, recipe.domain, **options))
-    return recipe, effects, options
+    runners = prepare(effects, recipe.domain, **options)
+    _check_dimensions(config, runners)
+    return recipe, effects, options, output_writers(config.get("output", {}), runners)
+
+
+#: the ``[output] formats`` the core writes itself: the packing as VTK PolyData
+CORE_FORMATS = ("vtp",)
+
+
+def output_writers(output: Any, runners: dict[str, Any]) -> dict[str, Any]:
+    """The ``[output]`` table checked: keys ``folder`` (a string) and ``formats`` (a list
+    of ``CORE_FORMATS`` and of the formats the scene's solvers write,
+    ``Solver.writers``). Returns the writer of each format (None: the core's). Raises
+    :class:`~porosim.errors.SceneError` naming what is wrong and what is allowed."""
+    if not isinstance(output, dict):
+        raise SceneError(f"[output] must be a table with keys folder and formats, got {output!r}")
+    unknown = sorted(set(output) - {"folder", "formats"})
+    if unknown:
+        raise SceneError(f"[output] has unknown key(s) {', '.join(unknown)}: allowed are folder "
+                         "and formats")
+    if "folder" in output and not (isinstance(output["folder"], str) and output["folder"]):
+        raise SceneError(f"[output] folder = {output['folder']!r} is invalid: must be a "
+                         "non-empty string")
+    offered: dict[str, Any] = dict.fromkeys(CORE_FORMATS)
+    for runner in runners.values():
+        for fmt, writer in type(runner).writers.items():
+            offered.setdefault(fmt, writer)
+    formats = output.get("formats", [])
+    if not isinstance(formats, list) or not all(isinstance(f, str) for f in formats):
+        raise SceneError(f"[output] formats = {formats!r} is invalid: must be a list of "
+                         f"format names ({', '.join(offered)})")
+    missing = [f for f in formats if f not in offered]
+    if missing:
+        raise SceneError(f"[output] formats: {', '.join(map(repr, missing))} cannot be written "
+                         f"by this scene: its formats are {', '.join(offered)} (the solvers' "
+                         "formats come with the effects that run them)")
+    return {f: offered[f] for f in formats}
 
 
 def scene_parts(config: dict[str, Any], progress: bool = False):
-    """``(packing, effects, solver options, output table)`` of a parsed scene file; the
-    whole scene is checked (:func:`check_case`) before the packing is read or packed."""
-    recipe, effects, options = check_case(config)
-    return recipe.build(progress), effects, options, config.get("output", {})
+    """``(packing, effects, solver options, output writers)`` of a parsed scene file (the
+    writers of ``[output] formats``, by format: :func:`output_writers`); the whole scene
+    is checked (:func:`check_case`) before the packing is read or packed."""
+    recipe, effects, options, writers = _checked(config)
+    return recipe.build(progress), effects, options, writers

@@ -117,9 +117,15 @@ class Solver(_Configurable, abc.ABC):
     yields (like an ASE calculator's ``implemented_properties``). The promise is enforced:
     :meth:`run` raises :class:`~porosim.errors.OutputMissingError` when the Dataset of
     :meth:`_run` lacks an output of a requested effect.
+
+    ``writers`` maps the file formats the solver's results can be written in (the names
+    a scene file's ``[output] formats`` may give, e.g. ``"vti"``) to a function
+    ``write(dataset, path)`` or its ``"module:function"`` string; the function writes the
+    file atomically. Optional.
     """
 
     effects: ClassVar[dict[str, tuple[str, ...]]] = {}
+    writers: ClassVar[dict[str, Any]] = {}
 
     def outputs(self, effects: Any = None) -> tuple[str, ...]:
         """Names of the Dataset variables that ``effects`` produce."""

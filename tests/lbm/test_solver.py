@@ -265,3 +265,25 @@ def test_inertia_is_flagged():
         ds = porosim.solver("lbm", resolution=8, tau=0.55, equilibrium="navier-stokes",
                             reynolds=5.0, tolerance=1e-4).run(packing)
     assert ds.attrs["lattice_reynolds"] > 0.1
+
+
+def test_scene_output_vti_is_the_fields_image(tmp_path):
+    """``[output] formats = ["vtp", "vti"]`` in a scene file: the packing and the flow
+    fields for ParaView, the image's cells those of the result (read back with PyVista
+    when it is installed)."""
+    from porosim.cli import main
+    packing, a = sc_array(0.343)
+    packing.write(tmp_path / "bed.nc")
+    (tmp_path / "s.toml").write_text('[packing]\nfile = "bed.nc"\n[scene]\neffects = ["flow"]\n'
+                                     '[lbm]\nresolution = 8\ntau = 1.5\n'
+                                     '[output]\nformats = ["vtp", "vti"]\n')
+    assert main(["run", str(tmp_path / "s.toml"), "-o", str(tmp_path / "out"), "-q"]) == 0
+    out = tmp_path / "out"
+    assert sorted(p.name for p in out.iterdir()) == ["packing.nc", "packing.vtp", "result.nc",
+                                                     "result.vti"]
+    ds = porosim.open_result(out / "result.nc")
+    assert b'<ImageData WholeExtent="0 8 0 8 0 8"' in (out / "result.vti").read_bytes()[:400]
+    pv = pytest.importorskip("pyvista")
+    img = pv.read(out / "result.vti")
+    np.testing.assert_array_equal(img.cell_data["pressure"],
+                                  ds["pressure"].values.ravel().astype(img.cell_data["pressure"].dtype))

@@ -335,3 +335,35 @@ def test_scene_with_flow_and_laser_merges():
     ds = scene.run()
     assert float(ds["permeability"]) > 0
     assert ds["temperature"].dims == ("time", "sphere") and float(ds["max_temperature"]) > 300
+
+
+def test_scene_output_vtp_carries_the_per_sphere_results(tmp_path, bed):
+    """``[output] formats = ["vtp"]``: the packing for ParaView with thermal's per-sphere
+    results as point data (thermal writes no other format: "vti" is refused)."""
+    from porosim.cli import main
+    bed.write(tmp_path / "bed.nc")
+    lo, hi = bed.domain.bounds
+    c = 0.5 * (lo + hi)
+    scene = f"""
+[packing]
+file = "bed.nc"
+[scene]
+effects = ["laser", "conduction"]
+[thermal]
+output_times = 3
+[thermal.path.raster]
+center = [{c[0]}, {c[1]}]
+side = "120 um"
+hatch = "50 um"
+speed = 1.0
+[output]
+formats = ["vtp"]
+"""
+    (tmp_path / "s.toml").write_text(scene)
+    assert main(["run", str(tmp_path / "s.toml"), "-o", str(tmp_path / "out"), "-q"]) == 0
+    ds = porosim.open_result(tmp_path / "out" / "result.nc")
+    back = porosim.Packing.read(tmp_path / "out" / "packing.vtp")
+    np.testing.assert_array_equal(back.arrays["peak_temperature"], ds["peak_temperature"].values)
+    assert back.arrays["peak_temperature"].max() > 300.0
+    (tmp_path / "v.toml").write_text(scene.replace('formats = ["vtp"]', 'formats = ["vti"]'))
+    assert main(["run", str(tmp_path / "v.toml"), "-o", str(tmp_path / "o2"), "-q"]) == 2

@@ -218,6 +218,8 @@ class LBMSolver(porosim.Solver):
     }
 
     quantities: ClassVar[dict[str, str]] = {"viscosity": "viscosity"}
+    #: ``[output] formats = ["vti"]`` of a scene: the fields as VTK ImageData (ParaView)
+    writers: ClassVar[dict[str, str]] = {"vti": "porosim_lbm.vtk:write_vti"}
 
     def __init__(self, *, resolution=64, axis="z", collision="trt", tau=1.0, tolerance=1e-5,
                  criterion="permeability", max_steps=200000, precision="float64",
