@@ -19,7 +19,7 @@ import pytest
 import xarray as xr
 
 from porosim.errors import ParameterError
-from porosim_lbm import connectivity, decomposition
+from porosim_lbm import decomposition
 
 from . import mpi_cases
 
