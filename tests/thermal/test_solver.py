@@ -203,24 +203,30 @@ def test_fixed_spheres_and_cg_solver(bed):
     assert abs(float(a["energy_residual"][-1])) < 1e-12
 
 
-def test_scene_file_with_a_raster_path(tmp_path, bed):
-    bed.write(tmp_path / "bed.nc")
+def raster_scene(bed, bed_file, effects, thermal, tail=""):
+    """A scene file's text: ``bed`` read from ``bed_file``, the thermal solver's options
+    ``thermal`` (TOML lines) and a raster over the bed's middle."""
     lo, hi = bed.domain.bounds
     c = 0.5 * (lo + hi)
-    toml = f"""
+    return f"""
 [packing]
-file = "{tmp_path / 'bed.nc'}"
+file = "{bed_file}"
 [scene]
-effects = ["laser", "conduction", "bonding"]
+effects = {effects!r}
 [thermal]
-integrator = "crank-nicolson"
-output_times = 5
+{thermal}
 [thermal.path.raster]
 center = [{c[0]}, {c[1]}]
 side = "120 um"
 hatch = "50 um"
 speed = 1.0
-"""
+{tail}"""
+
+
+def test_scene_file_with_a_raster_path(tmp_path, bed):
+    bed.write(tmp_path / "bed.nc")
+    toml = raster_scene(bed, tmp_path / "bed.nc", ["laser", "conduction", "bonding"],
+                        'integrator = "crank-nicolson"\noutput_times = 5')
     scene = porosim.Scene.from_toml(toml)
     ds = scene.run()
     assert ds.sizes["time"] == 5 and ds.sizes["bond"] > 0
@@ -342,23 +348,8 @@ def test_scene_output_vtp_carries_the_per_sphere_results(tmp_path, bed):
     results as point data (thermal writes no other format: "vti" is refused)."""
     from porosim.cli import main
     bed.write(tmp_path / "bed.nc")
-    lo, hi = bed.domain.bounds
-    c = 0.5 * (lo + hi)
-    scene = f"""
-[packing]
-file = "bed.nc"
-[scene]
-effects = ["laser", "conduction"]
-[thermal]
-output_times = 3
-[thermal.path.raster]
-center = [{c[0]}, {c[1]}]
-side = "120 um"
-hatch = "50 um"
-speed = 1.0
-[output]
-formats = ["vtp"]
-"""
+    scene = raster_scene(bed, "bed.nc", ["laser", "conduction"], "output_times = 3",
+                         '[output]\nformats = ["vtp"]\n')
     (tmp_path / "s.toml").write_text(scene)
     assert main(["run", str(tmp_path / "s.toml"), "-o", str(tmp_path / "out"), "-q"]) == 0
     ds = porosim.open_result(tmp_path / "out" / "result.nc")
