@@ -529,7 +529,7 @@ def _parents(nloc, r, loc, wk, delta, atol):
     return cnt
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _attempt(i, r, start, sph, reg, tol, loc, out):
     """Try to place a sphere of radius r tangent to front sphere i and its parents.
 
@@ -541,6 +541,11 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
     then walls, then obstacles; see :func:`_parents`), taken in order from triplet
     ``int(start * ntrip)`` on, cyclically; each is solved by ``_triplets`` (each parent's
     plane computed once per attempt).
+
+    Compiled on its own, not inlined: numba inlines at the IR level, so each of its five
+    callers re-typed and re-lowered the whole helper tree (``porosim warm`` of 3drsp
+    108 s, 25 s with one copy); the callers pass borrowed arrays (:mod:`._borrow`), so
+    the call costs no reference counting (same CPU time, measured).
     """
     lo, L, per = sph.lo, sph.L, sph.per
     walls, obst, cplanes, req, nreq = reg
@@ -789,7 +794,7 @@ def _place(r, front, draws, sph, reg, tol, loc, out):
             while k >= counts[b]:
                 k -= counts[b]
                 b += 1
-            i = members[b, k]
+            i = np.int64(members[b, k])   # int32 table; _attempt's i is int64
             nat[0] += 1
             kk = _attempt(i, r, start, sph, reg, tol, loc, out)
             if kk != 0:
@@ -813,7 +818,7 @@ def _place(r, front, draws, sph, reg, tol, loc, out):
         while k >= counts[b]:
             k -= counts[b]
             b += 1
-        i = members[b, k]
+        i = np.int64(members[b, k])   # int32 table; _attempt's i is int64
         nat[0] += 1
         kk = _attempt(i, r, start, sph, reg, tol, loc, out)
         if kk < 0:
@@ -833,7 +838,7 @@ def _place(r, front, draws, sph, reg, tol, loc, out):
             k = min(int(us[ui[0]] * nbr), nbr - 1)
             start = us[ui[0] + 1]
             ui[0] += 2
-            i = members[br, k]
+            i = np.int64(members[br, k])   # int32 table; _attempt's i is int64
             if not (cap[i] > r):
                 continue
             nat[0] += 1
