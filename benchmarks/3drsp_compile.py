@@ -95,6 +95,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     label = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                            text=True).stdout.strip() or "this checkout"
+    if subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "porosim", "plugins"], cwd=ROOT).returncode:
+        label += " + changes"
     pythons = {label: sys.executable}
     if args.other:
         pythons[args.other_label] = args.other
