@@ -83,10 +83,15 @@ def _numba_available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
-def warm(names=None, *, out=print) -> dict[str, float]:
+def _say(line: str) -> None:
+    print(line, flush=True)
+
+
+def warm(names=None, *, out=_say) -> dict[str, float]:
     """Run the ``porosim.warmup`` hook of every installed plugin (or of ``names``); returns
     the seconds each took. A hook's warnings are silenced (its tiny problems are not a
-    user's); a hook that fails is reported and skipped."""
+    user's); a hook that fails is reported and skipped. Each hook is announced before it
+    runs (on a fresh machine one may compile for half a minute)."""
     import warnings
     from importlib.metadata import entry_points
 
@@ -103,6 +108,7 @@ def warm(names=None, *, out=print) -> dict[str, float]:
         if name not in hooks:
             out(f"porosim warm: no warm-up hook named {name!r}; installed: {', '.join(sorted(hooks))}")
             continue
+        out(f"porosim warm: {name:<14} compiling its kernels (or loading them from the cache) ...")
         t0 = time.perf_counter()
         try:
             with warnings.catch_warnings():
