@@ -201,3 +201,26 @@ def test_borrowed_arrays_are_views_of_the_same_data():
     a, b, c = np.zeros(3), np.zeros((2, 3), np.int64), np.arange(4.0)
     assert touch((a, (b, c), 5)) == 1.0 + 6.0 + 5
     assert a[0] == 1.0 and b[1, 2] == 7
+
+
+def test_an_attempt_with_more_rows_than_its_tables_asks_for_larger_buffers():
+    """``_attempt`` allocates nothing (compiled without numba's runtime): with more
+    constraint rows than its tables hold (here 100 far-away obstacles) it returns -1, and
+    the engine grows the buffers and finds the centres it finds without the obstacles."""
+    L = np.array([6.0, 6.0, 6.0])
+    walls = [[1, 0, 0, 0], [-1, 0, 0, -6], [0, 1, 0, 0], [0, -1, 0, -6], [0, 0, 1, 0], [0, 0, -1, -6]]
+    far = [[100.0 + 3 * k, 100.0, 100.0, 0.5] for k in range(100)]
+    engines = [Engine(np.zeros(3), L, (False,) * 3, walls, obst, [], 1.0, 0.5) for obst in ([], far)]
+    for eng in engines:
+        for x in (L / 2, L / 2 + [2.0, 0, 0], L / 2 + [1.0, np.sqrt(3), 0]):
+            eng.add(x, 1.0)
+    plain, crowded = engines
+    out = np.empty((512, 3))
+    small = K.make_local(8)                       # tables of 8 + PARENT_EXTRA rows < 112
+    assert K._attempt(0, 0.8, 0.0, crowded.spheres(), crowded.region(), crowded.tol, small, out) == -1
+    crowded._lbuf = 8
+    crowded._alloc_local()
+    want = plain.attempt(0, 0.8, start=0.0)
+    got = crowded.attempt(0, 0.8, start=0.0)
+    assert len(want) > 0 and crowded._lbuf > 8
+    np.testing.assert_array_equal(got, want)

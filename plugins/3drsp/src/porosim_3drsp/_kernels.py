@@ -529,13 +529,13 @@ def _parents(nloc, r, loc, wk, delta, atol):
     return cnt
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _attempt(i, r, start, sph, reg, tol, loc, out):
     """Try to place a sphere of radius r tangent to front sphere i and its parents.
 
     Candidate centres are tried from a random starting triplet (``start`` in [0, 1));
     up to ``out.shape[0]`` free ones are written to ``out``. Returns their number, or
-    -1 when the neighbour buffers are too small.
+    -1 when the neighbour buffers or the constraint tables are too small.
 
     The triplets are (i, a, b) for the parents a < b (the local spheres nearest first,
     then walls, then obstacles; see :func:`_parents`), taken in order from triplet
@@ -544,8 +544,11 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
 
     Compiled on its own, not inlined: numba inlines at the IR level, so each of its five
     callers re-typed and re-lowered the whole helper tree (``porosim warm`` of 3drsp
-    108 s, 25 s with one copy); the callers pass borrowed arrays (:mod:`._borrow`), so
-    the call costs no reference counting (same CPU time, measured).
+    108 s, 25 s with one copy). Compiled without numba's runtime (``_nrt=False``): no
+    reference counting at all (the arrays are the caller's, borrowed, see
+    :mod:`._borrow`; even on NULL meminfos the counting calls had cost 12-15 % of a
+    pack), so it allocates nothing -- a constraint table too small for the rows returns
+    -1, like full neighbour buffers (the caller grows both).
     """
     lo, L, per = sph.lo, sph.L, sph.per
     walls, obst, cplanes, req, nreq = reg
@@ -577,9 +580,7 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
     nrows = nsph + walls.shape[0] + obst.shape[0] + 3
     rows, planes, state = wk.rows, wk.planes, wk.state
     if nrows > rows.shape[0]:
-        rows = np.empty((nrows, 5))
-        planes = np.empty((nrows, 4))
-        state = np.empty(nrows, np.int8)
+        return -1
     rows[0, 0] = 0.0
     rows[0, 1] = xi[0]
     rows[0, 2] = xi[1]
