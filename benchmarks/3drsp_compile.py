@@ -8,10 +8,11 @@ numba's ``numba:compile`` events and reports, per 3drsp dispatcher, the time of 
 compilations with those of the kernels it compiled on the way taken out (exclusive time;
 ``numba:compile`` events nest), and the process CPU time of the whole warm-up
 (``time.process_time``: compiling is single-threaded). With ``--other`` the checkouts are
-measured in turn, ``--repeats`` times each, interleaved (this, other, other, this, ...).
+measured in turn, ``--repeats`` times each, interleaved (this, others, others reversed,
+this, ...); ``--other`` and ``--other-label`` may be given several times.
 
     .venv/bin/python benchmarks/3drsp_compile.py [--other ../old/.venv/bin/python \\
-        --other-label 49218a4] [--repeats 2] [--top 12]
+        --other-label 49218a4 ...] [--repeats 2] [--top 12]
 
 Writes ``docs/benchmarks/3drsp_compile.md``.
 """
@@ -87,8 +88,9 @@ def measure(python):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--other", default=None, help="python of another checkout's venv")
-    ap.add_argument("--other-label", default="other", help="its name in the table (a commit)")
+    ap.add_argument("--other", action="append", default=[], help="python of another checkout's venv")
+    ap.add_argument("--other-label", action="append", default=[],
+                    help="its name in the table (a commit), one per --other")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--top", type=int, default=12, help="dispatchers listed (by exclusive time)")
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "benchmarks" / "3drsp_compile.md")
@@ -97,9 +99,11 @@ def main(argv=None):
                            text=True).stdout.strip() or "this checkout"
     if subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "porosim", "plugins"], cwd=ROOT).returncode:
         label += " + changes"
-    pythons = {label: sys.executable}
-    if args.other:
-        pythons[args.other_label] = args.other
+    if len(args.other_label) not in (0, len(args.other)):
+        ap.error(f"--other-label given {len(args.other_label)} times: must be once per --other "
+                 f"({len(args.other)}) or not at all")
+    labels = args.other_label or [f"other {k + 1}" for k in range(len(args.other))]
+    pythons = {label: sys.executable, **dict(zip(labels, args.other))}
     res = {k: [] for k in pythons}
     for rep in range(args.repeats):
         order = list(pythons) if rep % 2 == 0 else list(pythons)[::-1]
@@ -118,7 +122,9 @@ def main(argv=None):
              "(`NUMBA_CACHE_DIR` a new folder: every kernel compiles, as on a fresh machine), then in "
              "a second fresh process with the cache the first one left. CPU time of the warm-up "
              "(`time.process_time`, median); \"3drsp kernels\": the compile time of the 3drsp "
-             "dispatchers alone (numba's `numba:compile` events, nested compilations counted once).",
+             "dispatchers alone (numba's `numba:compile` events, nested compilations counted once; "
+             "a helper declared `inline=\"always\"` is no dispatcher call: numba inlines its IR, and "
+             "the time is its caller's).",
              "", "| checkout | first call, empty cache (s CPU) | of it 3drsp kernels (s) "
              "| compilations | cached (s CPU) |", "|---|---|---|---|---|"]
     for k, runs in res.items():
