@@ -764,14 +764,16 @@ def _fail(i, r, front):
             _put(i, _bucket(front.edges, r), front)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _place(r, front, draws, sph, reg, tol, loc, out):
     """Find a front sphere where radius r fits: random ones whose cap surely exceeds r
     first, then those of r's own bucket with cap > r.
 
     Returns (status, i, k): status 1 = fits at front sphere i (k centres in out), 0 = fits
     nowhere, -1 = neighbour buffers too small, -2 = uniforms ``us`` used up (ui[0] is
-    the next one to use). Failures are recorded in the buckets as they happen.
+    the next one to use). Failures are recorded in the buckets as they happen. Compiled
+    without numba's runtime, as :func:`_attempt` (no reference counting; it allocates
+    nothing).
     """
     edges, cap, members, counts, r_low = front.edges, front.cap, front.members, front.counts, front.r_low
     us, ui, nat = draws
