@@ -19,6 +19,15 @@ Geometry handed to :func:`_attempt` (fields of :class:`Region`):
   2 = obstacle, 3 = centre plane. With ``nreq = 0`` the new sphere touches the front
   sphere and two parents, with ``nreq = 1`` the front sphere, one parent and the required
   row, with ``nreq = 2`` the front sphere and both required rows.
+
+How the kernels are compiled (compile time and speed measured, ``docs/plugins/3drsp.md``):
+the kernels called from Python (``*_call``) borrow their records' arrays (:mod:`._borrow`);
+:func:`_attempt` and :func:`_place` are compiled once each, without numba's runtime
+(``_nrt=False``: no reference counting, no allocation); the small helpers
+(``forceinline=True, _nrt=False``) are compiled once each and inlined by LLVM into their
+callers. numba's own inlining (``inline="always"``) copies a helper's IR into every caller,
+which then types and lowers it again: with ``_attempt`` inlined at its five call sites that
+had taken the warm-up's compile time from about 20 s to 108 s.
 """
 
 from __future__ import annotations
@@ -150,7 +159,7 @@ class Draws(NamedTuple):
     nat: np.ndarray
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _cell_of(x, lo, csize, gdim, per):
     c = 0
     for a in range(3):
@@ -178,7 +187,7 @@ def _insert(cells, ccount, j, x, lo, csize, gdim, per):
     return True
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _base_cell(x, lo, csize, gdim, per, a):
     """Cell of x along axis a (clamped on a walled axis)."""
     b = int(np.floor((x[a] - lo[a]) / csize[a]))
@@ -255,7 +264,7 @@ def _gather(x, reach, skip, sph, loc):
     return m
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _row(kind, idx, r, loc, reg, margin, rows, k):
     """Fill constraint row ``rows[k]`` (see ``tangency``) for a new sphere of radius r
     touching local sphere (kind 0), wall (1) or obstacle (2) ``idx``, or centred on
@@ -286,14 +295,10 @@ def _row(kind, idx, r, loc, reg, margin, rows, k):
         rows[k, 4] = reg.cplanes[idx, 3]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _free(x, r, lpos, lrad, nloc, walls, obst, ovl):
     """Whether a sphere (x, r) overlaps none of the ``nloc`` local spheres (``lpos``,
-    ``lrad``) and lies inside the walls and outside the obstacles (tested first).
-
-    Inlined, with plain arrays rather than records: a call that passes records increments
-    and decrements the reference count of each of their arrays (atomic operations), which
-    took about half of a small pack's CPU time."""
+    ``lrad``) and lies inside the walls and outside the obstacles (tested first)."""
     for w in range(walls.shape[0]):
         if walls[w, 0] * x[0] + walls[w, 1] * x[1] + walls[w, 2] * x[2] - walls[w, 3] - r < 0.0:
             return False
@@ -313,7 +318,7 @@ def _free(x, r, lpos, lrad, nloc, walls, obst, ovl):
     return True
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _own_image(r, per, L, ovl):
     """Whether a sphere of radius r overlaps its own periodic image (its diameter exceeds a
     period ``L`` on a periodic axis ``per`` by more than ``ovl``): it fits nowhere there."""
@@ -323,7 +328,7 @@ def _own_image(r, per, L, ovl):
     return False
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _axis_cells(x, reach, lo, L, cs, g, per, cell, shift, gap2):
     """The cells along one axis within ``reach`` of coordinate x: their index ``cell``
     (wrapped on a periodic axis), the image ``shift`` (m) and the squared distance
@@ -366,7 +371,7 @@ def _axis_cells(x, reach, lo, L, cs, g, per, cell, shift, gap2):
     return n
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _gather_near(xi, ri, r, skip, sph, loc, tol, plane):
     """The local spheres of an attempt: those (all periodic images) that can block a centre
     touching sphere ``skip`` (centre xi, radius ri) for a new sphere of radius r -- centre
@@ -489,7 +494,7 @@ def _gather_near(xi, ri, r, skip, sph, loc, tol, plane):
     return m
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _before(m, q, key, lidx, lpos):
     """Whether local sphere m comes before local sphere q among the parents: the nearer
     surface (smaller ``key``) first; on a tie -- every parent tangent to the front sphere
@@ -505,7 +510,7 @@ def _before(m, q, key, lidx, lpos):
     return False
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _parents(nloc, r, loc, wk, delta, atol):
     """The local spheres that are parents of the attempt (surface gap to the front sphere
     at most ``delta`` and at most ``2 r + atol``) into ``wk.order``, in the order of
@@ -542,13 +547,10 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
     ``int(start * ntrip)`` on, cyclically; each is solved by ``_triplets`` (each parent's
     plane computed once per attempt).
 
-    Compiled on its own, not inlined: numba inlines at the IR level, so each of its five
-    callers re-typed and re-lowered the whole helper tree (``porosim warm`` of 3drsp
-    108 s, 25 s with one copy). Compiled without numba's runtime (``_nrt=False``): no
-    reference counting at all (the arrays are the caller's, borrowed, see
-    :mod:`._borrow`; even on NULL meminfos the counting calls had cost 12-15 % of a
-    pack), so it allocates nothing -- a constraint table too small for the rows returns
-    -1, like full neighbour buffers (the caller grows both).
+    Compiled once, not inlined into its callers, and without numba's runtime: no
+    reference counting (the arrays are the caller's; even on borrowed arrays the counting
+    calls had cost 12-15 % of a pack) and no allocation -- a constraint table too small
+    for the rows returns -1, like full neighbour buffers (the caller grows both).
     """
     lo, L, per = sph.lo, sph.L, sph.per
     walls, obst, cplanes, req, nreq = reg
@@ -713,14 +715,14 @@ PARTIAL_TRIES = 64
 # them) lies in bucket b = searchsorted(edges, cap, "right"); the last bucket holds
 # never-failed spheres (cap = inf). A sphere whose cap drops below r_low leaves the front.
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _bucket(edges, c):
     if c == np.inf:
         return edges.shape[0]
     return np.searchsorted(edges, c, side="right")
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _put(i, b, front):
     members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     k = counts[b]
@@ -739,7 +741,7 @@ def _put_all(idx, b, front):
         _put(i, b, fr)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _remove(i, front):
     members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     b = where_b[i]
@@ -754,7 +756,7 @@ def _remove(i, front):
     where_k[i] = -1
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _fail(i, r, front):
     """Radius r failed at sphere i: lower its cap (and drop it below r_low)."""
     if r < front.cap[i]:

@@ -24,7 +24,7 @@ import numpy as np
 from .tangency import SPHERE, _planes_on_sphere
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _reduce(rows, k, p0, p1, p2, rho, atol, planes):
     """Row k as the plane ``n . (x - p) = h`` into ``planes[k]``; False when ``_solve3``
     would reject every triplet of the first row (p, rho) and row k (coincident or
@@ -52,7 +52,7 @@ def _reduce(rows, k, p0, p1, p2, rho, atol, planes):
     return True
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _too_far(rows, a, b, atol):
     """Whether sphere rows a and b are too far apart for any centre to lie within ``atol``
     of both (centre distance above the sum of their radii plus 4 atol: by the triangle
@@ -66,7 +66,7 @@ def _too_far(rows, a, b, atol):
     return d0 * d0 + d1 * d1 + d2 * d2 > s * s
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _row_residual(rows, k, x0, x1, x2):
     if rows[k, 0] == SPHERE:
         d0 = x0 - rows[k, 1]
@@ -76,7 +76,7 @@ def _row_residual(rows, k, x0, x1, x2):
     return abs(rows[k, 1] * x0 + rows[k, 2] * x1 + rows[k, 3] * x2 - rows[k, 4])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _residual(rows, f, a, b, x0, x1, x2):
     """``tangency._residual`` of the rows (f, a, b) at x (the same running maximum)."""
     worst = 0.0
@@ -89,7 +89,7 @@ def _residual(rows, f, a, b, x0, x1, x2):
     return worst
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _cut(rows, planes, f, a, b, atol, out):
     """``tangency._solve3`` of the rows (f, a, b), f the first (sphere) row, from the
     reduced planes of a and b; up to two centres into out (2, 3). Returns their number."""

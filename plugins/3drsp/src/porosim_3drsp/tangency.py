@@ -35,12 +35,12 @@ PLANE = 1
 PARALLEL = 1e-14
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _planes_on_sphere(na0, na1, na2, ha, nb0, nb1, nb2, hb, rho, atol):
     """The line where the planes n_a . x = h_a and n_b . x = h_b meet (x relative to the
     sphere's centre), cut by the sphere of radius ``rho``: (ok, q (3), u (3), t) with the
