@@ -14,7 +14,9 @@ nothing (it tests the pointer for NULL). The kernels called from Python
 (``_kernels._grow_call``, ``_attempt_call``, ``_is_free_call``, ``_edges._edge_call``)
 borrow their records' arrays once per call. That is safe because the caller holds every
 array for the whole call and no kernel keeps one beyond it; an array a kernel allocates
-(e.g. a larger constraint table) is counted as usual.
+is counted as usual. The attempt, the front search and their helpers go further: they are
+compiled without numba's runtime (``_nrt=False``) and count nothing at all -- even on
+borrowed arrays the counting calls (a test for NULL each) had cost 12-15 % of a pack.
 """
 
 from __future__ import annotations
