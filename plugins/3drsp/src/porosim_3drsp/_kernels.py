@@ -19,6 +19,15 @@ Geometry handed to :func:`_attempt` (fields of :class:`Region`):
   2 = obstacle, 3 = centre plane. With ``nreq = 0`` the new sphere touches the front
   sphere and two parents, with ``nreq = 1`` the front sphere, one parent and the required
   row, with ``nreq = 2`` the front sphere and both required rows.
+
+How the kernels are compiled (compile time and speed measured, ``docs/plugins/3drsp.md``):
+the kernels called from Python (``*_call``) borrow their records' arrays (:mod:`._borrow`);
+:func:`_attempt` and :func:`_place` are compiled once each, without numba's runtime
+(``_nrt=False``: no reference counting, no allocation); the small helpers
+(``forceinline=True, _nrt=False``) are compiled once each and inlined by LLVM into their
+callers. numba's own inlining (``inline="always"``) copies a helper's IR into every caller,
+which then types and lowers it again: with ``_attempt`` inlined at its five call sites that
+had taken the warm-up's compile time from about 20 s to 108 s.
 """
 
 from __future__ import annotations
@@ -152,7 +161,7 @@ class Draws(NamedTuple):
     nat: np.ndarray
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _cell_of(x, lo, csize, gdim, per):
     c = 0
     for a in range(3):
@@ -180,7 +189,7 @@ def _insert(cells, ccount, j, x, lo, csize, gdim, per):
     return True
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _base_cell(x, lo, csize, gdim, per, a):
     """Cell of x along axis a (clamped on a walled axis)."""
     b = int(np.floor((x[a] - lo[a]) / csize[a]))
@@ -257,7 +266,7 @@ def _gather(x, reach, skip, sph, loc):
     return m
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _row(kind, idx, r, loc, reg, margin, rows, k):
     """Fill constraint row ``rows[k]`` (see ``tangency``) for a new sphere of radius r
     touching local sphere (kind 0), wall (1) or obstacle (2) ``idx``, or centred on
@@ -288,14 +297,10 @@ def _row(kind, idx, r, loc, reg, margin, rows, k):
         rows[k, 4] = reg.cplanes[idx, 3]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _free(x, r, lpos, lrad, nloc, walls, obst, ovl):
     """Whether a sphere (x, r) overlaps none of the ``nloc`` local spheres (``lpos``,
-    ``lrad``) and lies inside the walls and outside the obstacles (tested first).
-
-    Inlined, with plain arrays rather than records: a call that passes records increments
-    and decrements the reference count of each of their arrays (atomic operations), which
-    took about half of a small pack's CPU time."""
+    ``lrad``) and lies inside the walls and outside the obstacles (tested first)."""
     for w in range(walls.shape[0]):
         if walls[w, 0] * x[0] + walls[w, 1] * x[1] + walls[w, 2] * x[2] - walls[w, 3] - r < 0.0:
             return False
@@ -315,7 +320,7 @@ def _free(x, r, lpos, lrad, nloc, walls, obst, ovl):
     return True
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _own_image(r, per, L, ovl):
     """Whether a sphere of radius r overlaps its own periodic image (its diameter exceeds a
     period ``L`` on a periodic axis ``per`` by more than ``ovl``): it fits nowhere there."""
@@ -325,7 +330,7 @@ def _own_image(r, per, L, ovl):
     return False
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _axis_cells(x, reach, lo, L, cs, g, per, cell, shift, gap2):
     """The cells along one axis within ``reach`` of coordinate x: their index ``cell``
     (wrapped on a periodic axis), the image ``shift`` (m) and the squared distance
@@ -368,7 +373,7 @@ def _axis_cells(x, reach, lo, L, cs, g, per, cell, shift, gap2):
     return n
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _gather_near(xi, ri, r, skip, sph, loc, tol, plane):
     """The local spheres of an attempt: those (all periodic images) that can block a centre
     touching sphere ``skip`` (centre xi, radius ri) for a new sphere of radius r -- centre
@@ -491,7 +496,7 @@ def _gather_near(xi, ri, r, skip, sph, loc, tol, plane):
     return m
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _before(m, q, key, lidx, lpos):
     """Whether local sphere m comes before local sphere q among the parents: the nearer
     surface (smaller ``key``) first; on a tie -- every parent tangent to the front sphere
@@ -507,7 +512,7 @@ def _before(m, q, key, lidx, lpos):
     return False
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _parents(nloc, r, loc, wk, delta, atol):
     """The local spheres that are parents of the attempt (surface gap to the front sphere
     at most ``delta`` and at most ``2 r + atol``) into ``wk.order``, in the order of
@@ -531,18 +536,23 @@ def _parents(nloc, r, loc, wk, delta, atol):
     return cnt
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, _nrt=False)
 def _attempt(i, r, start, sph, reg, tol, loc, out):
     """Try to place a sphere of radius r tangent to front sphere i and its parents.
 
     Candidate centres are tried from a random starting triplet (``start`` in [0, 1));
     up to ``out.shape[0]`` free ones are written to ``out``. Returns their number, or
-    -1 when the neighbour buffers are too small.
+    -1 when the neighbour buffers or the constraint tables are too small.
 
     The triplets are (i, a, b) for the parents a < b (the local spheres nearest first,
     then walls, then obstacles; see :func:`_parents`), taken in order from triplet
     ``int(start * ntrip)`` on, cyclically; each is solved by ``_triplets`` (each parent's
     plane computed once per attempt).
+
+    Compiled once, not inlined into its callers, and without numba's runtime: no
+    reference counting (the arrays are the caller's; even on borrowed arrays the counting
+    calls had cost 12-15 % of a pack) and no allocation -- a constraint table too small
+    for the rows returns -1, like full neighbour buffers (the caller grows both).
     """
     lo, L, per = sph.lo, sph.L, sph.per
     walls, obst, cplanes, req, nreq = reg
@@ -574,9 +584,7 @@ def _attempt(i, r, start, sph, reg, tol, loc, out):
     nrows = nsph + walls.shape[0] + obst.shape[0] + 3
     rows, planes, state = wk.rows, wk.planes, wk.state
     if nrows > rows.shape[0]:
-        rows = np.empty((nrows, 5))
-        planes = np.empty((nrows, 4))
-        state = np.empty(nrows, np.int8)
+        return -1
     rows[0, 0] = 0.0
     rows[0, 1] = xi[0]
     rows[0, 2] = xi[1]
@@ -709,14 +717,14 @@ PARTIAL_TRIES = 64
 # them) lies in bucket b = searchsorted(edges, cap, "right"); the last bucket holds
 # never-failed spheres (cap = inf). A sphere whose cap drops below r_low leaves the front.
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _bucket(edges, c):
     if c == np.inf:
         return edges.shape[0]
     return np.searchsorted(edges, c, side="right")
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _put(i, b, front):
     members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     k = counts[b]
@@ -735,7 +743,7 @@ def _put_all(idx, b, front):
         _put(i, b, fr)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _remove(i, front):
     members, counts, where_b, where_k = front.members, front.counts, front.where_b, front.where_k
     b = where_b[i]
@@ -750,7 +758,7 @@ def _remove(i, front):
     where_k[i] = -1
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _fail(i, r, front):
     """Radius r failed at sphere i: lower its cap (and drop it below r_low)."""
     if r < front.cap[i]:
@@ -760,7 +768,7 @@ def _fail(i, r, front):
             _put(i, _bucket(front.edges, r), front)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, forceinline=True, _nrt=False)
 def _search_uniforms(r, front):
     """The most uniforms :func:`_place` can use for radius r: two per pick, a pick per
     front sphere whose cap is above r's bucket (each fails at most once: its cap drops to
@@ -774,14 +782,16 @@ def _search_uniforms(r, front):
     return 2 * (above + PARTIAL_TRIES)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, _nrt=False)
 def _place(r, front, draws, sph, reg, tol, loc, out):
     """Find a front sphere where radius r fits: random ones whose cap surely exceeds r
     first, then those of r's own bucket with cap > r.
 
     Returns (status, i, k): status 1 = fits at front sphere i (k centres in out), 0 = fits
     nowhere, -1 = neighbour buffers too small, -2 = uniforms ``us`` used up (ui[0] is
-    the next one to use). Failures are recorded in the buckets as they happen.
+    the next one to use). Failures are recorded in the buckets as they happen. Compiled
+    without numba's runtime, as :func:`_attempt` (no reference counting; it allocates
+    nothing).
     """
     edges, cap, members, counts, r_low = front.edges, front.cap, front.members, front.counts, front.r_low
     us, ui, nat = draws
@@ -805,7 +815,7 @@ def _place(r, front, draws, sph, reg, tol, loc, out):
             while k >= counts[b]:
                 k -= counts[b]
                 b += 1
-            i = members[b, k]
+            i = np.int64(members[b, k])   # int32 table; _attempt's i is int64
             nat[0] += 1
             kk = _attempt(i, r, start, sph, reg, tol, loc, out)
             if kk != 0:
@@ -829,7 +839,7 @@ def _place(r, front, draws, sph, reg, tol, loc, out):
         while k >= counts[b]:
             k -= counts[b]
             b += 1
-        i = members[b, k]
+        i = np.int64(members[b, k])   # int32 table; _attempt's i is int64
         nat[0] += 1
         kk = _attempt(i, r, start, sph, reg, tol, loc, out)
         if kk < 0:
@@ -849,7 +859,7 @@ def _place(r, front, draws, sph, reg, tol, loc, out):
             k = min(int(us[ui[0]] * nbr), nbr - 1)
             start = us[ui[0] + 1]
             ui[0] += 2
-            i = members[br, k]
+            i = np.int64(members[br, k])   # int32 table; _attempt's i is int64
             if not (cap[i] > r):
                 continue
             nat[0] += 1
