@@ -275,7 +275,7 @@ def breakdown(half, repeats=30):
              (S, "_fill_edges", "edge stage: kernel + Python around it"),
              (P, "fill_method1", "all stages (corners, edges, faces, volume)"),
              (P, "radius_ks", "KS statistic of the radii (scipy cdf)"),
-             (S.Draw, "refill", "drawing radii (law.sample, blocks of 4096)"),
+             (S.Draw, "refill", "drawing radii (blocks of 4096 uniforms, 1024 turned into radii first)"),
              (P, "reflect", "tiling (reflections)"),
              (P, "face_lists", "face lists"),
              (P, "check_inside", "Packing and its checks")]
