@@ -20,6 +20,8 @@ from __future__ import annotations
 import sys
 import time
 
+from ._compile_notice import CompileNotice
+
 
 class KernelClock:
     """Wall time of a stretch of work with numba compilation taken out (s)."""
@@ -104,21 +106,25 @@ def warm(names=None, *, out=_say) -> dict[str, float]:
     hooks = {"porosim": _Core(), **{ep.name: ep for ep in entry_points(group="porosim.warmup")}}
     chosen = sorted(hooks) if names is None else list(names)
     times: dict[str, float] = {}
-    for name in chosen:
-        if name not in hooks:
-            out(f"porosim warm: no warm-up hook named {name!r}; installed: {', '.join(sorted(hooks))}")
-            continue
-        out(f"porosim warm: {name:<14} compiling its kernels (or loading them from the cache) ...")
-        t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                hooks[name].load()()
-        except Exception as exc:  # one broken plugin must not stop the others
-            out(f"porosim warm: {name} failed ({type(exc).__name__}: {exc})")
-            continue
-        times[name] = time.perf_counter() - t0
-        out(f"porosim warm: {name:<14} {times[name]:6.1f} s")
+    quiet, CompileNotice.quiet = CompileNotice.quiet, True    # each hook is announced here
+    try:
+        for name in chosen:
+            if name not in hooks:
+                out(f"porosim warm: no warm-up hook named {name!r}; installed: {', '.join(sorted(hooks))}")
+                continue
+            out(f"porosim warm: {name:<14} compiling its kernels (or loading them from the cache) ...")
+            t0 = time.perf_counter()
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    hooks[name].load()()
+            except Exception as exc:  # one broken plugin must not stop the others
+                out(f"porosim warm: {name} failed ({type(exc).__name__}: {exc})")
+                continue
+            times[name] = time.perf_counter() - t0
+            out(f"porosim warm: {name:<14} {times[name]:6.1f} s")
+    finally:
+        CompileNotice.quiet = quiet
     return times
 
 

@@ -19,6 +19,7 @@ from ._version import __version__
 from .distributions import as_radius_law
 from .domains import Domain
 from .errors import OutputMissingError, ParameterError
+from ._compile_notice import CompileNotice
 from .validate import check_seed
 
 
@@ -93,7 +94,8 @@ class Packer(_Configurable, abc.ABC):
         seed = check_seed("seed", seed)
         rng = np.random.default_rng(seed)
         start = time.perf_counter()
-        packing = self._pack(domain, law, rng, bool(progress))
+        with CompileNotice(self.name):
+            packing = self._pack(domain, law, rng, bool(progress))
         wall = time.perf_counter() - start
         packing.info.update({
             "packer": self.name,
@@ -169,7 +171,8 @@ class Solver(_Configurable, abc.ABC):
         """Simulate ``effects`` on ``packing``; returns an ``xarray.Dataset`` with CF attributes."""
         effects = self.check(self.check_effects(effects), getattr(packing, "domain", None))
         start = time.perf_counter()
-        ds = self._run(packing, effects, bool(progress))
+        with CompileNotice(self.name):
+            ds = self._run(packing, effects, bool(progress))
         wall = time.perf_counter() - start
         missing = [name for name in self.outputs(effects) if name not in ds.variables]
         if missing:

@@ -140,3 +140,49 @@ def test_warm_runs_hooks_and_reports_unknown_names(capsys):
     assert any("no warm-up hook named 'nosuch'" in line and "rsa" in line for line in lines)
     assert main(["warm", "rsa"]) == 0
     assert re.search(r"porosim warm: rsa +\d+\.\d s", capsys.readouterr().out)
+
+
+def test_first_compilation_in_a_pack_is_announced_once(capsys):
+    """A packer whose kernel compiles on this call says so on stderr, once per process;
+    kernels already compiled (or cached) say nothing, nor does ``porosim warm``."""
+    import numba
+    import numpy as np
+
+    import porosim
+    from porosim import jit
+
+    @numba.njit(cache=False)
+    def centre(n):                     # a new function: compiles on its first call
+        return np.full((n, 3), 0.5)
+
+    class Dot(porosim.Packer):
+        name = "test-dot-compiles"
+
+        def _pack(self, domain, radii, rng, progress):
+            return porosim.Packing(centre(1), [0.1], domain)
+
+    box = porosim.domain("box", lengths=(1, 1, 1))
+    jit.CompileNotice.said.discard(Dot.name)
+    Dot().pack(box, porosim.FixedRadius(0.1))
+    err = capsys.readouterr().err
+    assert err.count("test-dot-compiles is compiling its numba kernels") == 1
+    Dot().pack(box, porosim.FixedRadius(0.1))
+    assert "compiling" not in capsys.readouterr().err
+
+    @numba.njit(cache=False)
+    def other(n):
+        return np.full((n, 3), 0.25)
+
+    class Quiet(Dot):
+        name = "test-quiet-compiles"
+
+        def _pack(self, domain, radii, rng, progress):
+            return porosim.Packing(other(1), [0.1], domain)
+
+    jit.CompileNotice.quiet = True     # as inside porosim warm
+    try:
+        Quiet().pack(box, porosim.FixedRadius(0.1))
+    finally:
+        jit.CompileNotice.quiet = False
+    assert "compiling" not in capsys.readouterr().err
+    assert other.signatures            # it did compile
