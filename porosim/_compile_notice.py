@@ -32,9 +32,13 @@ class CompileNotice:
         if self.label in CompileNotice.said:
             return
         CompileNotice.said.add(self.label)
-        print(f"porosim: {self.label} is compiling its numba kernels (first use on this machine; "
-              "once, they are then cached; `porosim warm` compiles every plugin's ahead) ...",
-              file=sys.stderr, flush=True)
+        line = (f"porosim: {self.label} is compiling its numba kernels (first use on this "
+                "machine; once, they are then cached; `porosim warm` compiles every plugin's "
+                "ahead) ...")
+        if "tqdm" in sys.modules:       # above a progress bar, which is then redrawn
+            sys.modules["tqdm"].tqdm.write(line, file=sys.stderr)
+        else:
+            print(line, file=sys.stderr, flush=True)
 
     def __enter__(self) -> "CompileNotice":
         if self.quiet or self.label in self.said or "numba" not in sys.modules:
