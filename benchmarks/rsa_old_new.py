@@ -35,7 +35,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve()
 sys.path.insert(0, str(HERE.parent))
 import _old_new  # noqa: E402
-from rsa_vs_packlab import CASES as PACKLAB_CASES, MAX_FAILURES  # noqa: E402
+from rsa_vs_packlab import CASES as PACKLAB_CASES, porosim_case  # noqa: E402
 
 CASES = PACKLAB_CASES
 
@@ -44,27 +44,12 @@ def worker():
     """Read ``case seed`` lines from stdin, pack, answer one JSON line each."""
     import warnings
 
-    import math
-
-    import scipy.stats
-
-    import porosim
     import porosim_rsa.warmup
     warnings.simplefilter("ignore")
     porosim_rsa.warmup.warmup()
 
     def pack(k, seed):
-        _, side, periodic, law, phi = CASES[k]
-        box = porosim.domain("box", lengths=(side,) * 3, periodic=(periodic,) * 3)
-        if law[0] == "constant":
-            radii = porosim.FixedRadius(law[1])
-        elif law[0] == "uniform":
-            radii = porosim.distribution("uniform", low=law[1], high=law[2])
-        else:
-            radii = porosim.distribution(scipy.stats.lognorm(s=math.log(law[2]), scale=law[1]),
-                                         high=law[3])
-        packer = porosim.packer("rsa", volume_fraction=phi, max_failures=MAX_FAILURES,
-                                allow_partial=True, redraw_radius=law[0] == "lognormal")
+        box, radii, packer = porosim_case(*CASES[k][1:])
         c = time.process_time()
         p = packer.pack(box, radii, seed=seed)
         cpu = time.process_time() - c

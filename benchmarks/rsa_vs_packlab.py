@@ -70,7 +70,8 @@ def count_overlaps(pos, rad, side, periodic) -> int:
     return int(len(p.overlaps(tolerance=1e-12 * 2 * float(rad.mean()))[0]))
 
 
-def run_porosim(side, periodic, law, phi, seed):
+def porosim_case(side, periodic, law, phi):
+    """(box, radius law, rsa packer) of a case of ``CASES``."""
     box = porosim.domain("box", lengths=(side,) * 3, periodic=(periodic,) * 3)
     if law[0] == "constant":
         radii = porosim.FixedRadius(law[1])
@@ -81,6 +82,11 @@ def run_porosim(side, periodic, law, phi, seed):
                                      high=law[3])
     packer = porosim.packer("rsa", volume_fraction=phi, max_failures=MAX_FAILURES,
                             allow_partial=True, redraw_radius=law[0] == "lognormal")
+    return box, radii, packer
+
+
+def run_porosim(side, periodic, law, phi, seed):
+    box, radii, packer = porosim_case(side, periodic, law, phi)
     t, c = time.perf_counter(), time.process_time()
     p = packer.pack(box, radii, seed=seed)
     wall, cpu = time.perf_counter() - t, time.process_time() - c
