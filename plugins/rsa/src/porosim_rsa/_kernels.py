@@ -395,19 +395,9 @@ def passed_fraction(bm, box, u, r, m):
 def _place(x, y, z, r, state, sph, grid, box, bm):
     """Store and index an accepted sphere; reset the failure count; next radius (the level
     map's :func:`porosim_rsa._levels._place` shares the storing, :func:`_store`)."""
-    st = state[0]
     if bm.on:
         _mark(x, y, z, r, bm, box.lo, box.per)
-    n = st.n
-    sph.pos[n, 0] = x
-    sph.pos[n, 1] = y
-    sph.pos[n, 2] = z
-    sph.rad[n] = r
-    _insert(n, sph, grid, box.lo)
-    st.n = n + 1
-    st.ri += 1
-    st.fails = 0
-    st.volume += FOUR_THIRDS_PI * r * r * r
+    _store(x, y, z, r, state, sph, grid, box)
 
 
 @numba.njit(cache=True, inline="always")
